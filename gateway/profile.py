@@ -307,12 +307,25 @@ class WebConfig(Section):
     enabled: bool = True
     host: str = "127.0.0.1"
     port: Port = 8080
-    token: str = ""  # required for writes; required at all when host is not loopback
+    # The access token (required for writes; for every request when host is not loopback), one of:
+    # token_sha256 (hex SHA-256 of the token), token_file (a file holding it), $THERMAL_GATEWAY_TOKEN.
+    # `token` in clear still loads (deprecated: it sits in the profile and in `ps` when given by --set).
+    token: str = ""
+    token_sha256: str = Field("", pattern=r"^([0-9a-fA-F]{64})?$")
+    token_file: str = ""
+    # Host names (besides the bind address and loopback names) the page may be reached by (DNS rebinding)
+    allowed_hosts: list[Annotated[str, Field(min_length=1, max_length=253, pattern=r"^[A-Za-z0-9.:\[\]-]+$")]] = \
+        Field(default_factory=list, max_length=32)
+    live_max_clients: int = Field(16, ge=1, le=256)  # live-view WebSockets at once; more are refused (503)
 
     @model_validator(mode="after")
     def _token_off_loopback(self) -> WebConfig:
-        if self.enabled and not _is_loopback(self.host) and not self.token:
-            raise ValueError("token: needed when web.host is not a loopback address")
+        import os  # the token may come from the environment (a container secret)
+
+        has_token = self.token or self.token_sha256 or self.token_file or os.environ.get("THERMAL_GATEWAY_TOKEN")
+        if self.enabled and not _is_loopback(self.host) and not has_token:
+            raise ValueError("token_sha256: needed when web.host is not a loopback address "
+                             "(or web.token_file, or $THERMAL_GATEWAY_TOKEN)")
         return self
 
 
