@@ -30,6 +30,13 @@ Port = Annotated[int, Field(ge=1, le=65535)]
 Point = tuple[float, float]
 
 
+def _polygons(v: list[list[Point]]) -> list[list[Point]]:
+    for i, poly in enumerate(v):
+        if len(poly) < 3:
+            raise ValueError(f"[{i}] needs at least 3 points")
+    return v
+
+
 # --- source -------------------------------------------------------------------------------------------
 
 class SyntheticConfig(Section):
@@ -133,6 +140,10 @@ class PresenceConfig(Section):
     startup_move_fraction: float = Field(0.02, gt=0, le=1)  # of the frame diagonal: moved this far = a person
     person_hold_s: float = Field(10.0, ge=0)  # a new blob where a person was lost this recently is that person
     person_min_fraction: float = Field(0.35, gt=0, le=1)  # of person_area: smaller tracks are not people
+    # teach-in of the cell (gateway/detection/teach.py, docs/detection.md): off = never used; optional =
+    # used when stored; required = STOP (fault TEACH_REQUIRED) until a taught cell model exists
+    teach: Literal["off", "optional", "required"] = "optional"
+    teach_duration_s: float = Field(30.0, ge=5.0, le=600.0)  # how long a teach-in learns (>= one cycle)
 
 
 class Mog2Config(Section):
@@ -200,6 +211,13 @@ class ZoneSetConfig(Section):
     name: str = Field(min_length=1, max_length=32)
     zones: list[ZoneConfig] = Field(default_factory=list, max_length=MAX_ZONES)
     preset: Literal["quadrants"] | None = None  # the paper's four quadrants as protective zones
+    # pixel polygons the detector ignores while this set is active (besides detector.presence.mask)
+    masks: list[list[Point]] = Field(default_factory=list, max_length=32)
+
+    @field_validator("masks")
+    @classmethod
+    def _mask_points(cls, v: list[list[Point]]) -> list[list[Point]]:
+        return _polygons(v)
 
     @model_validator(mode="after")
     def _preset_fits(self) -> ZoneSetConfig:
@@ -238,6 +256,7 @@ class SafetyConfig(Section):
     tamper_uniform_k: float = Field(0.3, gt=0)  # scene spread (p99-p1) below this = masked camera
     tamper_shift_k: float = Field(15.0, gt=0)  # scene median jump beyond this = blinded/covered
     expected_shape: tuple[int, int] | None = None  # (height, width); None = the first frame's shape
+    shutdown_grace_s: float = Field(0.3, ge=0.2, le=5.0)  # the final STOP is served this long before closing
 
 
 class TlsConfig(Section):
@@ -338,15 +357,28 @@ class LoggingConfig(Section):
     status_interval_s: float = Field(1.0, gt=0)
 
 
+class MountingConfig(Section):
+    """Where the camera hangs: gives zones in metres on the floor and the expected size of a person."""
+
+    height_m: float = Field(ge=0.5, le=20)  # lens above the floor
+    tilt_deg: float = Field(0.0, ge=0, le=80)  # 0 = looking straight down
+    hfov_deg: float = Field(57.0, gt=10, lt=170)  # Lepton 3.5: 57 degrees horizontal
+    vfov_deg: float | None = Field(None, gt=5, lt=170)  # None = hfov_deg * H / W
+
+
 class Profile(Section):
     """A whole deployment: source, detector, zones, safety, Modbus, CANopen, web, logging."""
 
     name: str = "unnamed"
     description: str = ""
+    data_dir: str = "."  # relative to the working directory: taught cell models, stored CANopen parameters
+    mounting: MountingConfig | None = None  # None = unknown (zones in pixels only)
     source: SourceConfig = Field(default_factory=SourceConfig)
     detector: DetectorConfig = Field(default_factory=DetectorConfig)
     zones: list[ZoneConfig] = Field(default_factory=list, max_length=MAX_ZONES)
     zone_sets: list[ZoneSetConfig] = Field(default_factory=list, max_length=16)
+    masks: list[list[Point]] = Field(default_factory=list, max_length=32)  # blanked while zone set 0 is active
+    allow_no_protective: bool = False  # a zone set without a protective zone is refused unless this is true
     fences: list[FenceConfig] = Field(default_factory=list, max_length=16)
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
     modbus: ModbusConfig = Field(default_factory=ModbusConfig)
@@ -354,8 +386,16 @@ class Profile(Section):
     web: WebConfig = Field(default_factory=WebConfig)
     logging: LoggingConfig = Field(default_factory=LoggingConfig)
 
+    @field_validator("masks")
+    @classmethod
+    def _mask_points(cls, v: list[list[Point]]) -> list[list[Point]]:
+        return _polygons(v)
+
     @model_validator(mode="after")
     def _unique_names(self) -> Profile:
+        if self.masks and not self.zones and self.zone_sets:
+            raise ValueError("masks: the top-level masks belong to the top-level zones (set 0), and there are "
+                             "none; give them as zone_sets[0].masks")
         _check_unique([z.name for z in self.zones], "zones")
         _check_unique([s.name for s in self.zone_sets], "zone_sets")
         for i, s in enumerate(self.zone_sets):
@@ -366,7 +406,7 @@ class Profile(Section):
         """All zone sets in index order: set 0 is the top-level `zones`, then `zone_sets`."""
         sets = []
         if self.zones or not self.zone_sets:
-            sets.append(ZoneSetConfig(name="default", zones=self.zones))
+            sets.append(ZoneSetConfig(name="default", zones=self.zones, masks=self.masks))
         sets.extend(self.zone_sets)
         return sets
 

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import importlib
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -42,6 +43,7 @@ class Detection:
     people: int = 0  # estimated people in the frame
     ready: bool = True  # False while the detector warms up (safety stays in STOP)
     extra: dict = field(default_factory=dict)
+    scene_shift: bool = False  # the taught cell model no longer matches the scene (camera moved?): a fault
 
 
 class Detector(Protocol):
@@ -62,6 +64,33 @@ DETECTORS: dict[str, str] = {
     "presence": "gateway.detection.presence:PresenceDetector",
     "mog2": "gateway.detection.mog2:Mog2Detector",
 }
+
+
+def smallest_person_px(config: DetectorConfig, shape: tuple[int, int]) -> int:
+    """The smallest blob, in pixels, the configured detector can report as a person in a frame of `shape`.
+
+    `presence`: its minimum blob (detector.presence.min_blob_fraction, at least min_blob_floor_px): inside
+    protective and warning zones a human-warm blob that moves is a person from that size on. The paper's
+    detectors decide about the frame: `motion` needs `active_fraction` of the frame, `regions` a whole grid
+    region, `hybrid` the smaller of the two; `mog2` its contour minimum.
+    """
+    h, w = int(shape[0]), int(shape[1])
+    n = h * w
+    kind = config.kind
+    if kind == "presence":
+        p = config.presence
+        return max(int(p.min_blob_floor_px), int(round(p.min_blob_fraction * n)))
+    motion_px = max(1, math.ceil(config.motion.active_fraction * n - 1e-9))
+    regions_px = max(1, (h // max(1, config.regions.rows)) * (w // max(1, config.regions.cols)))
+    if kind == "motion":
+        return motion_px
+    if kind == "regions":
+        return regions_px
+    if kind == "hybrid":
+        return min(motion_px, regions_px)
+    if kind == "mog2":
+        return max(1, int(round(config.mog2.min_area_fraction * n)))
+    raise ValueError(f"detector {kind!r} is unknown; allowed: {', '.join(DETECTORS)}")
 
 
 def make_detector(config: DetectorConfig, kind: str | None = None) -> Detector:

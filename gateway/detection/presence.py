@@ -48,6 +48,7 @@ from gateway.detection.blobs import (
     min_blob_px,
     polygon_mask,
 )
+from gateway.detection.teach import TaughtModel, TeachError
 from gateway.detection.tracking import Tracker
 from gateway.frame import Frame
 from gateway.profile import DetectorConfig, PresenceConfig
@@ -154,6 +155,39 @@ class PresenceDetector:
         self._tmp = np.zeros(shape, dtype=bool)
         self._tracker = Tracker(max_distance_px=c.track_max_distance_fraction * float(np.hypot(h, w)),
                                 max_missed=c.track_max_missed)
+
+    # --- teach-in and zones (called by the pipeline; see gateway/detection/teach.py) -------------------
+
+    def teach_start(self, now: float) -> None:
+        """Start learning the empty cell's machinery from the next frame on (the requester confirmed it)."""
+        self._teach_frames: list[np.ndarray] | None = []
+        self._teach_t0 = now
+
+    def teach_cancel(self) -> None:
+        """Drop a teach-in in progress; the model in use (if any) stays."""
+        self._teach_frames = None
+
+    def teach_finish(self, now: float) -> TaughtModel:
+        """The taught model from the frames since teach_start (not yet in use: load_taught applies it)."""
+        frames = getattr(self, "_teach_frames", None)
+        self._teach_frames = None
+        if frames is None:
+            raise TeachError("no teach-in is running")
+        if len(frames) < 2:
+            raise TeachError(f"teach-in saw {len(frames)} usable frames; at least 2 are needed")
+        stack = np.stack(frames)
+        return TaughtModel(detector=self.name, shape=stack.shape[1:], frames=len(frames),
+                           duration_s=float(now - self._teach_t0),
+                           arrays={"base": np.median(stack, axis=0).astype(np.float32)})
+
+    def load_taught(self, model: TaughtModel | None) -> None:
+        """Use a taught cell model from the next frame on (None: none)."""
+        self._taught = model
+
+    def configure_zones(self, blanking: np.ndarray | None, guarded: np.ndarray | None) -> None:
+        """The active zone set's blanking (never foreground) and guarded (protective | warning) masks."""
+        self._blanking = None if blanking is None else np.asarray(blanking, dtype=bool)
+        self._guarded = None if guarded is None else np.asarray(guarded, dtype=bool)
 
     @property
     def noise_sigma_k(self) -> float | None:
