@@ -9,6 +9,8 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 
+TEACH_ACTIONS = ("start", "cancel")
+
 
 @dataclass(frozen=True, slots=True)
 class Commands:
@@ -22,6 +24,8 @@ class Commands:
     plc_lifesign: int | None = None  # latest PLC life-sign value, None = never written
     plc_lifesign_changed_t: float | None = None  # time of the last change of that value
     external_faults: int = 0  # fault bits raised by a publisher (e.g. CAN heartbeat consumer)
+    teach: str | None = None  # "start" (the requester confirms the cell is empty, machinery cycling) or "cancel"
+    teach_source: str = ""
 
 
 @dataclass
@@ -37,6 +41,8 @@ class CommandInbox:
     _lifesign: int | None = None
     _lifesign_t: float | None = None
     _external: dict[str, int] = field(default_factory=dict)
+    _teach: str | None = None
+    _teach_source: str = ""
 
     def request_reset(self, source: str) -> None:
         with self._lock:
@@ -51,6 +57,15 @@ class CommandInbox:
     def request_ffc(self, source: str) -> None:
         with self._lock:
             self._ffc = True
+
+    def request_teach(self, action: str, source: str) -> None:
+        """A teach-in `start` (the requester confirms: the cell is empty, the machinery runs its normal cycle)
+        or `cancel`. The latest request between two safety steps wins."""
+        if action not in TEACH_ACTIONS:
+            raise ValueError(f"teach action {action!r} is unknown; allowed: {', '.join(TEACH_ACTIONS)}")
+        with self._lock:
+            self._teach = action
+            self._teach_source = source
 
     def set_lifesign(self, value: int, now: float) -> None:
         with self._lock:
@@ -74,7 +89,9 @@ class CommandInbox:
                 ffc_request=self._ffc,
                 plc_lifesign=self._lifesign, plc_lifesign_changed_t=self._lifesign_t,
                 external_faults=external,
+                teach=self._teach, teach_source=self._teach_source,
             )
+            self._teach = None
             self._reset = False
             self._zone_set = None
             self._ffc = False

@@ -25,6 +25,9 @@ class Fault(IntFlag):
     CAN_HEARTBEAT_LOST = 1 << 8
     CAMERA_LOST = 1 << 9
     CAMERA_OVERHEAT = 1 << 10
+    TEACH_REQUIRED = 1 << 11
+    SCENE_SHIFT = 1 << 12
+    RPDO_TIMEOUT = 1 << 13
     SHUTDOWN = 1 << 15
 
 
@@ -82,6 +85,15 @@ FAULTS: tuple[FaultInfo, ...] = (
     FaultInfo(Fault.CAMERA_OVERHEAT, "camera overheat",
               "The Lepton reports overheat in its telemetry.", 0x4200, ERR_TEMPERATURE,
               "Improve ventilation of the camera housing."),
+    FaultInfo(Fault.TEACH_REQUIRED, "teach-in required",
+              "detector.presence.teach is `required` and no taught cell model exists.", 0xFF05, ERR_MANUFACTURER,
+              "Run a teach-in with the cell empty and the machinery cycling (web page, CLI, coil 2, CANopen)."),
+    FaultInfo(Fault.SCENE_SHIFT, "scene shift",
+              "The taught cell model no longer matches the scene (camera moved?).", 0xFF06, ERR_MANUFACTURER,
+              "Check the camera mounting; teach the cell again if the camera was moved on purpose."),
+    FaultInfo(Fault.RPDO_TIMEOUT, "RPDO timeout",
+              "A CANopen RPDO with an event timer (0x1400 sub 5) was not received in time.", 0x8250,
+              ERR_COMMUNICATION, "Check the controller's PDO transmission and the CAN wiring."),
     FaultInfo(Fault.SHUTDOWN, "shutting down",
               "The gateway is stopping (final STOP telegram).", 0xFF0F, ERR_MANUFACTURER,
               "Restart the gateway; it starts in STOP."),

@@ -7,21 +7,26 @@ Time is a parameter (`now`, the runtime's clock, the same clock as Frame.t). The
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import logging
+import re
 import time
 import traceback
 from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
 
 from gateway.commands import Commands
 from gateway.detection import Detection, Detector, make_detector
 from gateway.events import EventLog
-from gateway.faults import Fault
+from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
 from gateway.profile import Profile
 from gateway.safety import SafetyLogic
 from gateway.stream_health import StreamHealth
-from gateway.telegram import Flag, Telegram
-from gateway.zones import Occupancy, ResolvedZoneSet, Zone, ZoneMap
+from gateway.telegram import Flag, Telegram, config_identity
+from gateway.zones import Occupancy, ResolvedZoneSet, Zone, ZoneMap, polygon_mask
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +46,31 @@ def _merge(older: Commands | None, newer: Commands) -> Commands:
         zone_set=newer.zone_set if newer.zone_set is not None else older.zone_set,
         zone_set_source=newer.zone_set_source if newer.zone_set is not None else older.zone_set_source,
         ffc_request=False,  # handled at once by the tick that saw it
+        teach=newer.teach if newer.teach is not None else older.teach,
+        teach_source=newer.teach_source if newer.teach is not None else older.teach_source,
     )
+
+
+# Faults that a teach-in is the remedy for: they do not refuse a teach-in start.
+TEACH_REMEDIES = Fault.TEACH_REQUIRED | Fault.SCENE_SHIFT
+# Conditions of the image path that make a running teach-in learn from a bad stream: it is aborted.
+TEACH_ABORTS = (Fault.NO_FRAME | Fault.FROZEN_STREAM | Fault.INVALID_FRAME | Fault.FFC_BLIND | Fault.DETECTOR_ERROR
+                | Fault.CAMERA_TAMPERED | Fault.CAMERA_LOST | Fault.CAMERA_OVERHEAT | Fault.SHUTDOWN)
+
+
+def teach_model_path(profile: Profile) -> Path:
+    """Where the taught cell model of this profile is stored: <data_dir>/teach/<profile name>.npz."""
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", profile.name).strip("._") or "unnamed"
+    return Path(profile.data_dir) / "teach" / f"{name}.npz"
+
+
+@dataclasses.dataclass(slots=True)
+class _Teaching:
+    """A teach-in in progress."""
+
+    start_t: float
+    source: str
+    frames: int = 0
 
 
 class Pipeline:
@@ -71,6 +100,186 @@ class Pipeline:
         self._pending: Commands | None = None
         self._occupied: dict[tuple[int, int], list[float]] = {}
         self._resolved: tuple[ResolvedZoneSet, ...] | None = None
+        self._zones_key: tuple | None = None  # (shape, active set, previous set) last given to configure_zones
+        self.teaching: _Teaching | None = None
+        self.taught = None  # the TaughtModel in use (gateway.detection.teach), None = none
+        self._taught_at: str | None = None
+        self._teach_problem = ""  # a stored model that cannot be used (CONFIG_ERROR)
+        self._load_taught(profile)
+
+    # --- teach-in -----------------------------------------------------------------------------------
+
+    def _teach_capable(self) -> bool:
+        return self.detector is not None and callable(getattr(self.detector, "teach_start", None))
+
+    def _teach_mode(self) -> str:
+        p = self.profile.detector
+        if p.kind != "presence":
+            return "off"
+        return getattr(p.presence, "teach", "off")
+
+    def _load_taught(self, profile: Profile) -> None:
+        """Load the stored cell model at start-up (or after a profile change); a bad file is a fault."""
+        self.taught, self._taught_at, self._teach_problem = None, None, ""
+        if self._teach_mode() == "off" or not self._teach_capable():
+            return
+        path = teach_model_path(profile)
+        if not path.exists():
+            return
+        try:
+            from gateway.detection.teach import TaughtModel  # late: only detectors with teach-in need it
+
+            model = TaughtModel.load(path)
+            self.detector.load_taught(model)  # type: ignore[union-attr]
+        except Exception as err:  # corrupt, incompatible or unreadable: STOP with the reason, never a crash
+            self._teach_problem = f"taught cell model {path} cannot be used: {err}"
+            log.error("%s", self._teach_problem)
+            return
+        self.taught = model
+        self._taught_at = _mtime_iso(path)
+
+    def teach_refusal(self) -> str:
+        """Why a teach-in start would be refused now ('' = it would be accepted)."""
+        if not self._teach_capable():
+            kind = self.profile.detector.kind
+            return f"detector {kind!r} has no teach-in"
+        if self._teach_mode() == "off":
+            return "teach-in is off (detector.presence.teach: off)"
+        if self.teaching is not None:
+            return "a teach-in is already running"
+        if self.last_frame is None:
+            return "no frame yet"
+        faults = self.safety.active_faults & ~int(TEACH_REMEDIES)
+        if faults:
+            return "fault active: " + ", ".join(fault_names(faults))
+        if not self.ready:
+            return "the detector is warming up"
+        return ""
+
+    def reset_refusal(self) -> str:
+        """Why a reset would be refused now ('' = it would be accepted)."""
+        if self.teaching is not None:
+            return "a teach-in is running"
+        return self.safety.reset_refusal()
+
+    def teach_info(self) -> dict:
+        """The taught cell model in use, for /status: sha256 (hex), frames, duration_s, taught_at, path."""
+        m = self.taught
+        return {
+            "mode": self._teach_mode(),
+            "teaching": self.teaching is not None,
+            "sha256": m.sha256.hex() if m is not None else None,
+            "crc32": f"{m.crc32:#010x}" if m is not None else None,
+            "frames": int(m.frames) if m is not None else None,
+            "duration_s": float(m.duration_s) if m is not None else None,
+            "taught_at": self._taught_at if m is not None else None,
+            "path": str(teach_model_path(self.profile)) if m is not None else None,
+            "problem": self._teach_problem,
+        }
+
+    def _teach_command(self, cmds: Commands, now: float) -> None:
+        if cmds.teach == "start":
+            refusal = self.teach_refusal()
+            if refusal:
+                self._emit("teach_refused", now, source=cmds.teach_source, reason=refusal)
+                return
+            self.detector.teach_start(now)  # type: ignore[union-attr]
+            self.teaching = _Teaching(start_t=now, source=cmds.teach_source)
+            self._emit("teach_started", now, source=cmds.teach_source,
+                       duration_s=self.profile.detector.presence.teach_duration_s)
+        elif cmds.teach == "cancel":
+            if self.teaching is None:
+                self._emit("teach_refused", now, source=cmds.teach_source, reason="no teach-in is running")
+                return
+            self._teach_abort(now, "cancelled", source=cmds.teach_source)
+
+    def _teach_abort(self, now: float, reason: str, source: str = "") -> None:
+        try:
+            self.detector.teach_cancel()  # type: ignore[union-attr]
+        except Exception:
+            log.exception("the detector failed to cancel its teach-in")
+        teaching, self.teaching = self.teaching, None
+        kind = "teach_cancelled" if reason == "cancelled" else "teach_failed"
+        self._emit(kind, now, source=source or (teaching.source if teaching else ""), reason=reason,
+                   frames=teaching.frames if teaching else 0)
+
+    def _teach_finish(self, now: float) -> None:
+        teaching = self.teaching
+        assert teaching is not None
+        self.teaching = None
+        path = teach_model_path(self.profile)
+        try:
+            model = self.detector.teach_finish(now)  # type: ignore[union-attr]
+            model.save(path)
+            self.detector.load_taught(model)  # type: ignore[union-attr]
+        except Exception as err:  # TeachError (too few frames, ...) or a disk error: the old model stays
+            try:
+                self.detector.load_taught(self.taught)  # type: ignore[union-attr]
+            except Exception:
+                log.exception("the detector failed to reload the previous taught model")
+            self._emit("teach_failed", now, source=teaching.source, reason=f"{type(err).__name__}: {err}",
+                       frames=teaching.frames)
+            return
+        self.taught = model
+        self._taught_at = _mtime_iso(path)
+        self._teach_problem = ""
+        self._emit("teach_in", now, source=teaching.source, duration_s=round(now - teaching.start_t, 3),
+                   frames=teaching.frames, sha256=model.sha256.hex(), path=str(path),
+                   identity=f"{self.identity:#010x}")
+
+    @property
+    def identity(self) -> int:
+        """The configuration identity in registers 8-9: profile CRC, and the taught model when one is in use."""
+        return config_identity(self.profile.crc32(), self.taught.sha256 if self.taught is not None else None)
+
+    def _teach_conditions(self, conditions: int, messages: dict[int, str]) -> int:
+        if self._teach_problem:
+            conditions |= Fault.CONFIG_ERROR
+            messages.setdefault(int(Fault.CONFIG_ERROR), self._teach_problem)
+        if self._teach_mode() == "required" and self.taught is None:
+            conditions |= Fault.TEACH_REQUIRED
+            messages[int(Fault.TEACH_REQUIRED)] = "detector.presence.teach is required and no taught cell model exists"
+        return conditions
+
+    def _emit(self, kind: str, now: float, **fields) -> None:
+        if self.events is not None:
+            self.events.emit(kind, t=round(now, 3), **fields)
+
+    # --- detector zones (blanking per zone set) -----------------------------------------------------
+
+    def _configure_zones(self, shape: tuple[int, int]) -> None:
+        """Tell the detector what is blanked and guarded in the active set (and the previous one while switching)."""
+        configure = getattr(self.detector, "configure_zones", None)
+        if not callable(configure):
+            return
+        s = self.safety
+        previous = s.previous_set if s.previous_set is not None and s.switching else None
+        key = (shape, s.active_set, previous, id(self.zone_map))
+        if key == self._zones_key:
+            return
+        self._zones_key = key
+        sets = [s.active_set] + ([previous] if previous is not None else [])
+        blanking, guarded = None, None
+        configs = self.zone_map.set_configs
+        resolved = self.zone_map.resolve(shape)
+        for si in sets:
+            if si >= len(configs):
+                continue
+            polys = list(self.profile.detector.presence.mask) + list(configs[si].masks)
+            b = np.zeros(shape, dtype=bool)
+            for poly in polys:
+                b |= polygon_mask([tuple(p) for p in poly], shape)
+            # while switching, only what both sets blank stays blank: the stricter of the two
+            blanking = b if blanking is None else (blanking & b)
+            g = np.zeros(shape, dtype=bool)
+            for z in resolved[si].zones:
+                if z.role in ("protective", "warning"):
+                    g |= polygon_mask(z.polygon, shape)
+            guarded = g if guarded is None else (guarded | g)
+        try:
+            configure(blanking, guarded)
+        except Exception:
+            log.exception("the detector failed to take the zones")
 
     # --- construction -------------------------------------------------------------------------------
 
@@ -140,9 +349,15 @@ class Pipeline:
         if self._detector_problem:
             conditions |= Fault.CONFIG_ERROR
             messages[int(Fault.CONFIG_ERROR)] = self._detector_problem
+        conditions = self._teach_conditions(int(conditions), messages)
         return int(conditions), messages
 
     def _publish(self, telegram: Telegram) -> Telegram:
+        flags = telegram.flags | (Flag.TEACHING if self.teaching is not None else 0)
+        telegram = dataclasses.replace(
+            telegram, flags=int(flags), profile_crc=self.identity,
+            teach_crc=self.taught.crc32 if self.taught is not None else 0,
+            fence_counts=self.zone_map.fence_counts())
         self.last_telegram = telegram
         return telegram
 
@@ -153,6 +368,11 @@ class Pipeline:
             self._start = now
         self._ffc(commands, now)
         cmds = self._commands(commands, now)
+        if cmds.zone_set is not None:  # before detection: the detector's blanking follows the new set at once
+            self.safety.select_zone_set(cmds, now)
+            cmds = dataclasses.replace(cmds, zone_set=None)
+        if cmds.teach is not None:
+            self._teach_command(cmds, now)
         # a frame arrived: whatever the source reported (camera lost) is over; its latch then times out
         self._source_conditions = 0
         self._source_messages = {}
@@ -172,10 +392,14 @@ class Pipeline:
             conditions |= Fault.NO_FRAME
             messages[int(Fault.NO_FRAME)] = f"frame arrived {age_s:.2f} s after capture"
 
+        if self.teaching is not None and conditions & TEACH_ABORTS:
+            self._teach_abort(now, "the stream is not healthy: " + ", ".join(fault_names(conditions & TEACH_ABORTS)))
+
         detection: Detection | None = None
         occupancy: Occupancy | None = None
         if report.valid and self.detector is not None:
             try:
+                self._configure_zones(frame.shape)
                 detection = self.detector.detect(frame)
                 self.ready = bool(detection.ready)
                 sets = self.zone_map.resolve(detection.mask.shape)
@@ -183,6 +407,11 @@ class Pipeline:
                     self._resolved = sets
                     self.safety.set_problems = {s.index: s.problem() for s in sets if s.problem()}
                 occupancy = self.zone_map.update(detection)
+                if self.teaching is not None:
+                    self.teaching.frames += 1
+                elif getattr(detection, "scene_shift", False):
+                    conditions |= Fault.SCENE_SHIFT
+                    messages[int(Fault.SCENE_SHIFT)] = "the taught cell model no longer matches the scene"
             except Exception as err:
                 detection, occupancy = None, None
                 conditions |= Fault.DETECTOR_ERROR
@@ -199,9 +428,14 @@ class Pipeline:
         if frame.ffc_imminent or (tel is not None and (tel.ffc_state == LEPTON_FFC_IMMINENT or tel.ffc_desired)):
             flags |= Flag.FFC_IMMINENT
 
+        hold = ""
+        if self.teaching is not None:
+            hold = "teach-in running"
+            if now - self.teaching.start_t >= self.profile.detector.presence.teach_duration_s:
+                self._teach_finish(now)  # this frame is still STOP; the next ones need the clear time
         telegram = self.safety.step(now, occupancy=occupancy, ready=self.ready,
                                     commands=cmds, conditions=conditions, messages=messages, flags=flags,
-                                    frame_age_ms=age_s * 1000.0)
+                                    frame_age_ms=age_s * 1000.0, hold=hold)
         if telegram.fault_bits == 0 and occupancy is not None and self.ready:
             self._zone_events(occupancy, now)
         self.last_frame = frame
@@ -253,9 +487,18 @@ class Pipeline:
             conditions |= Fault.NO_FRAME
             what = "since the last frame" if last is not None else "since start, no frame yet"
             messages[int(Fault.NO_FRAME)] = f"{now - since:.2f} s {what} (timeout {timeout:g} s)"
+        cmds = self._commands(commands, now)
+        if cmds.teach is not None:
+            if cmds.teach == "start":
+                self._emit("teach_refused", now, source=cmds.teach_source, reason="no frame")
+            else:
+                self._teach_command(cmds, now)
+        if self.teaching is not None and conditions & Fault.NO_FRAME:
+            self._teach_abort(now, "no frame")
         age_ms = (now - self.last_frame.t) * 1000.0 if self.last_frame is not None else 0.0
-        telegram = self.safety.step(now, occupancy=None, ready=self.ready, commands=self._commands(commands, now),
-                                    conditions=conditions, messages=messages, frame_age_ms=min(0xFFFF, age_ms))
+        telegram = self.safety.step(now, occupancy=None, ready=self.ready, commands=cmds,
+                                    conditions=conditions, messages=messages, frame_age_ms=min(0xFFFF, age_ms),
+                                    hold="teach-in running" if self.teaching is not None else "")
         return self._publish(telegram)
 
     def source_fault(self, bits: int, active: bool, now: float, message: str = "") -> Telegram:
@@ -279,6 +522,8 @@ class Pipeline:
 
     def shutdown(self, now: float) -> Telegram:
         """The final STOP telegram, with the SHUTDOWN bit."""
+        if self.teaching is not None:
+            self._teach_abort(now, "the gateway is stopping")
         conditions, messages = self._static_conditions()
         messages[int(Fault.SHUTDOWN)] = "the gateway is stopping"
         return self._publish(self.safety.step(now, occupancy=None, ready=self.ready,
@@ -308,3 +553,11 @@ class Pipeline:
             self.events.emit("profile_loaded", t=round(now, 3), profile=profile.name, crc32=f"{crc:#010x}",
                              zones_changed=zones_changed, source="apply_profile")
 
+
+
+def _mtime_iso(path: Path) -> str | None:
+    try:
+        ts = path.stat().st_mtime
+    except OSError:
+        return None
+    return datetime.datetime.fromtimestamp(ts, tz=datetime.UTC).isoformat(timespec="seconds")

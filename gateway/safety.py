@@ -30,7 +30,7 @@ from gateway.zones import Occupancy, ZoneSpec
 # Faults after which the image says nothing reliable about the zones: occupancy is unknown meanwhile.
 OCCUPANCY_FAULTS = (Fault.NO_FRAME | Fault.FROZEN_STREAM | Fault.INVALID_FRAME | Fault.FFC_BLIND
                     | Fault.DETECTOR_ERROR | Fault.CAMERA_TAMPERED | Fault.CAMERA_LOST | Fault.CAMERA_OVERHEAT
-                    | Fault.CONFIG_ERROR | Fault.SHUTDOWN)
+                    | Fault.CONFIG_ERROR | Fault.SHUTDOWN | Fault.TEACH_REQUIRED | Fault.SCENE_SHIFT)
 
 # ISO 13855 approach speeds and intrusion distance for a body approaching a protective field.
 K_WALKING_MM_S = 1600.0
@@ -87,6 +87,9 @@ class SafetyLogic:
         self.reason = "start-up"
         self._latches: dict[int, _FaultLatch] = {1 << n: _FaultLatch() for n in range(16)}
         self.set_problems: dict[int, str] = {}  # set index -> why it cannot protect (empty zone, ...)
+        # the last step's decision before the interlock, for reset_refusal() between two steps
+        self._last_demand: tuple[SafetyState, str] = (SafetyState.STOP, "no telegram yet")
+        self._now = float("-inf")
         self.set_layouts(layouts, zone_set_names)
 
     # --- configuration ------------------------------------------------------------------------------
@@ -108,6 +111,11 @@ class SafetyLogic:
         return sum(bit for bit, latch in self._latches.items() if latch.active)
 
     @property
+    def switching(self) -> bool:
+        """True while both the previous and the active zone set apply (switch_time_s after a switch)."""
+        return self.previous_set is not None and self._now < self.switch_until
+
+    @property
     def restart_manual(self) -> bool:
         return self.config.restart == "manual"
 
@@ -115,16 +123,20 @@ class SafetyLogic:
 
     def step(self, now: float, *, occupancy: Occupancy | None, ready: bool, commands: Commands | None = None,
              conditions: int = 0, messages: Mapping[int, str] | None = None, flags: int = 0,
-             frame_age_ms: float = 0, processing_us: float = 0) -> Telegram:
-        """One decision: the telegram for this frame (occupancy) or for a frame-less moment (None)."""
+             frame_age_ms: float = 0, processing_us: float = 0, hold: str = "") -> Telegram:
+        """One decision: the telegram for this frame (occupancy) or for a frame-less moment (None).
+
+        `hold` non-empty (a teach-in runs) is STOP for that reason with the zones unknown, like a fault.
+        """
         cmds = commands or Commands()
         msgs = dict(messages or {})
+        self._now = now
         if self.start_t is None:
             self.start_t = now
             for row in self._last_occupied:
                 row[:] = [now] * len(row)
 
-        self._zone_set_command(cmds, now)
+        self.select_zone_set(cmds, now)
         conditions |= cmds.external_faults
         if cmds.external_faults:
             for n in range(16):
@@ -141,7 +153,7 @@ class SafetyLogic:
         self._update_faults(int(conditions), msgs, now)
         faults = self.active_faults
 
-        known = occupancy is not None and ready and not (faults & OCCUPANCY_FAULTS)
+        known = occupancy is not None and ready and not (faults & OCCUPANCY_FAULTS) and not hold
         self._update_history(occupancy if known else None, now)
         sets = [self.active_set]
         switching = now < self.switch_until and self.previous_set is not None
@@ -151,9 +163,12 @@ class SafetyLogic:
 
         if faults:
             demand, demand_reason = SafetyState.STOP, "fault: " + ", ".join(fault_names(faults))
+        elif hold:
+            demand, demand_reason = SafetyState.STOP, hold
         elif not ready:
             demand, demand_reason = SafetyState.STOP, "warming up"
 
+        self._last_demand = (demand, demand_reason)
         if cmds.reset:
             self._reset_command(cmds, demand, demand_reason, faults, now)
 
@@ -195,7 +210,7 @@ class SafetyLogic:
         return Telegram(state=state, zone_clear_bits=clear_bits, fault_bits=faults, counter=self.counter,
                         people=people, flags=int(out_flags), frame_age_ms=int(max(0.0, frame_age_ms)),
                         processing_us=int(max(0.0, processing_us)), profile_crc=self.profile_crc,
-                        zone_people=tuple(zone_people), reason=reason, t=now)
+                        zone_people=tuple(zone_people), reason=reason, t=now, active_zone_set=self.active_set)
 
     # --- parts of the step --------------------------------------------------------------------------
 
@@ -203,7 +218,9 @@ class SafetyLogic:
         if self.events is not None:
             self.events.emit(kind, t=round(now, 3), **fields)
 
-    def _zone_set_command(self, cmds: Commands, now: float) -> None:
+    def select_zone_set(self, cmds: Commands, now: float) -> None:
+        """Act on a zone-set request (also called by the pipeline before detection, so the detector's
+        blanking follows the new set on the very frame of the switch); `step` does it otherwise."""
         if cmds.zone_set is None:
             return
         index = int(cmds.zone_set)
@@ -289,18 +306,26 @@ class SafetyLogic:
                     state, reason = SafetyState.SLOW, f"warning zone {spec.name!r} {what}"
         return state, reason
 
+    def _refusal(self, demand: SafetyState, demand_reason: str, faults: int) -> str:
+        if not self.restart_manual:
+            return "restart is auto: no reset is needed"
+        if not self.interlocked:
+            return "not waiting for a reset"
+        if faults:
+            return "fault active: " + ", ".join(fault_names(faults))
+        if demand == SafetyState.STOP:
+            return demand_reason
+        return ""
+
+    def reset_refusal(self) -> str:
+        """Why a reset would be refused now ('' = it would be accepted), judged on the last step."""
+        demand, reason = self._last_demand
+        return self._refusal(demand, reason, self.active_faults)
+
     def _reset_command(self, cmds: Commands, demand: SafetyState, demand_reason: str, faults: int,
                        t: float) -> None:
         self._emit("reset_requested", t, source=cmds.reset_source)
-        refusal = ""
-        if not self.restart_manual:
-            refusal = "restart is auto: no reset is needed"
-        elif not self.interlocked:
-            refusal = "not waiting for a reset"
-        elif faults:
-            refusal = "fault active: " + ", ".join(fault_names(faults))
-        elif demand == SafetyState.STOP:
-            refusal = demand_reason
+        refusal = self._refusal(demand, demand_reason, faults)
         if refusal:
             self._emit("reset_refused", t, source=cmds.reset_source, reason=refusal)
             return

@@ -34,6 +34,7 @@ class Flag(IntFlag):
     WARMING_UP = 1 << 2
     FFC_IMMINENT = 1 << 3
     ZONE_SET_SWITCHING = 1 << 4
+    TEACHING = 1 << 5  # a teach-in is running; the state is STOP meanwhile
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,10 +54,11 @@ STATUS_BLOCK: tuple[RegisterField, ...] = (
     RegisterField("fault_bits", 2, 1, "fault bits, 0 = no fault (see the fault table)"),
     RegisterField("counter", 3, 1, "sequence counter: +1 per telegram, wraps 65535 -> 1; 0 only before the first telegram"),
     RegisterField("people", 4, 1, "people count, all zones"),
-    RegisterField("flags", 5, 1, "bit 0 waiting for reset, bit 1 FFC in progress, bit 2 warming up, bit 3 FFC imminent, bit 4 zone set switching"),
+    RegisterField("flags", 5, 1, "bit 0 waiting for reset, bit 1 FFC in progress, bit 2 warming up, bit 3 FFC imminent, bit 4 zone set switching, bit 5 teach-in running"),
     RegisterField("frame_age_ms", 6, 1, "age of the frame behind this telegram, ms (saturating at 65535)"),
     RegisterField("processing_us", 7, 1, "processing time of that frame, microseconds (saturating at 65535)"),
-    RegisterField("profile_crc", 8, 2, "CRC-32 of the active profile, high word first"),
+    RegisterField("profile_crc", 8, 2, "configuration identity: CRC-32 of the active profile, combined with the "
+                  "taught cell model's SHA-256 when one is in use (config_identity), high word first"),
     RegisterField("zone_people", 10, 16, "people count per zone, zone i at register 10 + i"),
     RegisterField("crc", 26, 2, "CRC-32 (IEEE, zlib.crc32) of registers 0-25 as big-endian bytes, high word first"),
 )
@@ -93,6 +95,10 @@ class Telegram:
     # Not on the wire: context for logs, the web page and metrics.
     reason: str = ""
     t: float = 0.0
+    # Not in registers 0-27 nor in their CRC; publishers map them to registers/objects of their own.
+    teach_crc: int = 0  # CRC-32 of the taught cell model in use, 0 = none
+    active_zone_set: int = 0  # the zone set the safety logic uses now (the one source for every read-back)
+    fence_counts: tuple[tuple[int, int], ...] = ()  # per profile fence: (in, out) since start, saturating 65535
 
     def data_words(self) -> list[int]:
         """Registers 0..25 (everything the CRC covers)."""
@@ -120,6 +126,16 @@ class Telegram:
     @property
     def crc(self) -> int:
         return registers_crc(self.data_words())
+
+
+def config_identity(profile_crc: int, teach_sha256: bytes | None) -> int:
+    """What registers 8-9 carry: the profile CRC, combined with the taught model's SHA-256 when there is one.
+
+    A PLC that compares registers 8-9 with the value it was commissioned with sees a re-teach as a change.
+    """
+    if not teach_sha256:
+        return profile_crc & 0xFFFFFFFF
+    return zlib.crc32((profile_crc & 0xFFFFFFFF).to_bytes(4, "big") + bytes(teach_sha256)) & 0xFFFFFFFF
 
 
 class TelegramError(ValueError):

@@ -205,6 +205,10 @@ class ZoneMap:
         self._tracks: dict[int, tuple[tuple[float, float], int]] = {}  # track -> (centroid, last update)
         self._updates = 0
 
+    def fence_counts(self) -> tuple[tuple[int, int], ...]:
+        """(in, out) crossings per fence in profile order since start, each saturating at 65535."""
+        return tuple((min(0xFFFF, c[0]), min(0xFFFF, c[1])) for c in self._counts.values())
+
     def names(self, set_index: int) -> tuple[str, ...]:
         return tuple(s.name for s in self.specs[set_index])
 

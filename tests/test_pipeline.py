@@ -387,3 +387,159 @@ def test_faults_only_the_camera_knows_arrive_through_frame_meta():
     assert rig.frame().state == RUN
     t = rig.frame(meta={"source_faults": int(Fault.FROZEN_STREAM)})
     assert t.state == STOP and t.fault_bits & Fault.FROZEN_STREAM
+
+
+# --- teach-in, with a throw-away detector that has the duck-typed teach-in methods -------------------
+
+class TeachableHotSpots(HotSpots):
+    """HotSpots with teach-in: the model is the mean of the frames seen while teaching."""
+
+    def __init__(self, **kw) -> None:
+        super().__init__(**kw)
+        self.learning: list[np.ndarray] | None = None
+        self.model = None
+        self.shift = False
+        self.zones: list[tuple] = []
+
+    def teach_start(self, now: float) -> None:
+        self.learning = []
+
+    def detect(self, frame: Frame) -> Detection:
+        d = super().detect(frame)
+        if self.learning is not None:
+            self.learning.append(frame.pixels.copy())
+        d.scene_shift = self.shift
+        return d
+
+    def teach_finish(self, now: float):
+        from gateway.detection.teach import TaughtModel, TeachError
+
+        frames, self.learning = self.learning, None
+        if not frames:
+            raise TeachError("no frame learned")
+        return TaughtModel(detector="presence", shape=frames[0].shape, frames=len(frames), duration_s=1.0,
+                           arrays={"mean": np.mean(frames, axis=0).astype(np.float32)})
+
+    def teach_cancel(self) -> None:
+        self.learning = None
+
+    def load_taught(self, model) -> None:
+        self.model = model
+
+    def configure_zones(self, blanking, guarded) -> None:
+        self.zones.append((None if blanking is None else blanking.copy(), None if guarded is None else guarded.copy()))
+
+
+def teach_profile(tmp_path, teach="optional", **safety):
+    p = cell_profile(**safety).model_dump()
+    p["data_dir"] = str(tmp_path)
+    p["detector"]["presence"]["teach"] = teach
+    p["detector"]["presence"]["teach_duration_s"] = 5.0
+    return profile_from_dict(p)
+
+
+def teach(action="start", source="test"):
+    return Commands(teach=action, teach_source=source)
+
+
+def test_a_teach_in_is_stop_with_the_teaching_flag_then_stored_logged_and_part_of_the_identity(tmp_path):
+    r = Rig(teach_profile(tmp_path, restart="manual"), detector=TeachableHotSpots())
+    r.frames(10)
+    crc_before = r.pipe.last_telegram.profile_crc
+    assert r.pipe.teach_refusal() == ""
+    t = r.frame(commands=teach(source="web"))
+    assert t.state == STOP and t.flags & Flag.TEACHING and t.reason == "teach-in running"
+    assert r.pipe.reset_refusal() == "a teach-in is running"
+    assert "already running" in r.pipe.teach_refusal()
+    for _ in range(49):
+        t = r.frame()
+        assert t.state == STOP
+    t = r.frames(2)
+    assert not t.flags & Flag.TEACHING
+    ev = r.last("teach_in")
+    assert ev["source"] == "web" and ev["frames"] == 51 and ev["duration_s"] == 5.0
+    path = tmp_path / "teach" / "test-cell.npz"
+    assert path.exists() and ev["path"] == str(path)
+    from gateway.telegram import config_identity
+
+    model = r.detector.model
+    assert ev["sha256"] == model.sha256.hex()
+    assert t.profile_crc == config_identity(r.pipe.profile.crc32(), model.sha256) != crc_before
+    assert t.teach_crc == model.crc32
+    info = r.pipe.teach_info()
+    assert info["sha256"] == model.sha256.hex() and info["frames"] == 51 and info["path"] == str(path)
+    # passes through STOP: the clear time and, in manual mode, a reset
+    t = r.frames(10)
+    assert t.state == STOP and t.flags & Flag.WAITING_FOR_RESET
+    assert r.frame(commands=Commands(reset=True, reset_source="t")).state == RUN
+
+
+def test_the_stored_model_is_loaded_at_start_up_and_a_corrupt_one_is_a_fault_not_a_crash(tmp_path):
+    r = Rig(teach_profile(tmp_path), detector=TeachableHotSpots())
+    r.frames(10)
+    r.frame(commands=teach())
+    r.frames(52)
+    sha = r.detector.model.sha256
+    r2 = Rig(teach_profile(tmp_path), detector=TeachableHotSpots())
+    assert r2.detector.model is not None and r2.detector.model.sha256 == sha
+    assert r2.pipe.teach_info()["sha256"] == sha.hex()
+    (tmp_path / "teach" / "test-cell.npz").write_bytes(b"not a zip file")
+    r3 = Rig(teach_profile(tmp_path), detector=TeachableHotSpots())
+    t = r3.frames(10)
+    assert t.state == STOP and t.fault_bits & Fault.CONFIG_ERROR
+    assert "cannot be used" in r3.pipe.teach_info()["problem"]
+
+
+def test_teach_required_without_a_model_is_the_teach_required_fault_until_taught(tmp_path):
+    r = Rig(teach_profile(tmp_path, teach="required"), detector=TeachableHotSpots())
+    t = r.frames(10)
+    assert t.state == STOP and t.fault_bits == Fault.TEACH_REQUIRED
+    assert r.pipe.teach_refusal() == ""  # the teach-in is the remedy: not refused for that fault
+    r.frame(commands=teach())
+    r.frames(52)
+    t = r.frames(10)
+    assert t.fault_bits == 0 and t.state == RUN
+
+
+def test_a_scene_shift_is_a_fault(tmp_path):
+    det = TeachableHotSpots()
+    r = Rig(teach_profile(tmp_path), detector=det)
+    assert r.frames(10).state == RUN
+    det.shift = True
+    t = r.frame()
+    assert t.state == STOP and t.fault_bits & Fault.SCENE_SHIFT
+
+
+def test_teach_in_refusals_name_the_reason(tmp_path):
+    r = Rig(teach_profile(tmp_path))  # HotSpots: no teach-in
+    r.frames(3)
+    assert "has no teach-in" in r.pipe.teach_refusal()
+    r.frame(commands=teach(source="plc"))
+    assert r.last("teach_refused")["source"] == "plc" and "no teach-in" in r.last("teach_refused")["reason"]
+    r = Rig(teach_profile(tmp_path), detector=TeachableHotSpots())
+    assert r.pipe.teach_refusal() == "no frame yet"
+    r.frames(5)
+    r.frame(pixels=np.full((H, W), np.nan, dtype=np.float32))
+    assert r.pipe.teach_refusal().startswith("fault active: invalid_frame")
+
+
+def test_a_teach_in_can_be_cancelled_and_is_aborted_by_an_image_fault(tmp_path):
+    r = Rig(teach_profile(tmp_path), detector=TeachableHotSpots())
+    r.frames(5)
+    r.frame(commands=teach())
+    r.frames(3)
+    t = r.frame(commands=teach("cancel"))
+    assert not t.flags & Flag.TEACHING and "teach_cancelled" in r.kinds()
+    assert not (tmp_path / "teach").exists()
+    r.frame(commands=teach())
+    t = r.frame(pixels=np.full((H, W), np.nan, dtype=np.float32))
+    assert not t.flags & Flag.TEACHING and "teach_failed" in r.kinds()
+
+
+def test_the_telegram_carries_the_active_zone_set_and_the_fence_counts():
+    r = Rig()
+    r.frames(3, person=(20, 30))
+    t = r.frames(3, person=(40, 30))
+    assert t.fence_counts == ((0, 1),) or t.fence_counts == ((1, 0),)
+    t = r.frame(commands=Commands(zone_set=1))
+    assert t.active_zone_set == 1

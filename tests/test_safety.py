@@ -451,3 +451,30 @@ def test_the_docs_name_exactly_the_faults_that_make_occupancy_unknown():
     line = next(x for x in text.splitlines() if x.startswith("Faults after which the zones are unknown"))
     named = {n.strip("`., ") for n in line.split(":", 1)[1].split(",")}
     assert named == {f.name for f in Fault if f and f & OCCUPANCY_FAULTS}
+
+
+def test_reset_refusal_answers_between_two_steps_what_a_reset_would_get():
+    c = Cell(restart="manual")
+    c.run(1.5)  # clear for the clear time, interlocked since start-up
+    assert c.logic.reset_refusal() == ""
+    c.step("robot")
+    assert "robot" in c.logic.reset_refusal()
+    t = c.run(1.5)
+    assert c.logic.reset_refusal() == "" and t.flags & Flag.WAITING_FOR_RESET
+    c.step(commands=reset())
+    assert c.logic.reset_refusal() == "not waiting for a reset"
+
+
+def test_a_hold_is_stop_with_the_zones_unknown_and_then_the_clear_time():
+    c = Cell()
+    assert c.run(1.5).state == RUN
+    t = c.step(hold="teach-in running")
+    assert t.state == STOP and t.reason == "teach-in running" and t.zone_clear_bits == 0
+    assert c.run(0.5).state == STOP  # the zones were unknown during the hold: clear time first
+    assert c.run(0.6).state == RUN
+
+
+def test_the_telegram_names_the_active_zone_set():
+    c = Cell()
+    assert c.step().active_zone_set == 0
+    assert c.step(commands=Commands(zone_set=1)).active_zone_set == 1

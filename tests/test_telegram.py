@@ -106,3 +106,23 @@ def test_the_status_block_covers_every_register_once():
 def test_a_stop_telegram_has_nothing_clear():
     t = stop_telegram("start-up", flags=int(Flag.WARMING_UP))
     assert t.state == SafetyState.STOP and t.zone_clear_bits == 0
+
+
+def test_teaching_is_register_5_bit_5():
+    assert int(Flag.TEACHING) == 1 << 5
+
+
+def test_the_non_wire_fields_are_outside_the_registers_and_their_crc():
+    base = Telegram(counter=7)
+    other = Telegram(counter=7, teach_crc=0x12345678, active_zone_set=3, fence_counts=((1, 2),))
+    assert base.registers() == other.registers()
+
+
+def test_config_identity_is_the_profile_crc_without_a_taught_model_and_changes_with_one():
+    from gateway.telegram import config_identity
+
+    assert config_identity(0xCAFEBABE, None) == 0xCAFEBABE
+    a = config_identity(0xCAFEBABE, b"\x01" * 32)
+    b = config_identity(0xCAFEBABE, b"\x02" * 32)
+    assert a == zlib.crc32(bytes.fromhex("cafebabe") + b"\x01" * 32)
+    assert a != b and a != 0xCAFEBABE
