@@ -1,10 +1,15 @@
 """Event log: a persisted ring of what happened (state changes, faults, resets, clients), as JSON lines.
 
 Every module calls `EventLog.emit(kind, **fields)`. Events are buffered and written by `flush()` (the runtime
-calls it every second); safety-relevant kinds (`FLUSH_NOW`) flush at once. When the file reaches
-`max_events` lines it is renamed to `<file>.1` (replacing the older one) and a new file starts, so the last
-`max_events` events are always kept, and at most twice that. A truncated last line (power cut, kill -9) is
-skipped when reading and does not disturb the lines written after it.
+calls it every second); safety-relevant kinds (`FLUSH_NOW`) flush at once. Two rings, each rotated at
+`max_events` lines to `<file>.1` (replacing the older one): safety events (`SAFETY_KINDS`: start-up,
+shutdown, state, faults, resets, zone sets, profiles, teach-in) go to `<stem>.safety<suffix>`, everything
+else (clients, refused writes, zone entries, camera steps) to the file itself, so no amount of client
+traffic can rotate a safety event away. Reading merges both in time order. A line is written whole or
+not at all (a failed write is cut back to where it started), so a full disk tears no line and a retry
+duplicates none; write errors are counted (`write_errors`, `persist_ok`) and reported by an event once
+the disk takes writes again. A truncated last line (power cut, kill -9) is skipped when reading and does
+not disturb the lines written after it.
 
 `thermal-gateway events [--file F | --profile P] [--since T] [--csv]` prints the log (`cmd_events`).
 """
@@ -13,14 +18,22 @@ from __future__ import annotations
 
 import argparse
 import csv
+import heapq
 import json
+import logging
+import math
+import os
 import re
+import stat
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
+
+log = logging.getLogger(__name__)
 
 # kind -> what it records; docs/events.md is checked against this table by tests/test_events.py
 EVENT_KINDS: dict[str, str] = {
@@ -61,74 +74,253 @@ EVENT_KINDS: dict[str, str] = {
     "end_of_stream": "a finite recording ended",
     "signal": "the process received a signal",
     "shutdown": "the gateway stopped (final STOP telegram sent)",
+    "event_log_write_failed": "the event log could not be written (path, error); events are kept in memory",
+    "event_log_recovered": "the event log is written again (failed_writes, dropped_events, outage_s)",
 }
+
+# Kinds kept in the safety ring: what an investigation of an accident needs, and nothing a client can
+# produce at will (client traffic is in the other ring). Kinds starting with "teach" belong here too.
+SAFETY_KINDS = frozenset({
+    "startup", "shutdown", "signal", "profile_loaded", "profile_changed", "state_change", "fault_raised",
+    "fault_cleared", "detector_error", "reset_requested", "reset_accepted", "reset_refused",
+    "zone_set_switched", "zone_set_refused", "end_of_stream", "event_log_write_failed", "event_log_recovered",
+})
 
 # kinds written to disk at once, not at the next flush: what an investigation after a crash needs
 FLUSH_NOW = frozenset({"startup", "profile_loaded", "state_change", "fault_raised", "fault_cleared",
                        "reset_accepted", "reset_refused", "zone_set_switched", "zone_set_refused",
-                       "detector_error", "shutdown"})
+                       "detector_error", "shutdown", "event_log_recovered"})
 MAX_PENDING = 200  # a burst of events is written without waiting for the next flush
-RECENT = 1000  # events kept in memory for the web page
+RECENT = 1000  # events kept in memory for the web page (per ring)
+FSYNC_INTERVAL_S = 1.0  # written lines reach the disk (fsync, in a background thread) at most this late
+
+
+def is_safety_kind(kind: str) -> bool:
+    """True for the kinds kept in the safety ring (see SAFETY_KINDS)."""
+    return kind in SAFETY_KINDS or kind.startswith("teach")
+
+
+def safety_path(path: Path) -> Path:
+    """The safety ring's file next to `path`: events.jsonl -> events.safety.jsonl."""
+    return path.with_name(f"{path.stem}.safety{path.suffix}")
+
+
+def rotated(path: Path) -> Path:
+    return path.with_name(path.name + ".1")
+
+
+class _Ring:
+    """One rotated JSON-lines file and the lines waiting to be written to it."""
+
+    def __init__(self, path: Path, max_events: int, rotate: bool) -> None:
+        self.path = path
+        self.max_events = max_events
+        self.rotate = rotate  # False for a device or pipe (e.g. /dev/full): never renamed, never counted
+        self.pending: deque[str] = deque()
+        self.lines: int | None = None  # lines in the current file, counted on the first write
+        self.dropped = 0  # lines lost because the disk refused them for longer than the buffer lasts
+
+    def queue(self, line: str) -> None:
+        self.pending.append(line)
+        while len(self.pending) > self.max_events:  # bounded while the disk refuses writes
+            self.pending.popleft()
+            self.dropped += 1
+
+    def write(self) -> bool:
+        """Write the pending lines; True when something was written. Raises OSError (nothing torn)."""
+        if not self.pending:
+            return False
+        if self.lines is None:
+            self.lines = _count_lines(self.path) if self.rotate else 0
+        while self.pending:
+            if self.rotate and self.lines >= self.max_events:
+                self.path.replace(rotated(self.path))
+                self.lines = 0
+            room = self.max_events - self.lines if self.rotate else len(self.pending)
+            chunk = [self.pending[i] for i in range(min(room, len(self.pending)))]
+            _append_whole(self.path, ("\n".join(chunk) + "\n").encode("utf-8"), self.rotate)
+            for _ in chunk:
+                self.pending.popleft()
+            self.lines += len(chunk)
+        return True
+
+
+def _append_whole(path: Path, data: bytes, regular: bool) -> None:
+    """Append `data` to `path` entirely or not at all: on an error the file is cut back to its old end.
+
+    One writer per file (this process, under the log's lock), so the size before the write is where our
+    data starts. A line torn by an earlier unclean stop is ended first, so the new lines stay whole.
+    """
+    if regular:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        start = None
+        if regular and stat.S_ISREG(os.fstat(fd).st_mode):
+            start = os.fstat(fd).st_size
+            if start and not _ends_with_newline(path, start):
+                data = b"\n" + data
+        view = memoryview(data)
+        try:
+            while view:
+                view = view[os.write(fd, view):]
+        except OSError:
+            if start is not None:
+                try:
+                    os.ftruncate(fd, start)  # no torn line, so the retry duplicates nothing
+                except OSError:
+                    log.error("event log %s: cannot cut back a failed write", path)
+            raise
+    finally:
+        os.close(fd)
 
 
 class EventLog:
-    """Append-only JSON-lines event log, rotated at `max_events` lines with one old file kept."""
+    """Append-only JSON-lines event log: a safety ring and a traffic ring, each rotated at `max_events`."""
 
     def __init__(self, path: str | Path | None = None, max_events: int = 10000) -> None:
         self.path = Path(path) if path else None
         self.max_events = max(1, int(max_events))
         self._lock = threading.Lock()
-        self._pending: list[str] = []
-        self.recent: list[dict] = []
-        self._lines: int | None = None  # lines in the current file, counted on first write
-        self.write_errors = 0
+        self._seq = 0
+        self._recent: tuple[deque, deque] = (deque(maxlen=RECENT), deque(maxlen=RECENT))  # traffic, safety
+        self._rings: tuple[_Ring, _Ring] | None = None
+        if self.path is not None:
+            regular = _is_regular_or_absent(self.path)
+            traffic = _Ring(self.path, self.max_events, regular)
+            # a device or pipe (e.g. /dev/full, /dev/stdout) carries both rings
+            safety = _Ring(safety_path(self.path), self.max_events, True) if regular else traffic
+            self._rings = (traffic, safety)
+        # Visible condition of the persistence (the web page shows them in /metrics and /healthz):
+        self.write_errors = 0  # failed write attempts since start
+        self.persist_ok = True  # False from a failed write until a write succeeds again
+        self.last_write_error = ""
+        self._outage_since: float | None = None
+        self._outage_errors = 0
+        self._closed = False
+        self._dirty = threading.Event()
+        self._syncer: threading.Thread | None = None
+
+    @property
+    def dropped_events(self) -> int:
+        """Events lost because the disk refused writes for longer than the buffer (max_events) lasts."""
+        if self._rings is None:
+            return 0
+        traffic, safety = self._rings
+        return traffic.dropped + (safety.dropped if safety is not traffic else 0)
+
+    @property
+    def recent(self) -> list[dict]:
+        """The last events of both rings (up to RECENT each), in the order they were emitted."""
+        with self._lock:
+            traffic, safety = list(self._recent[0]), list(self._recent[1])
+        return [event for _, event in heapq.merge(traffic, safety, key=lambda item: item[0])]
 
     def emit(self, kind: str, **fields) -> dict:
         """Record one event; returns it as written (with `ts`, wall-clock seconds since the epoch)."""
-        event = {"ts": round(time.time(), 3), "kind": kind, **fields}
+        event = {"ts": round(time.time(), 6), "kind": kind, **fields}
         line = json.dumps(event, default=_jsonable, ensure_ascii=False)
+        ring = 1 if is_safety_kind(kind) else 0
         with self._lock:
-            self._pending.append(line)
-            self.recent.append(event)
-            del self.recent[:-RECENT]
-            urgent = kind in FLUSH_NOW or len(self._pending) >= MAX_PENDING
+            self._seq += 1
+            self._recent[ring].append((self._seq, event))
+            urgent = False
+            if self._rings is not None:
+                self._rings[ring].queue(line)
+                urgent = kind in FLUSH_NOW or len(self._rings[ring].pending) >= MAX_PENDING
         if urgent:
             self.flush()
         return event
 
     def flush(self) -> None:
-        """Write the buffered events (rotating when the file is full)."""
+        """Write the buffered events (rotating when a file is full); a refused write is retried later."""
+        if self._rings is None:
+            return
         with self._lock:
-            lines, self._pending = self._pending, []
-            if not self.path or not lines:
-                return
+            rings = self._rings if self._rings[0] is not self._rings[1] else self._rings[:1]
+            wrote = False
             try:
-                self._write(lines)
-            except OSError:
-                self.write_errors += 1
-                self._pending = lines + self._pending  # keep them for the next try
-                del self._pending[:-self.max_events]
+                for ring in reversed(rings):  # the safety ring first
+                    wrote |= ring.write()
+            except OSError as err:
+                self._write_failed(err)
+                return
+            if wrote:
+                self._dirty.set()
+                self._start_syncer()
+            if self._outage_since is not None:
+                self._recovered()
 
-    def _write(self, lines: list[str]) -> None:
-        assert self.path is not None
-        if self._lines is None:
-            self._lines = _count_lines(self.path)
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            if self._lines and not _ends_with_newline(self.path):
-                with self.path.open("a", encoding="utf-8") as fh:
-                    fh.write("\n")  # end a line cut off by an unclean stop, so new lines stay whole
-        while lines:
-            if self._lines >= self.max_events:
-                self.path.replace(rotated(self.path))
-                self._lines = 0
-            room = self.max_events - self._lines
-            chunk, lines = lines[:room], lines[room:]
-            with self.path.open("a", encoding="utf-8") as fh:
-                fh.write("\n".join(chunk) + "\n")
-            self._lines += len(chunk)
+    def _write_failed(self, err: OSError) -> None:
+        self.write_errors += 1
+        self._outage_errors += 1
+        self.last_write_error = f"{err.strerror or err}"
+        if self.persist_ok:
+            self.persist_ok = False
+            self._outage_since = time.time()
+            log.error("event log %s cannot be written (%s): events are kept in memory (up to %d) and retried",
+                      self.path, self.last_write_error, self.max_events)
+            self._queue_locked("event_log_write_failed", path=str(self.path), error=self.last_write_error)
+
+    def _recovered(self) -> None:
+        since, self._outage_since = self._outage_since, None
+        errors, self._outage_errors = self._outage_errors, 0
+        self.persist_ok = True
+        outage = round(time.time() - since, 3) if since else 0.0
+        log.warning("event log %s is written again after %.1f s (%d failed writes, %d events lost)",
+                    self.path, outage, errors, self.dropped_events)
+        self._queue_locked("event_log_recovered", failed_writes=errors, dropped_events=self.dropped_events,
+                           outage_s=outage)
+        try:
+            self._rings[1].write()  # type: ignore[index]
+        except OSError as err:  # refused again at once: the next flush retries it
+            self.write_errors += 1
+            self.persist_ok = False
+            self._outage_since = time.time()
+            self.last_write_error = f"{err.strerror or err}"
+
+    def _queue_locked(self, kind: str, **fields) -> None:
+        event = {"ts": round(time.time(), 6), "kind": kind, **fields}
+        self._seq += 1
+        self._recent[1].append((self._seq, event))
+        self._rings[1].queue(json.dumps(event, default=_jsonable, ensure_ascii=False))  # type: ignore[index]
+
+    # -- fsync policy: lines are write()n at once; they reach the disk at most FSYNC_INTERVAL_S later --
+    def _start_syncer(self) -> None:
+        if self._syncer is None and not self._closed:
+            self._syncer = threading.Thread(target=self._sync_loop, name="event-log-fsync", daemon=True)
+            self._syncer.start()
+
+    def _sync_loop(self) -> None:
+        while not self._closed:
+            self._dirty.wait()
+            if self._closed:
+                return
+            time.sleep(FSYNC_INTERVAL_S)  # one fsync for everything written in the interval
+            self._dirty.clear()
+            self._fsync()
+
+    def _fsync(self) -> None:
+        for ring in set(self._rings or ()):
+            if not ring.rotate:
+                continue
+            try:
+                fd = os.open(ring.path, os.O_RDONLY | os.O_CLOEXEC)
+            except OSError:
+                continue
+            try:
+                os.fsync(fd)
+            except OSError:
+                pass
+            finally:
+                os.close(fd)
 
     def close(self) -> None:
+        """Write what is buffered and fsync it (the runtime calls this last, after `shutdown`)."""
         self.flush()
+        self._closed = True
+        self._dirty.set()
+        self._fsync()
 
 
 def _jsonable(value):
@@ -137,49 +329,76 @@ def _jsonable(value):
     return str(value)
 
 
-def rotated(path: Path) -> Path:
-    return path.with_name(path.name + ".1")
+def _is_regular_or_absent(path: Path) -> bool:
+    try:
+        return stat.S_ISREG(path.stat().st_mode)
+    except FileNotFoundError:
+        return True
+    except OSError:
+        return True  # e.g. a permission problem: found out (and counted) at the first write
 
 
 def _count_lines(path: Path) -> int:
     try:
         with path.open("rb") as fh:
             return sum(chunk.count(b"\n") for chunk in iter(lambda: fh.read(1 << 16), b""))
-    except FileNotFoundError:
+    except (FileNotFoundError, IsADirectoryError):
         return 0
 
 
-def _ends_with_newline(path: Path) -> bool:
+def _ends_with_newline(path: Path, size: int) -> bool:
     with path.open("rb") as fh:
-        fh.seek(0, 2)
-        if fh.tell() == 0:
-            return True
-        fh.seek(-1, 2)
+        fh.seek(size - 1)
         return fh.read(1) == b"\n"
 
 
-def read_events(path: str | Path, since: float | None = None) -> Iterator[dict]:
-    """Events of the log (older rotated file first), skipping lines that are not whole JSON objects."""
+class EventLogError(ValueError):
+    """A line of the event log that is whole JSON but not a valid event (e.g. a `ts` that is not a number)."""
+
+
+def _valid_ts(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _read_file(path: Path, since: float | None, strict: bool) -> Iterator[dict]:
+    try:
+        fh = path.open(encoding="utf-8", errors="replace")
+    except (FileNotFoundError, NotADirectoryError):
+        return
+    with fh:
+        for number, line in enumerate(fh, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                event = json.loads(line)
+            except (json.JSONDecodeError, RecursionError):
+                continue  # a line cut off by an unclean stop
+            if not isinstance(event, dict) or "kind" not in event:
+                continue
+            if not _valid_ts(event.get("ts")):
+                if strict:
+                    raise EventLogError(f"{path}:{number}: \"ts\" is {str(event.get('ts'))[:40]!r}, "
+                                        "not a number of seconds since the epoch")
+                continue
+            if since is not None and event["ts"] < since:
+                continue
+            yield event
+
+
+def read_events(path: str | Path, since: float | None = None, *, strict: bool = False) -> Iterator[dict]:
+    """Events of both rings (older rotated files first), merged in time order.
+
+    Lines that are not whole JSON objects are skipped (an unclean stop); a whole line whose `ts` is not a
+    number is skipped too, or with `strict` raises EventLogError naming the file and line.
+    """
     path = Path(path)
-    for p in (rotated(path), path):
-        try:
-            fh = p.open(encoding="utf-8", errors="replace")
-        except FileNotFoundError:
-            continue
-        with fh:
-            for line in fh:
-                line = line.strip()
-                if not line:
-                    continue
-                try:
-                    event = json.loads(line)
-                except json.JSONDecodeError:
-                    continue  # a line cut off by an unclean stop
-                if not isinstance(event, dict) or "kind" not in event:
-                    continue
-                if since is not None and float(event.get("ts", 0)) < since:
-                    continue
-                yield event
+
+    def ring(p: Path) -> Iterator[dict]:
+        for f in (rotated(p), p):
+            yield from _read_file(f, since, strict)
+
+    yield from heapq.merge(ring(safety_path(path)), ring(path), key=lambda e: e["ts"])
 
 
 _DURATION = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*([smhd])\s*$")
@@ -218,16 +437,24 @@ def _text(value) -> str:
     return json.dumps(value, ensure_ascii=False)
 
 
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_cell(value: str) -> str:
+    """A text cell a spreadsheet will not run as a formula (a leading = + - @ tab CR gets a quote mark)."""
+    return "'" + value if value.startswith(_FORMULA_START) else value
+
+
 def write_csv(events: list[dict], out) -> None:
     """CSV with columns time, kind, then every other field that occurs (sorted by name)."""
     keys = sorted({k for e in events for k in e} - {"ts", "kind"})
     writer = csv.writer(out)
-    writer.writerow(["time", "kind", *keys])
+    writer.writerow(["time", "kind", *(csv_cell(k) for k in keys)])
     for e in events:
-        row = [iso(float(e.get("ts", 0))), e.get("kind", "")]
+        row = [iso(float(e.get("ts", 0))), csv_cell(str(e.get("kind", "")))]
         for k in keys:
             v = e.get(k, "")
-            row.append(v if isinstance(v, str) else json.dumps(v, ensure_ascii=False))
+            row.append(csv_cell(v) if isinstance(v, str) else json.dumps(v, ensure_ascii=False))
         writer.writerow(row)
 
 
@@ -250,10 +477,20 @@ def cmd_events(args: argparse.Namespace) -> int:
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
-    if not path.exists() and not rotated(path).exists():
+    if not any(p.exists() for p in (path, rotated(path), safety_path(path), rotated(safety_path(path)))):
         print(f"error: no event log at {path}", file=sys.stderr)
         return 1
-    events = list(read_events(path, since))
+    if path.is_dir():
+        print(f"error: {path} is a directory, not an event log", file=sys.stderr)
+        return 2
+    try:
+        events = list(read_events(path, since, strict=True))
+    except EventLogError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"error: cannot read the event log {path}: {err.strerror or err}", file=sys.stderr)
+        return 2
     if getattr(args, "csv", False):
         write_csv(events, sys.stdout)
     else:

@@ -37,7 +37,10 @@ def test_safety_events_are_written_at_once(tmp_path):
     log = EventLog(tmp_path / "events.jsonl")
     log.emit("zone_entry", zone="robot")
     log.emit("state_change", **{"from": "RUN", "to": "STOP", "reason": "protective zone 'robot' occupied"})
-    assert [json.loads(x)["kind"] for x in lines(tmp_path / "events.jsonl")] == ["zone_entry", "state_change"]
+    # the safety event in its own ring, the traffic event (written with it) in the other one
+    assert [json.loads(x)["kind"] for x in lines(tmp_path / "events.safety.jsonl")] == ["state_change"]
+    assert [json.loads(x)["kind"] for x in lines(tmp_path / "events.jsonl")] == ["zone_entry"]
+    assert [e["kind"] for e in read_events(tmp_path / "events.jsonl")] == ["zone_entry", "state_change"]
 
 
 def test_recent_events_are_kept_in_memory_without_a_file():
@@ -170,3 +173,47 @@ def test_docs_list_every_event_kind():
     text = (ROOT / "docs" / "events.md").read_text()
     for kind, meaning in EVENT_KINDS.items():
         assert f"| `{kind}` | {meaning} |" in text, kind
+
+
+def test_client_traffic_cannot_rotate_safety_events_away(tmp_path):
+    path = tmp_path / "events.jsonl"
+    log = EventLog(path, max_events=100)
+    log.emit("startup", profile="demo", version="1")
+    log.emit("state_change", **{"from": "STOP", "to": "RUN", "reason": "clear"})
+    log.emit("fault_raised", fault="no_frame", bit=1, message="no frame")
+    for i in range(20_000):
+        log.emit("write_refused", peer="10.0.0.9:1", table="coils", address=0, reason="r", n=i)
+    log.close()
+    kinds = [e["kind"] for e in read_events(path)]
+    assert kinds[:3] == ["startup", "state_change", "fault_raised"]
+    assert kinds.count("write_refused") <= 200
+    assert [e["kind"] for e in log.recent][:3] == ["startup", "state_change", "fault_raised"]
+
+
+def test_a_teach_in_event_is_a_safety_event():
+    from gateway.events import is_safety_kind
+    assert is_safety_kind("teach_in") and is_safety_kind("profile_changed") and is_safety_kind("shutdown")
+    assert not is_safety_kind("write_refused") and not is_safety_kind("client_connected")
+
+
+def test_events_command_with_a_ts_that_is_not_a_number_is_one_line_and_exit_2(tmp_path, capsys):
+    path = tmp_path / "events.jsonl"
+    path.write_text('{"ts": 1, "kind": "startup"}\n{"ts": "abc", "kind": "state_change"}\n')
+    assert main(["events", "--file", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "events.jsonl:2" in err and "ts" in err and "Traceback" not in err
+    assert [e["kind"] for e in read_events(path)] == ["startup"]  # the web page skips the bad line
+
+
+def test_events_command_on_a_directory_is_a_clear_error(tmp_path, capsys):
+    (tmp_path / "events.jsonl").mkdir()
+    assert main(["events", "--file", str(tmp_path / "events.jsonl")]) == 2
+    assert "directory" in capsys.readouterr().err
+
+
+def test_csv_cells_that_a_spreadsheet_would_run_are_quoted(tmp_path, capsys):
+    path = tmp_path / "events.jsonl"
+    path.write_text(json.dumps({"ts": 1, "kind": "write_refused", "peer": "=HYPERLINK(1)", "n": -3}) + "\n")
+    assert main(["events", "--file", str(path), "--csv"]) == 0
+    (row,) = list(csv.DictReader(io.StringIO(capsys.readouterr().out)))
+    assert row["peer"] == "'=HYPERLINK(1)" and row["n"] == "-3"
