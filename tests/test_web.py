@@ -81,10 +81,13 @@ def replay_profile(shared_data: Path, tmp_path: Path, *extra: str, path: str = "
     return load_profile(ROOT / path if not Path(path).is_absolute() else path, overrides)
 
 
-def http(method: str, url: str, body=None, headers=None) -> tuple[int, bytes, dict]:
+def http(method: str, url: str, body=None, headers=None, page: bool = True) -> tuple[int, bytes, dict]:
+    """One request; a write carries what the page sends (JSON type, the X-Gateway-Client header) unless
+    page=False."""
     data = json.dumps(body).encode() if isinstance(body, dict | list) else body
-    req = urllib.request.Request(url, data=data, method=method, headers={
-        **({"Content-Type": "application/json"} if data is not None else {}), **(headers or {})})
+    sent = {**({"Content-Type": "application/json"} if data is not None else {}),
+            **({"X-Gateway-Client": "test"} if page and method != "GET" else {}), **(headers or {})}
+    req = urllib.request.Request(url, data=data, method=method, headers={k: v for k, v in sent.items() if v is not None})
     try:
         with urllib.request.urlopen(req, timeout=5) as r:
             return r.status, r.read(), dict(r.headers)
@@ -279,14 +282,18 @@ def test_events_json_and_csv_filter_by_kind(running):
 
 
 def test_minimum_distance_uses_the_measured_response_and_the_entered_stopping_time(running):
-    status, body, _ = http("GET", running.url("/api/min_distance?stopping_time_ms=300"))
+    status, body, _ = http("GET", running.url("/api/min_distance?stopping_time_ms=300&plc_poll_ms=10&plc_cycle_ms=4"))
     r = json.loads(body)
     assert status == 200
-    assert r["k_mm_s"] == 1600 and r["c_mm"] == 850 and r["stopping_time_s"] == 0.3
-    assert r["s_mm"] == pytest.approx(1600 * (r["frame_period_s"] + r["processing_p99_s"] + 0.3) + 850)
+    assert r["k_mm_s"] == 1600 and r["c_mm"] == 1200 and r["t2_s"] == 0.3  # parallel approach, H = 0
+    t1 = 2 * r["frame_period_s"] + r["processing_p99_s"] + 0.010 + 0.004
+    assert r["t1_s"] == pytest.approx(t1)
+    assert r["s_mm"] == pytest.approx(1600 * (t1 + 0.3) + 1200)
     assert "not certified" in r["note"] or "non-certified" in r["note"]
-    status, _, _ = http("GET", running.url("/api/min_distance?stopping_time_ms=-5"))
-    assert status == 400
+    assert http("GET", running.url("/api/min_distance?stopping_time_ms=-5"))[0] == 400
+    status, body, _ = http("GET", running.url("/api/min_distance?stopping_time_ms="))
+    assert status == 400 and "stopping_time_s: required" in json.loads(body)["error"]  # empty is not 0
+    assert http("GET", running.url("/api/min_distance?stopping_time_ms=300&height_mm=1200"))[0] == 400
 
 
 def test_zone_editor_validates_with_key_paths_then_applies_logs_and_saves(shared_data, tmp_path):
@@ -442,7 +449,7 @@ def test_live_view_is_throttled_to_10_hz_but_a_new_stop_goes_out_at_once(shared_
     server = Gateway(idle_profile(shared_data)).publisher("web")
     now = [100.0]
     server.clock = lambda: now[0]
-    client = _LiveClient(ws=None, can_write=False)
+    client = _LiveClient(ws=None, can_write=False, transport=None)
     server._clients.add(client)
     run = Telegram(state=SafetyState.RUN, counter=1)
     for _ in range(9):  # 9 telegrams within 90 ms

@@ -56,6 +56,17 @@ class GatewayCollector(Collector):
                                   value=stats.watchdog_stops)
         yield CounterMetricFamily(f"{PREFIX}_source_errors", "Errors reported by the frame source",
                                   value=stats.source_errors)
+        yield CounterMetricFamily(f"{PREFIX}_late_telegrams",
+                                  "Telegrams published later than the safety timing allows",
+                                  value=getattr(stats, "late_telegrams", 0))
+        events = g.events
+        yield CounterMetricFamily(f"{PREFIX}_event_log_write_errors", "Failed writes of the persisted event log",
+                                  value=getattr(events, "write_errors", 0))
+        persist_ok = getattr(events, "persist_ok", None)
+        if persist_ok is None:  # until the event log says so itself: nothing failed, or it was retried
+            persist_ok = not (getattr(events, "write_errors", 0) and getattr(events, "_pending", None))
+        yield GaugeMetricFamily(f"{PREFIX}_event_log_ok", "1 while the event log is written (0 = write errors)",
+                                value=1.0 if persist_ok else 0.0)
         t = g.last_telegram
         state = int(t.state) if t is not None else int(SafetyState.STOP)
         fault_bits = t.fault_bits if t is not None else 0

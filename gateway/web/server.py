@@ -2,14 +2,19 @@
 
 One aiohttp application on the gateway's own loop, bound to web.host:web.port (127.0.0.1 by default). The
 live view is a WebSocket: one binary message per throttled telegram (JSON header + the frame as 16-bit
-samples between the frame's min and max), newest message wins for a slow client. The zone editor goes
-through two steps (validate -> apply), validates exactly like a profile file and logs `profile_changed`.
+samples between the frame's min and max), newest message wins for a slow client, a client that takes
+nothing for a while is dropped. The zone editor goes through two steps (validate -> apply), validates
+exactly like a profile file plus the start-up layout check, lists the protection an edit removes (to be
+confirmed exactly) and logs `profile_changed` with before/after geometry.
 
-Access: when web.token is set, every write needs it; when web.host is not a loopback address (the profile
-refuses that without a token) every request needs it, except /healthz asked from this host's loopback (the
-Docker HEALTHCHECK runs `thermal-gateway health` inside the container, where the token may come from a
-`--set` of the run command only). The token travels as `Authorization: Bearer ...`,
-`X-Gateway-Token`, a `token` query parameter (the page then keeps it in a same-site cookie) or that cookie.
+Access: every request's Host header must name this gateway (bind address, loopback names,
+web.allowed_hosts: DNS rebinding); every write is a non-simple request (JSON body + the X-Gateway-Client
+header: no other site's page can send it without a CORS preflight, which is never granted). With an access
+token configured (web.token_sha256, web.token_file, $THERMAL_GATEWAY_TOKEN, or the deprecated web.token)
+every write needs it; when web.host is not a loopback address (the profile refuses that without a token)
+every request needs it, except /healthz asked from this host's loopback (the Docker HEALTHCHECK). The token
+travels as `Authorization: Bearer ...`, `X-Gateway-Token`, a `token` query parameter (the page then keeps
+it in a same-site cookie) or that cookie; it is compared as a SHA-256 digest, and never served.
 """
 
 from __future__ import annotations
@@ -17,13 +22,18 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import csv
+import hashlib
 import hmac
 import io
+import ipaddress
 import json
 import logging
 import math
 import os
+import re
 import secrets
+import stat
 import struct
 import sys
 import tempfile
@@ -34,13 +44,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from aiohttp import WSMsgType, web
 
-from gateway import safety
+from gateway import iso13855
 from gateway.events import read_events, write_csv
 from gateway.faults import FAULTS, fault_names
-from gateway.profile import Profile, ProfileError, _is_loopback, profile_from_dict, read_yaml
+from gateway.profile import (
+    MAX_ZONES,
+    Profile,
+    ProfileError,
+    WebConfig,
+    _is_loopback,
+    profile_from_dict,
+    read_yaml,
+)
 from gateway.telegram import STATUS_BLOCK, Flag, SafetyState, Telegram
 from gateway.web.metrics import CONTENT_TYPE, Metrics
 from gateway.zones import zone_specs
@@ -52,7 +69,16 @@ LIVE_MAX_HZ = 10.0  # a browser needs no more; the Lepton gives 8.7 Hz
 COOKIE = "gateway_token"
 MAX_BODY = 256 * 1024
 PROPOSAL_TTL_S = 600.0
+MAX_PROPOSALS = 8  # validated, not yet applied edits kept at once (the oldest goes first)
+MAX_POLYGON_POINTS = 256  # per zone or mask polygon from the editor: a hand-drawn zone needs far fewer
+MAX_FENCES = 16
 ROLE_ORDER = ("protective", "warning", "monitor")
+TOKEN_ENV = "THERMAL_GATEWAY_TOKEN"
+CLIENT_HEADER = "X-Gateway-Client"  # a custom header makes every write a non-simple (preflighted) request
+LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
+SLOW_CLIENT_SKIPS = 20  # live messages a client left untaken in a row (2 s at 10 Hz): it is dropped
+MAX_SEND_BUFFER = 256 * 1024  # bytes waiting in one client's transport: beyond this it is dropped
+TEACH_CONFIRMATION = "the cell is empty and the machinery runs its normal cycle"
 
 
 # --- pure helpers -------------------------------------------------------------------------------------
@@ -124,13 +150,6 @@ def error_list(err: ProfileError) -> list[dict]:
     return out
 
 
-def events_csv(events: list[dict]) -> str:
-    """Events as CSV, in the format of `thermal-gateway events --csv`."""
-    buf = io.StringIO()
-    write_csv(events, buf)
-    return buf.getvalue()
-
-
 def filter_events(events: list[dict], kind: str = "", text: str = "", limit: int = 1000) -> list[dict]:
     """Events whose kind is `kind` (comma-separated allowed) and whose JSON contains `text`, newest last."""
     kinds = {k.strip() for k in kind.split(",") if k.strip()}
@@ -148,23 +167,216 @@ def p99(values: Any) -> float:
     return float(vals[min(len(vals) - 1, math.ceil(0.99 * len(vals)) - 1)])
 
 
+# --- access: token, Host allow-list -----------------------------------------------------------------
+
+def token_secret(cfg: WebConfig, environ: Any = None) -> str:
+    """The token in clear where this process can know it ($THERMAL_GATEWAY_TOKEN, web.token_file, the
+    deprecated web.token), else '' (web.token_sha256 alone: only the digest is known)."""
+    env = os.environ if environ is None else environ
+    if env.get(TOKEN_ENV, "").strip():
+        return env[TOKEN_ENV].strip()
+    if cfg.token_file:
+        try:
+            text = Path(cfg.token_file).read_text(encoding="utf-8").strip()
+        except (OSError, UnicodeDecodeError) as err:
+            raise ProfileError(f"web.token_file: cannot read {cfg.token_file}: "
+                               f"{getattr(err, 'strerror', None) or err}") from None
+        if not text:
+            raise ProfileError(f"web.token_file: {cfg.token_file} is empty")
+        return text
+    return cfg.token
+
+
+def token_digest(cfg: WebConfig, environ: Any = None) -> bytes | None:
+    """SHA-256 of the access token (first of: environment, token_file, token_sha256, token), None = no token."""
+    env = os.environ if environ is None else environ
+    if not env.get(TOKEN_ENV, "").strip() and not cfg.token_file and cfg.token_sha256:
+        return bytes.fromhex(cfg.token_sha256)
+    secret = token_secret(cfg, env)
+    return hashlib.sha256(secret.encode()).digest() if secret else None
+
+
+def redacted(profile_data: dict) -> dict:
+    """The resolved profile without its secrets (the token and its digest are never served)."""
+    web_ = dict(profile_data.get("web") or {})
+    for key in ("token", "token_sha256"):
+        if web_.get(key):
+            web_[key] = "<set, not shown>"
+    return {**profile_data, "web": web_}
+
+
+def host_name(host_header: str) -> str:
+    """The name part of a Host header or an Origin's authority, lower case ('[::1]:8080' -> '::1')."""
+    h = host_header.strip().lower()
+    if h.startswith("["):
+        return h[1:h.find("]")] if "]" in h else h
+    if h.count(":") == 1:
+        h = h.split(":", 1)[0]
+    return h.rstrip(".")
+
+
+def allowed_host_names(cfg: WebConfig) -> frozenset[str]:
+    return frozenset({*LOOPBACK_NAMES, host_name(cfg.host), *(host_name(h) for h in cfg.allowed_hosts)})
+
+
+def host_allowed(name: str, allowed: frozenset[str], wildcard_bind: bool) -> bool:
+    """A Host that names this gateway: a listed name, or (bound to every address) any IP literal."""
+    if name in allowed:
+        return True
+    if wildcard_bind:
+        try:
+            ipaddress.ip_address(name)
+            return True
+        except ValueError:
+            return False
+    return False
+
+
+# --- event export ------------------------------------------------------------------------------------
+
+_NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+
+
+def csv_safe(cell: str) -> str:
+    """A cell a spreadsheet will not run: text starting with = + - @ (or tab/CR) gets a leading quote."""
+    if cell and cell[0] in "=+-@\t\r" and not _NUMBER.match(cell):
+        return "'" + cell
+    return cell
+
+
+def events_csv(events: list[dict]) -> str:
+    """Events as CSV, in the format of `thermal-gateway events --csv`, cells escaped against formulas."""
+    raw = io.StringIO()
+    write_csv(events, raw)
+    out = io.StringIO()
+    writer = csv.writer(out)
+    for row in csv.reader(io.StringIO(raw.getvalue())):
+        writer.writerow([csv_safe(c) for c in row])
+    return out.getvalue()
+
+
+# --- editor input caps (before anything is parsed into a profile) -----------------------------------
+
+def editor_input_problems(body: dict) -> list[dict]:
+    """Key-path errors for editor input beyond the caps: zone count, points per polygon, fence count."""
+    errors: list[dict] = []
+    zones = body.get("zones")
+    if isinstance(zones, list):
+        if len(zones) > MAX_ZONES:
+            errors.append({"path": "zones", "message": f"at most {MAX_ZONES} zones per set"})
+        for i, z in enumerate(zones[:MAX_ZONES + 1]):
+            pts = z.get("polygon", z.get("points")) if isinstance(z, dict) else None
+            if isinstance(pts, list) and len(pts) > MAX_POLYGON_POINTS:
+                errors.append({"path": f"zones[{i}].polygon",
+                               "message": f"{len(pts)} points; at most {MAX_POLYGON_POINTS} per polygon"})
+    masks = body.get("masks")
+    if isinstance(masks, list):
+        if len(masks) > 32:
+            errors.append({"path": "masks", "message": "at most 32 masks per set"})
+        for i, m in enumerate(masks[:33]):
+            if isinstance(m, list) and len(m) > MAX_POLYGON_POINTS:
+                errors.append({"path": f"masks[{i}]", "message": f"at most {MAX_POLYGON_POINTS} points"})
+    fences = body.get("fences")
+    if isinstance(fences, list) and len(fences) > MAX_FENCES:
+        errors.append({"path": "fences", "message": f"at most {MAX_FENCES} fences"})
+    return errors
+
+
+def fence_outlines(profile: Profile, width: int, height: int) -> list[dict]:
+    """The profile's fences as pixel lines."""
+    out = []
+    for f in profile.fences:
+        line = [(x * width, y * height) if f.normalized else (x, y) for x, y in f.line]
+        out.append({"name": f.name, "line": [[float(x), float(y)] for x, y in line]})
+    return out
+
+
+# --- floor geometry for the page --------------------------------------------------------------------
+
+def floor_homography(profile: Profile, shape: tuple[int, int]) -> list[list[float]] | None:
+    """3×3 matrix (row-major) taking pixel (x, y, 1) to floor metres, fitted to gateway.geometry.pixel_to_floor
+    (exact for its pinhole model), so the page converts without a second copy of the geometry; None without
+    `mounting` or when the fit does not reproduce pixel_to_floor within 1 mm."""
+    mounting = getattr(profile, "mounting", None)
+    if mounting is None:
+        return None
+    try:
+        from gateway.geometry import pixel_to_floor
+    except ImportError:
+        return None
+    h, w = shape
+    src, dst = [], []
+    for fy in (0.55, 0.7, 0.85, 1.0):
+        for fx in (0.0, 0.33, 0.67, 1.0):
+            x, y = fx * w, fy * h
+            try:
+                xm, ym = pixel_to_floor(mounting, shape, x, y)
+            except (ValueError, ZeroDivisionError, ArithmeticError):
+                continue
+            if math.isfinite(xm) and math.isfinite(ym):
+                src.append((x, y))
+                dst.append((xm, ym))
+    if len(src) < 4:
+        return None
+    rows = []
+    for (x, y), (u, v) in zip(src, dst, strict=True):
+        rows.append([x, y, 1, 0, 0, 0, -u * x, -u * y, -u])
+        rows.append([0, 0, 0, x, y, 1, -v * x, -v * y, -v])
+    _, _, vt = np.linalg.svd(np.asarray(rows, dtype=float))
+    hm = vt[-1].reshape(3, 3)
+    if abs(hm[2, 2]) < 1e-12:
+        return None
+    hm = hm / hm[2, 2]
+    for (x, y), (u, v) in zip(src, dst, strict=True):
+        p = hm @ np.array([x, y, 1.0])
+        if abs(p[0] / p[2] - u) > 1e-3 or abs(p[1] / p[2] - v) > 1e-3:
+            return None
+    return [[float(c) for c in r] for r in hm]
+
+
+def apply_homography(hm: list[list[float]], x: float, y: float) -> tuple[float, float]:
+    p = np.asarray(hm, dtype=float) @ np.array([x, y, 1.0])
+    return float(p[0] / p[2]), float(p[1] / p[2])
+
+
 # --- the server ---------------------------------------------------------------------------------------
 
 class _LiveClient:
     """One WebSocket of the live view: the newest message waits in a slot of one."""
 
-    def __init__(self, ws: web.WebSocketResponse, can_write: bool) -> None:
+    def __init__(self, ws: web.WebSocketResponse, can_write: bool, transport: Any) -> None:
         self.ws = ws
         self.can_write = can_write
+        self.transport = transport
         self.pending: bytes | None = None
         self.wake = asyncio.Event()
         self.sent = 0
         self.skipped = 0
+        self.skipped_in_row = 0  # messages replaced before the client took them, since it last took one
 
     def offer(self, message: bytes) -> None:
         if self.pending is not None:
             self.skipped += 1
+            self.skipped_in_row += 1
         self.pending = message
+        self.wake.set()
+
+    def buffered(self) -> int:
+        """Bytes waiting in this client's transport (asyncio's public write-buffer size)."""
+        try:
+            return int(self.transport.get_write_buffer_size()) if self.transport is not None else 0
+        except Exception:
+            return 0
+
+    def too_slow(self) -> bool:
+        return self.skipped_in_row >= SLOW_CLIENT_SKIPS or self.buffered() > MAX_SEND_BUFFER
+
+    def drop(self) -> None:
+        """Cut the connection at once (frees its buffers; a close handshake would wait for the slow peer)."""
+        self.pending = None
+        if self.transport is not None:
+            with contextlib.suppress(Exception):
+                self.transport.abort()
         self.wake.set()
 
 
@@ -178,8 +390,12 @@ class WebServer:
         cfg = gateway.profile.web
         self.host = cfg.host
         self.port = cfg.port
-        self.token = cfg.token
-        self.token_everywhere = bool(self.token) and not _is_loopback(self.host)
+        self._digest = token_digest(cfg)  # ProfileError (web.token_file unreadable) before any port opens
+        self.token_set = self._digest is not None
+        self.token_everywhere = self.token_set and not _is_loopback(self.host)
+        self.allowed_hosts = allowed_host_names(cfg)
+        self.wildcard_bind = cfg.host in ("0.0.0.0", "::", "")
+        self.max_clients = cfg.live_max_clients
         self.metrics = Metrics(gateway, self._zone_names)
         self._clients: set[_LiveClient] = set()
         self._runner: web.AppRunner | None = None
@@ -187,10 +403,12 @@ class WebServer:
         self._last_push = -math.inf
         self._last_pushed_state: tuple[int, int] | None = None
         self._last_frames = -1
-        self._proposals: dict[str, tuple[float, Profile, list[dict], int]] = {}
+        self._proposals: dict[str, dict] = {}
         self.requests = 0
         self.rejected = 0
         self.live_messages = 0
+        self.live_refused = 0
+        self.slow_dropped = 0
         self.profile_changes = 0
         self._od_cache: dict = {}
         self._zones_cache: tuple[tuple, list[dict]] | None = None
@@ -199,12 +417,15 @@ class WebServer:
     # --- publisher interface ----------------------------------------------------------------------
 
     async def start(self) -> None:
+        if self.gateway.profile.web.token:
+            log.warning("web.token holds the token in clear (deprecated): use web.token_sha256, web.token_file"
+                        " or $%s", TOKEN_ENV)
         self._runner = web.AppRunner(self.app, access_log=None, handle_signals=False)
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.host, self.port, reuse_address=True)
         await site.start()
         log.info("web: http://%s:%d/ (token %s)", self.host, self.port,
-                 "required" if self.token_everywhere else ("for writes" if self.token else "not set"))
+                 "required" if self.token_everywhere else ("for writes" if self.token_set else "not set"))
 
     def publish(self, telegram: Telegram) -> None:
         frames = self.gateway.stats.frames
@@ -223,19 +444,29 @@ class WebServer:
         message = self.live_message(telegram)
         self.live_messages += 1
         for client in list(self._clients):
+            if client.too_slow():  # never let a client that does not read hold memory or loop time
+                self._clients.discard(client)
+                self.slow_dropped += 1
+                client.drop()
+                continue
             client.offer(message)
 
     async def stop(self) -> None:
         for client in list(self._clients):
+            if client.buffered() > 0:
+                client.drop()  # a peer that does not read would hold up the close handshake
+                continue
             with contextlib.suppress(Exception):
-                await client.ws.close(code=1001, message=b"gateway stopping")
+                await asyncio.wait_for(client.ws.close(code=1001, message=b"gateway stopping"), 0.5)
         if self._runner is not None:
             await self._runner.cleanup()
             self._runner = None
 
     def stats(self) -> dict:
         return {"clients": len(self._clients), "requests": self.requests, "rejected": self.rejected,
-                "live_messages": self.live_messages, "profile_changes": self.profile_changes}
+                "live_messages": self.live_messages, "live_refused": self.live_refused,
+                "slow_clients_dropped": self.slow_dropped, "profile_changes": self.profile_changes,
+                "proposals": len(self._proposals)}
 
     # --- gateway views (defensive: the pipeline may not have a frame yet) ---------------------------
 
@@ -243,8 +474,12 @@ class WebServer:
         return getattr(self.gateway, "pipeline", None)
 
     def _active_set(self) -> int:
+        t = self.gateway.last_telegram
+        value = getattr(t, "active_zone_set", None)  # the safety logic's own answer, when telegrams carry it
+        if isinstance(value, int) and t is not None and hasattr(t, "teach_crc"):
+            return value
         pipe = self._pipeline()
-        for attr in ("active_set", "zone_set_index", "active_zone_set"):
+        for attr in ("active_zone_set", "active_set", "zone_set_index"):
             value = getattr(pipe, attr, None)
             if isinstance(value, int):
                 return value
@@ -301,6 +536,30 @@ class WebServer:
     def _zone_names(self) -> list[str]:
         return [z["name"] for z in self.zones()]
 
+    def zone_sets(self) -> list[dict]:
+        """Every zone set of the profile (for the editor), pixel polygons, masks and whether it can be edited."""
+        profile = self.gateway.profile
+        w, h = self._frame_size()
+        out = []
+        for i, zs in enumerate(profile.zone_set_list()):
+            out.append({"index": i, "name": zs.name, "preset": zs.preset, "editable": not zs.preset,
+                        "zones": zone_outlines(profile, i, w, h),
+                        "masks": [[[float(x), float(y)] for x, y in m] for m in getattr(zs, "masks", [])]})
+        return out
+
+    def teach_info(self) -> dict | None:
+        info = getattr(self._pipeline(), "teach_info", None)
+        if not callable(info):
+            return None
+        try:
+            value = info()
+        except Exception:
+            log.exception("Pipeline.teach_info failed")
+            return None
+        if value is None:
+            return None
+        return _plain(value) if not isinstance(value, dict) else {str(k): _plain(v) for k, v in value.items()}
+
     def _blobs(self) -> list[dict]:
         det = getattr(self._pipeline(), "last_detection", None)
         out = []
@@ -329,6 +588,7 @@ class WebServer:
         for i, z in enumerate(zones):
             z["clear"] = bool(t and t.zone_clear_bits >> i & 1)
             z["people"] = int(t.zone_people[i]) if t and i < len(t.zone_people) else 0
+        w, h = self._frame_size()
         header: dict[str, Any] = {
             "state": SafetyState(t.state).name if t else "STOP",
             "reason": t.reason if t else "no telegram yet",
@@ -345,8 +605,13 @@ class WebServer:
             "dropped": self.gateway.slot.dropped,
             "frames": self.gateway.stats.frames,
             "profile_crc": f"{t.profile_crc:#010x}" if t else None,
+            "zone_set": self._active_set(),
             "zones": zones,
+            "fences": [{**f, "counts": list(c) if c else [0, 0]} for f, c in zip(
+                fence_outlines(self.gateway.profile, w, h),
+                [*getattr(t, "fence_counts", ()), *([None] * len(self.gateway.profile.fences))], strict=False)],
             "blobs": self._blobs(),
+            "teach": self.teach_info(),
             "clients": len(self._clients),
             "w": 0, "h": 0, "tmin": 0.0, "tmax": 0.0, "seq": None,
         }
@@ -367,9 +632,10 @@ class WebServer:
                 or request.cookies.get(COOKIE) or "")
 
     def _token_ok(self, request: web.Request) -> bool:
-        if not self.token:
+        if self._digest is None:
             return True
-        return hmac.compare_digest(self._presented_token(request).encode(), self.token.encode())
+        presented = hashlib.sha256(self._presented_token(request).encode()).digest()
+        return hmac.compare_digest(presented, self._digest)
 
     @staticmethod
     def _local_health_probe(request: web.Request) -> bool:
@@ -379,24 +645,48 @@ class WebServer:
     def can_write(self, request: web.Request) -> bool:
         return self._token_ok(request)
 
+    def _host_ok(self, request: web.Request) -> bool:
+        host = request.headers.get("Host")
+        return host is None or host_allowed(host_name(host), self.allowed_hosts, self.wildcard_bind)
+
+    def _origin_ok(self, request: web.Request) -> bool:
+        """No Origin (not a browser), or an Origin that is this very gateway as the Host header names it."""
+        origin = request.headers.get("Origin")
+        if origin is None:
+            return True
+        scheme, sep, authority = origin.partition("://")
+        if not sep or scheme not in ("http", "https"):
+            return False
+        host = request.headers.get("Host", "")
+        return authority.lower() == host.lower() and host_allowed(host_name(authority), self.allowed_hosts,
+                                                                  self.wildcard_bind)
+
+    def _refuse(self, status: int, error: str, **headers: str) -> web.Response:
+        self.rejected += 1
+        return web.json_response({"ok": False, "error": error}, status=status, headers=headers or None)
+
     @web.middleware
     async def _guard(self, request: web.Request, handler):
         self.requests += 1
+        if not self._host_ok(request):
+            return self._refuse(421, f"Host {request.headers.get('Host')!r} does not name this gateway "
+                                     "(web.allowed_hosts); refused against DNS rebinding")
         if self.token_everywhere and not self._token_ok(request) and not self._local_health_probe(request):
-            self.rejected += 1
-            return web.json_response({"error": "a token is required (web.token)"}, status=401,
-                                     headers={"WWW-Authenticate": 'Bearer realm="thermal-gateway"'})
-        if request.method not in ("GET", "HEAD", "OPTIONS"):
-            origin = request.headers.get("Origin")
-            if origin and origin not in (f"http://{request.host}", f"https://{request.host}"):
-                self.rejected += 1
-                return web.json_response({"error": f"cross-origin write from {origin} refused"}, status=403)
+            return self._refuse(401, "a token is required (web.token_sha256 / web.token_file)",
+                                **{"WWW-Authenticate": 'Bearer realm="thermal-gateway"'})
+        if request.method not in ("GET", "HEAD"):
+            if not self._origin_ok(request):
+                return self._refuse(403, f"cross-origin write from {request.headers.get('Origin')} refused")
+            if request.content_type != "application/json" or not request.headers.get(CLIENT_HEADER):
+                return self._refuse(415, f"a write must be a JSON request (Content-Type: application/json) with"
+                                         f" the {CLIENT_HEADER} header")
             if not self.can_write(request):
-                self.rejected += 1
-                return web.json_response({"error": "read-only: writing needs the token (web.token)"},
-                                         status=403)
-        response = await handler(request)
-        if self.token and request.query.get("token") and self._token_ok(request):
+                return self._refuse(403, "read-only: writing needs the token")
+        try:
+            response = await handler(request)
+        except RecursionError:
+            response = web.json_response({"ok": False, "error": "the request is nested too deeply"}, status=400)
+        if self.token_set and request.query.get("token") and self._token_ok(request):
             response.set_cookie(COOKIE, request.query["token"], httponly=True, samesite="Strict")
         return response
 
@@ -406,6 +696,7 @@ class WebServer:
         app = web.Application(middlewares=[self._guard], client_max_size=MAX_BODY)
         r = app.router
         r.add_get("/", self.index)
+        r.add_get("/favicon.ico", self.favicon)
         r.add_get("/healthz", self.healthz)
         r.add_get("/status", self.status)
         r.add_get("/metrics", self.metrics_text)
@@ -416,6 +707,8 @@ class WebServer:
         r.add_get("/api/canopen", self.canopen)
         r.add_post("/api/zones/validate", self.zones_validate)
         r.add_post("/api/zones/apply", self.zones_apply)
+        r.add_post("/api/reset", self.reset)
+        r.add_post("/api/teach", self.teach)
         r.add_get("/ws", self.live)
         r.add_static("/static/", STATIC_DIR, show_index=False, append_version=False)
         return app
@@ -423,17 +716,33 @@ class WebServer:
     async def index(self, request: web.Request) -> web.StreamResponse:
         return web.FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-store"})
 
+    async def favicon(self, request: web.Request) -> web.StreamResponse:
+        return web.FileResponse(STATIC_DIR / "favicon.svg", headers={"Content-Type": "image/svg+xml"})
+
+    def degraded(self) -> list[str]:
+        """Why the gateway works but not fully (it still protects): the event log cannot be written."""
+        events = self.gateway.events
+        reasons = []
+        persist_ok = getattr(events, "persist_ok", None)
+        if persist_ok is False or (persist_ok is None and getattr(events, "_pending", None)
+                                   and getattr(events, "write_errors", 0)):
+            reasons.append(f"the event log cannot be written ({getattr(events, 'write_errors', 0)} write errors)")
+        return reasons
+
     async def healthz(self, request: web.Request) -> web.Response:
         ok, age = healthy(self.gateway.stats.last_publish, self.gateway.profile.safety.frame_timeout_s,
                           time.monotonic())
         t = self.gateway.last_telegram
-        body = {"healthy": ok, "last_publish_age_s": None if age is None else round(age, 3),
+        degraded = self.degraded() if ok else []
+        body = {"healthy": ok, "status": "unhealthy" if not ok else "degraded" if degraded else "ok",
+                "degraded": degraded, "last_publish_age_s": None if age is None else round(age, 3),
                 "limit_s": 2.0 * self.gateway.profile.safety.frame_timeout_s,
                 "state": SafetyState(t.state).name if t else "STOP"}
         return web.json_response(body, status=200 if ok else 503)
 
     async def status(self, request: web.Request) -> web.Response:
-        body = {**self.gateway.status(), "clients": len(self._clients)}
+        body = {**self.gateway.status(), "clients": len(self._clients), "teach": self.teach_info(),
+                "degraded": self.degraded()}
         return web.json_response(body, dumps=lambda d: json.dumps(d, default=str))
 
     async def metrics_text(self, request: web.Request) -> web.Response:
@@ -450,16 +759,31 @@ class WebServer:
         if history and path is not None:
             def read() -> list[dict]:
                 log_.flush()
+                if Path(path).is_dir():
+                    raise IsADirectoryError(f"logging.event_log: {path} is a directory, not a file")
                 return list(read_events(path))
-            events = await asyncio.get_running_loop().run_in_executor(None, read)
+            try:
+                events = await asyncio.get_running_loop().run_in_executor(None, read)
+            except (OSError, ValueError) as err:
+                raise web.HTTPBadRequest(text=f"the event log cannot be read: {err}") from None
         else:
             events = list(log_.recent)
         return filter_events(events, request.query.get("kind", ""), request.query.get("q", ""), limit)
 
     async def events_json(self, request: web.Request) -> web.Response:
+        try:
+            offset = max(0, int(request.query.get("offset", "0")))
+            page_size = int(request.query.get("page_size", "0"))
+        except ValueError:
+            return web.json_response({"error": "offset, page_size: expected integers"}, status=400)
         events = await self._filtered_events(request)
+        total = len(events)
+        if page_size > 0:  # newest first in pages: offset 0 is the newest page
+            end = max(0, total - offset)
+            events = events[max(0, end - page_size):end]
         kinds = sorted({str(e.get("kind")) for e in self.gateway.events.recent})
-        return web.json_response({"events": events, "kinds": kinds}, dumps=lambda d: json.dumps(d, default=str))
+        return web.json_response({"events": events, "kinds": kinds, "total": total, "offset": offset},
+                                 dumps=lambda d: json.dumps(d, default=str))
 
     async def events_csv(self, request: web.Request) -> web.Response:
         return web.Response(text=events_csv(await self._filtered_events(request, history=True)),
@@ -473,22 +797,31 @@ class WebServer:
         regs = t.registers() if t else [0] * 28
         block = [{"name": f.name, "address": f.address, "words": f.words, "meaning": f.meaning,
                   "value": regs[f.address:f.address + f.words]} for f in STATUS_BLOCK]
+        mounting = getattr(profile, "mounting", None)
         body = {
-            "profile": profile.resolved(),
+            "profile": redacted(profile.resolved()),
             "crc32": f"{profile.crc32():#010x}",
             "profile_path": getattr(self.gateway, "profile_path", None),
             "zone_set": self._active_set(),
             "zones": self.zones(),
+            "zone_sets": self.zone_sets(),
+            "fences": fence_outlines(profile, w, h),
             "width": w, "height": h,
             "can_write": self.can_write(request),
-            "token_set": bool(self.token),
+            "token_set": self.token_set,
             "status_block": block,
             "modbus": modbus_map(),
             "canopen": canopen_map(self.gateway, self._od_cache),
             "faults": [{"bit": int(i.fault).bit_length() - 1, "name": i.fault.name.lower(), "title": i.title,
                         "meaning": i.meaning, "emcy": f"{i.emcy_code:#06x}"} for i in FAULTS],
-            "iso13855": {"k_mm_s": safety.K_WALKING_MM_S, "c_mm": safety.C_DEFAULT_MM},
+            "iso13855": {"k_mm_s": iso13855.K_MM_S, "c_min_mm": iso13855.C_MIN_MM,
+                         "frame_period_s": self.frame_period_s(), "processing_p99_s": self.processing_p99_s()},
+            "mounting": _plain(mounting.model_dump()) if mounting is not None else None,
+            "floor_homography": floor_homography(profile, (h, w)),
             "roles": list(ROLE_ORDER),
+            "teach": self.teach_info(),
+            "teach_confirmation": TEACH_CONFIRMATION,
+            "limits": {"polygon_points": MAX_POLYGON_POINTS, "zones": MAX_ZONES, "fences": MAX_FENCES},
         }
         return web.json_response(body, dumps=lambda d: json.dumps(d, default=str))
 
@@ -496,27 +829,111 @@ class WebServer:
         return web.json_response(canopen_map(self.gateway, self._od_cache))
 
     async def min_distance(self, request: web.Request) -> web.Response:
+        """ISO 13855 S (parallel approach) from the measured response, and optionally the zone check."""
         q = request.query
+
+        def number(name: str, default: float | None = None) -> float | None:
+            text = q.get(name, "").strip()
+            if not text:
+                return default
+            try:
+                return float(text)
+            except ValueError:
+                raise iso13855.Iso13855Error(f"{name}: {text!r} is not a number") from None
+
         try:
-            stop_ms = float(q.get("stopping_time_ms", "0"))
-            k = float(q.get("k_mm_s", safety.K_WALKING_MM_S))
-            c = float(q.get("c_mm", safety.C_DEFAULT_MM))
-            result = minimum_distance(1.0 / self.frame_period_s(), self.processing_p99_s(), stop_ms / 1000.0, k, c)
-        except ValueError as err:
+            stop_ms = number("stopping_time_ms")
+            inputs = iso13855.Inputs(
+                frame_period_s=self.frame_period_s(), processing_p99_s=self.processing_p99_s(),
+                stopping_time_s=None if stop_ms is None else stop_ms / 1000.0,
+                plc_poll_s=(number("plc_poll_ms", 0.0) or 0.0) / 1000.0,
+                plc_cycle_s=(number("plc_cycle_ms", 0.0) or 0.0) / 1000.0,
+                height_mm=number("height_mm", 0.0) or 0.0,
+                k_mm_s=number("k_mm_s", iso13855.K_MM_S) or 0.0)
+            result = iso13855.minimum_distance(inputs).to_dict()
+            result.update(frame_period_s=inputs.frame_period_s, processing_p99_s=inputs.processing_p99_s)
+            hx, hy = number("hazard_x_m"), number("hazard_y_m")
+            if hx is not None and hy is not None:
+                result["zones"] = self._zone_distances((hx, hy), result["s_mm"], q.get("zone_set"))
+        except iso13855.Iso13855Error as err:
             return web.json_response({"error": str(err)}, status=400)
         result["note"] = "Supplementary, non-certified sensor: for commissioning only, not a safety calculation."
         return web.json_response(result)
 
-    # --- zone editor ------------------------------------------------------------------------------
+    def _zone_distances(self, hazard: tuple[float, float], s_mm: float, zone_set: str | None) -> list[dict]:
+        profile = self.gateway.profile
+        w, h = self._frame_size()
+        hm = floor_homography(profile, (h, w))
+        if hm is None:
+            raise iso13855.Iso13855Error("mounting: the distance check needs the camera's mounting geometry "
+                                         "(profile key `mounting`)")
+        index = self._active_set() if not zone_set else int(zone_set) if zone_set.isdigit() else -1
+        if not 0 <= index < len(profile.zone_set_list()):
+            raise iso13855.Iso13855Error(f"zone_set: {zone_set!r} does not exist")
+        out = []
+        for z in zone_outlines(profile, index, w, h):
+            if z["role"] != "protective":
+                continue
+            floor = [apply_homography(hm, x, y) for x, y in z["points"]]
+            out.append({"zone": z["name"], **iso13855.check_zone(floor, hazard, s_mm)})
+        return out
+
+    # --- reset and teach-in -----------------------------------------------------------------------
 
     async def _json_body(self, request: web.Request) -> dict:
         try:
-            body = await request.json()
+            text = await request.text()
+            body = json.loads(text) if text.strip() else {}
         except (json.JSONDecodeError, UnicodeDecodeError):
             raise web.HTTPBadRequest(text="the request body must be JSON") from None
+        except RecursionError:
+            raise web.HTTPBadRequest(text="the request body is nested too deeply") from None
         if not isinstance(body, dict):
             raise web.HTTPBadRequest(text="the request body must be a JSON object")
         return body
+
+    def _refusal(self, method: str) -> str | None:
+        """The pipeline's synchronous precondition answer ('' = would be accepted), None = not available."""
+        check = getattr(self._pipeline(), method, None)
+        if not callable(check):
+            return None
+        return str(check() or "")
+
+    async def reset(self, request: web.Request) -> web.Response:
+        """The reset button: the same preconditions and refusal reasons as Modbus coil 0."""
+        await self._json_body(request)
+        refusal = self._refusal("reset_refusal")
+        if refusal:
+            return web.json_response({"ok": False, "error": refusal}, status=409)
+        self.gateway.inbox.request_reset("web")
+        note = "" if refusal is not None else " (the safety logic decides; a refusal goes to the event log)"
+        return web.json_response({"ok": True, "message": "reset requested" + note}, status=202)
+
+    async def teach(self, request: web.Request) -> web.Response:
+        """Teach-in start/cancel; starting requires the requester's confirmation that the cell is empty."""
+        body = await self._json_body(request)
+        action = body.get("action")
+        if action not in ("start", "cancel"):
+            return web.json_response({"ok": False, "error": "action: expected 'start' or 'cancel'"}, status=400)
+        request_teach = getattr(self.gateway.inbox, "request_teach", None)
+        if not callable(request_teach) or not callable(getattr(self._pipeline(), "teach_refusal", None)):
+            return web.json_response({"ok": False, "error": "teach-in is not available in this build"}, status=501)
+        if action == "start":
+            if body.get("confirm_empty") is not True:
+                return web.json_response({"ok": False, "error": "confirm_empty: a teach-in needs the confirmation "
+                                          f"that {TEACH_CONFIRMATION} (\"confirm_empty\": true)"}, status=400)
+            refusal = self._refusal("teach_refusal")
+            if refusal:
+                return web.json_response({"ok": False, "error": refusal}, status=409)
+        else:
+            info = self.teach_info() or {}
+            if info.get("running") is False or info.get("state") in ("idle", "done", "none"):
+                return web.json_response({"ok": False, "error": "no teach-in is running"}, status=409)
+        request_teach(action, "web")
+        return web.json_response({"ok": True, "action": action, "message": f"teach-in {action} requested"},
+                                 status=202)
+
+    # --- zone editor ------------------------------------------------------------------------------
 
     def _editor_zones(self, raw: Any, old_zones: list[dict]) -> list[dict]:
         if not isinstance(raw, list):
@@ -534,51 +951,105 @@ class WebServer:
             out.append(zone)
         return out
 
-    async def zones_validate(self, request: web.Request) -> web.Response:
-        body = await self._json_body(request)
-        profile = self.gateway.profile
-        zone_set = self._active_set()
+    def _propose(self, body: dict, profile: Profile, zone_set: int, shape: tuple[int, int]) -> dict:
+        """Build and check the proposed profile (runs in a worker thread, never on the gateway's loop)."""
         data = profile.resolved()
         sets = profile.zone_set_list()
-        if not 0 <= zone_set < len(sets):
+        old = [z.model_dump(mode="json") for z in sets[zone_set].zones]
+        zones = self._editor_zones(body.get("zones"), old)
+        data = set_zones(data, zone_set, zones)
+        fences = body.get("fences")
+        if fences is not None:
+            data["fences"] = fences
+        masks = body.get("masks")
+        if masks is not None:
+            set_masks(data, zone_set, masks)
+        new = profile_from_dict(data, "zone editor")
+        try:
+            from gateway.layout import check_layout
+        except ImportError:
+            check_layout = None
+        if check_layout is not None:
+            check_layout(new, shape)
+        lost: list[str] = []
+        changes: list[dict] = []
+        protective_changed = None
+        try:
+            from gateway.protection import protection_changes
+        except ImportError:
+            protection_changes = None
+        if protection_changes is not None:
+            diff = protection_changes(profile, new, shape)
+            lost, changes = list(diff.lost), list(diff.changes)
+            protective_changed = bool(diff.protective_changed)
+        else:  # until gateway.protection lands: the geometry of the edited set, before and after
+            changes = [{"zone_set": zone_set, "before": old, "after": zones}]
+        return {"new": new, "zones": zones, "fences": fences, "masks": masks, "zone_set": zone_set,
+                "base_crc": profile.crc32(), "lost": lost, "changes": changes,
+                "protective_changed": protective_changed}
+
+    async def zones_validate(self, request: web.Request) -> web.Response:
+        body = await self._json_body(request)
+        problems = editor_input_problems(body)  # refused before anything is parsed: bounded time and memory
+        if problems:
+            return web.json_response({"ok": False, "errors": problems}, status=422)
+        profile = self.gateway.profile
+        sets = profile.zone_set_list()
+        zone_set = body.get("zone_set", self._active_set())
+        if not isinstance(zone_set, int) or isinstance(zone_set, bool) or not 0 <= zone_set < len(sets):
             return web.json_response({"ok": False, "errors": [
-                {"path": "zone_sets", "message": f"the active zone set {zone_set} does not exist"}]}, status=422)
+                {"path": "zone_set", "message": f"zone set {zone_set!r} does not exist (0..{len(sets) - 1})"}]},
+                status=422)
         if sets[zone_set].preset:
             return web.json_response({"ok": False, "errors": [
-                {"path": "zone_sets", "message": f"the active zone set uses the preset {sets[zone_set].preset!r};"
-                 " edit it in the profile file"}]}, status=422)
-        old = [z.model_dump(mode="json") for z in sets[zone_set].zones]
+                {"path": f"zone_sets[{zone_set}].preset", "message": f"zone set {zone_set} uses the preset "
+                 f"{sets[zone_set].preset!r}; edit it in the profile file"}]}, status=422)
+        w, h = self._frame_size()
+        loop = asyncio.get_running_loop()
         try:
-            zones = self._editor_zones(body.get("zones"), old)
-            new = profile_from_dict(set_zones(data, zone_set, zones), "zone editor")
+            entry = await loop.run_in_executor(None, self._propose, body, profile, zone_set, (h, w))
         except ProfileError as err:
             return web.json_response({"ok": False, "errors": error_list(err)}, status=422)
-        except (IndexError, KeyError, TypeError) as err:
+        except (IndexError, KeyError, TypeError, ValueError) as err:
             return web.json_response({"ok": False, "errors": [{"path": "zones", "message": str(err)}]}, status=422)
+        except RecursionError:
+            return web.json_response({"ok": False, "error": "the request is nested too deeply"}, status=400)
         now = time.monotonic()
-        self._proposals = {k: v for k, v in self._proposals.items() if now - v[0] < PROPOSAL_TTL_S}
+        self._proposals = {k: v for k, v in self._proposals.items() if now - v["t"] < PROPOSAL_TTL_S}
+        while len(self._proposals) >= MAX_PROPOSALS:  # the oldest validated edit gives way
+            self._proposals.pop(next(iter(self._proposals)))
         proposal = secrets.token_hex(8)
-        self._proposals[proposal] = (now, new, zones, profile.crc32())
+        entry["t"] = now
+        self._proposals[proposal] = entry
+        new = entry["new"]
         return web.json_response({"ok": True, "proposal": proposal, "crc32": f"{new.crc32():#010x}",
-                                  "current_crc32": f"{profile.crc32():#010x}",
-                                  "zones": [z["name"] for z in zones],
+                                  "current_crc32": f"{profile.crc32():#010x}", "zone_set": zone_set,
+                                  "zones": [z["name"] for z in entry["zones"]],
+                                  "lost": entry["lost"], "needs_confirmation": bool(entry["lost"]),
+                                  "protective_changed": entry["protective_changed"],
                                   "saves_to": getattr(self.gateway, "profile_path", None)})
 
     async def zones_apply(self, request: web.Request) -> web.Response:
         body = await self._json_body(request)
-        entry = self._proposals.pop(str(body.get("proposal", "")), None)
+        key = str(body.get("proposal", ""))
+        entry = self._proposals.get(key)
         if entry is None:
             return web.json_response({"ok": False, "error": "unknown or expired proposal: validate first"},
                                      status=409)
-        _, new, zones, base_crc = entry
+        new = entry["new"]
         old = self.gateway.profile
-        if old.crc32() != base_crc:
+        if old.crc32() != entry["base_crc"]:
+            self._proposals.pop(key, None)
             return web.json_response({"ok": False, "error": "the profile changed since validation: validate again"},
                                      status=409)
         if body.get("crc32") not in (None, f"{new.crc32():#010x}"):
             return web.json_response({"ok": False, "error": "CRC does not match the validated proposal"},
                                      status=409)
-        zone_set = self._active_set()
+        if entry["lost"] and body.get("confirm_lost") != entry["lost"]:  # the proposal stays: confirm and retry
+            return web.json_response({"ok": False, "lost": entry["lost"], "error": "this edit removes protection;"
+                                      " confirm exactly the listed losses (confirm_lost) to apply it"}, status=409)
+        self._proposals.pop(key, None)
+        zone_set = entry["zone_set"]
         try:
             self.gateway.apply_profile(new, origin="web")  # pipeline, profile CRC, every publisher
         except Exception as err:
@@ -588,14 +1059,17 @@ class WebServer:
         saved, save_error = None, None
         if path:
             try:
-                write_zones_to_file(Path(path), zone_set, zones)
+                await asyncio.get_running_loop().run_in_executor(
+                    None, write_zones_to_file, Path(path), zone_set, entry["zones"], entry["fences"], entry["masks"])
                 saved = str(path)
-            except (OSError, ProfileError, yaml.YAMLError, IndexError, KeyError, TypeError) as err:
+            except (OSError, ProfileError, ValueError, IndexError, KeyError, TypeError) as err:
                 save_error = f"applied, but not saved to {path}: {err}"
         self.profile_changes += 1
         self.gateway.events.emit("profile_changed", source="web", previous_crc32=f"{old.crc32():#010x}",
                                  crc32=f"{new.crc32():#010x}", zone_set=zone_set,
-                                 zones=[z["name"] for z in zones], saved_to=saved, error=save_error)
+                                 zones=[z["name"] for z in entry["zones"]], lost=entry["lost"],
+                                 confirmed=bool(entry["lost"]), protective_changed=entry["protective_changed"],
+                                 changes=entry["changes"], saved_to=saved, error=save_error)
         message = (f"Saved to {saved}." if saved else save_error if save_error
                    else "Applied in memory only: the gateway was started without a profile file.")
         return web.json_response({"ok": True, "crc32": f"{new.crc32():#010x}", "saved_to": saved,
@@ -604,9 +1078,15 @@ class WebServer:
     # --- live view --------------------------------------------------------------------------------
 
     async def live(self, request: web.Request) -> web.StreamResponse:
+        if not self._origin_ok(request):  # a page of another site must not watch the cell
+            return self._refuse(403, f"live view from {request.headers.get('Origin')} refused")
+        if len(self._clients) >= self.max_clients:
+            self.live_refused += 1
+            return self._refuse(503, f"the live view serves at most {self.max_clients} clients "
+                                     "(web.live_max_clients)")
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096)
         await ws.prepare(request)
-        client = _LiveClient(ws, self.can_write(request))
+        client = _LiveClient(ws, self.can_write(request), request.transport)
         self._clients.add(client)
         self.gateway.events.emit("web_client", action="connected", peer=request.remote)
         sender = asyncio.create_task(self._send_loop(client))
@@ -630,6 +1110,7 @@ class WebServer:
             message, client.pending = client.pending, None
             if message is None:
                 continue
+            client.skipped_in_row = 0
             try:
                 await client.ws.send_bytes(message)
                 client.sent += 1
@@ -638,22 +1119,6 @@ class WebServer:
 
 
 # --- definitions shared with the docs ----------------------------------------------------------------
-
-def minimum_distance(fps: float, processing_p99_s: float, stopping_time_s: float,
-                     k_mm_s: float = safety.K_WALKING_MM_S, c_mm: float = safety.C_DEFAULT_MM) -> dict:
-    """ISO 13855 S = K·T + C from the measured rate and processing p99 (gateway.safety's functions)."""
-    if not all(math.isfinite(v) for v in (fps, processing_p99_s, stopping_time_s, k_mm_s, c_mm)):
-        raise ValueError("every figure must be a finite number")
-    if k_mm_s < 0 or c_mm < 0:
-        raise ValueError("K and C must be >= 0")
-    t1 = safety.response_time_s(fps, processing_p99_s)
-    s_mm = safety.minimum_distance_mm(t1, stopping_time_s, c_mm=c_mm, k_mm_s=k_mm_s)
-    formula = (f"S = K·(t1 + t2) + C = {k_mm_s:g} mm/s × ({1000 / fps:.1f} ms + {processing_p99_s * 1000:.2f} ms"
-               f" + {stopping_time_s * 1000:.0f} ms) + {c_mm:g} mm = {s_mm:.0f} mm")
-    return {"frame_period_s": 1.0 / fps, "processing_p99_s": processing_p99_s, "sensor_response_s": t1,
-            "stopping_time_s": stopping_time_s, "total_time_s": t1 + stopping_time_s, "k_mm_s": k_mm_s,
-            "c_mm": c_mm, "s_mm": s_mm, "formula": formula}
-
 
 def modbus_map() -> dict:
     """The Modbus register map for the integrator view, from the fieldbus module's definitions if present."""
@@ -731,24 +1196,80 @@ def _plain(v: Any) -> Any:
     return str(v)
 
 
-def write_zones_to_file(path: Path, zone_set: int, zones: list[dict]) -> None:
-    """Replace the zones of one set in the profile file (other keys kept as written), atomically."""
-    raw = read_yaml(path) or {}
+def write_zones_to_file(path: Path, zone_set: int, zones: list[dict], fences: list | None = None,
+                        masks: list | None = None) -> None:
+    """Replace the zones of one set (and the fences / that set's masks when edited) in the profile file,
+    atomically, keeping every other key, the comments and the file's mode (ruamel.yaml round trip)."""
+    from ruamel.yaml import YAML
+    from ruamel.yaml.comments import CommentedMap, CommentedSeq
+
+    read_yaml(path)  # the project's hardened loader first: size cap, no alias expansion bombs
+    rt = YAML(typ="rt")
+    rt.preserve_quotes = True
+    rt.width = 110
+    with path.open(encoding="utf-8") as fh:
+        raw = rt.load(fh)
+    if raw is None:
+        raw = CommentedMap()
     if not isinstance(raw, dict):
         raise ProfileError("the profile file is not a mapping", str(path))
-    data = set_zones(raw, zone_set, zones)
-    profile_from_dict(json.loads(json.dumps(data)), str(path))  # never write a file that would not load
-    text = "# zones edited in the commissioning page\n" + yaml.safe_dump(data, sort_keys=False,
-                                                                        default_flow_style=None, width=110)
+
+    def flow(points: list) -> CommentedSeq:
+        seq = CommentedSeq()
+        for p in points:
+            pt = CommentedSeq([_short(v) for v in p])
+            pt.fa.set_flow_style()
+            seq.append(pt)
+        seq.fa.set_flow_style()
+        return seq
+
+    def zone_map(z: dict) -> CommentedMap:
+        m = CommentedMap()
+        for k, v in z.items():
+            m[k] = flow(v) if k == "polygon" and isinstance(v, list) else v
+        return m
+
+    set_zones(raw, zone_set, [zone_map(z) for z in zones])
+    if fences is not None:
+        raw["fences"] = [CommentedMap({**{k: v for k, v in f.items() if k != "line"}, "line": flow(f["line"])})
+                         if isinstance(f, dict) and isinstance(f.get("line"), list) else f for f in fences]
+    if masks is not None:
+        set_masks(raw, zone_set, [flow(m) if isinstance(m, list) else m for m in masks])
+    buf = io.StringIO()
+    rt.dump(raw, buf)
+    text = buf.getvalue()
+    mode = stat.S_IMODE(path.stat().st_mode)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, mode)
+        profile_from_dict(read_yaml(Path(tmp)) or {}, str(path))  # never put a file in place that would not load
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def set_masks(data: dict, zone_set: int, masks: list) -> dict:
+    """Put `masks` into zone set `zone_set` of raw profile data (set 0 = the top-level `masks`)."""
+    offset = 1 if (data.get("zones") or not data.get("zone_sets")) else 0
+    if zone_set < offset:
+        data["masks"] = masks
+    else:
+        data["zone_sets"][zone_set - offset]["masks"] = masks
+    return data
+
+
+def _short(v: Any) -> Any:
+    """A coordinate as written by a person: 12 rather than 12.0, one decimal place for the rest."""
+    if isinstance(v, float) and math.isfinite(v):
+        r = round(v, 1)
+        return int(r) if r == int(r) else r
+    return v
 
 
 # --- `thermal-gateway health` ------------------------------------------------------------------------
@@ -769,8 +1290,9 @@ def cmd_health(args: argparse.Namespace) -> int:
     profile = resolve_profile(args)
     url = args.url or health_url(profile)
     request = urllib.request.Request(url)
-    if profile.web.token:
-        request.add_header("Authorization", f"Bearer {profile.web.token}")
+    token = token_secret(profile.web)
+    if token:
+        request.add_header("Authorization", f"Bearer {token}")
     try:
         with urllib.request.urlopen(request, timeout=args.timeout) as response:  # noqa: S310 (local URL)
             body = response.read().decode(errors="replace")

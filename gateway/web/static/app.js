@@ -61,7 +61,8 @@ async function getJSON(url) {
 }
 
 async function postJSON(url, body) {
-  const r = await fetch(url, { method: "POST", headers: authHeaders({ "Content-Type": "application/json" }),
+  const r = await fetch(url, { method: "POST",
+                               headers: authHeaders({ "Content-Type": "application/json", "X-Gateway-Client": "page" }),
                                body: JSON.stringify(body) });
   let data;
   try { data = await r.json(); } catch (e) { data = { ok: false, error: await r.text() }; }
