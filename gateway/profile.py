@@ -23,17 +23,22 @@ MAX_ZONES = 16
 class Section(BaseModel):
     """Base of every profile section: unknown keys are errors, values are checked on assignment."""
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+    # allow_inf_nan=False: .inf / .nan (YAML or --set) are refused in every float of every section
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, allow_inf_nan=False)
 
 
 Port = Annotated[int, Field(ge=1, le=65535)]
-Point = tuple[float, float]
+Coordinate = Annotated[float, Field(ge=-100_000, le=100_000)]  # pixels (or 0..1 when normalized)
+Point = tuple[Coordinate, Coordinate]
+MAX_POLYGON_POINTS = 256  # a zone drawn by hand has a handful; 15,000 points blocked the loop (issue 19)
 
 
 def _polygons(v: list[list[Point]]) -> list[list[Point]]:
     for i, poly in enumerate(v):
         if len(poly) < 3:
             raise ValueError(f"[{i}] needs at least 3 points")
+        if len(poly) > MAX_POLYGON_POINTS:
+            raise ValueError(f"[{i}] has {len(poly)} points; at most {MAX_POLYGON_POINTS}")
     return v
 
 
@@ -48,7 +53,7 @@ class SyntheticConfig(Section):
     seed: int = 1
     scenario: str = "demo"  # a built-in scenario name or a path to a scenario YAML file
     mounting_height_m: float = Field(3.0, gt=0.5, le=20)
-    speed: float = Field(1.0, ge=0)  # 1 = real time, 0 = as fast as possible
+    speed: float = Field(1.0, ge=0, le=1000)  # 1 = real time, 0 = as fast as possible
     loop: bool = True
     hfov_deg: float = Field(57.0, gt=5, lt=170)  # Lepton 3.5: 57 degrees horizontal
     noise_k: float = Field(0.018, ge=0, le=5)  # temporal noise per pixel and frame (see docs/synthetic.md)
@@ -67,9 +72,9 @@ class ReplayConfig(Section):
     """A recording folder (frames.npy, labels.csv, meta.json), an image sequence or a .y16 file."""
 
     path: str = ""
-    speed: float = Field(1.0, ge=0)
+    speed: float = Field(1.0, ge=0, le=1000)
     loop: bool = False
-    fps: float | None = Field(None, gt=0)  # overrides meta.json
+    fps: float | None = Field(None, gt=0, le=1000)  # overrides meta.json
     units: Literal["celsius", "kelvin", "centikelvin", "raw14"] | None = None  # overrides meta.json
     kelvin_per_count: float = Field(0.04, gt=0)  # for raw14
     width: int | None = Field(None, ge=1)  # for raw .y16 files
@@ -83,8 +88,8 @@ class PureThermalConfig(Section):
     device: str | None = None  # force a /dev/videoN node (skips discovery)
     telemetry: bool = True  # ask for 160x122 (telemetry rows), fall back to 160x120
     ffc_mode: Literal["auto", "manual"] = "auto"
-    reopen_after_s: float = Field(2.0, gt=0)
-    max_backoff_s: float = Field(30.0, gt=0)
+    reopen_after_s: float = Field(2.0, gt=0, le=60)
+    max_backoff_s: float = Field(30.0, gt=0, le=600)
 
 
 class SourceConfig(Section):
@@ -145,6 +150,14 @@ class PresenceConfig(Section):
     teach: Literal["off", "optional", "required"] = "optional"
     teach_duration_s: float = Field(30.0, ge=5.0, le=600.0)  # how long a teach-in learns (>= one cycle)
 
+    @field_validator("human_band_k")
+    @classmethod
+    def _band_ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = v
+        if not 0 < lo < hi <= 100:
+            raise ValueError(f"needs 0 < low < high <= 100 kelvin, e.g. [2, 20]; got [{lo:g}, {hi:g}]")
+        return v
+
 
 class Mog2Config(Section):
     """OpenCV MOG2 + contour-area threshold baseline (needs the `opencv` extra)."""
@@ -171,8 +184,8 @@ class ZoneConfig(Section):
 
     name: str = Field(min_length=1, max_length=32)
     role: Literal["protective", "warning", "monitor"]
-    polygon: list[Point] | None = None
-    rect: tuple[float, float, float, float] | None = None  # x0, y0, x1, y1
+    polygon: list[Point] | None = Field(None, max_length=MAX_POLYGON_POINTS)
+    rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None  # x0, y0, x1, y1
     normalized: bool = False  # coordinates in 0..1 of the frame width/height
     min_blob_px: int | None = Field(None, ge=1)  # pixels of one blob inside the zone to count as occupied
 
@@ -243,20 +256,28 @@ class FenceConfig(Section):
 class SafetyConfig(Section):
     """The state machine: restart interlock, timings, fault handling."""
 
+    # Every timing is bounded (docs/safety.md, "Bounds"): a watchdog that waits a day watches nothing.
     restart: Literal["auto", "manual"] = "manual"
-    clear_time_s: float = Field(1.0, ge=0)
-    frame_timeout_s: float = Field(0.5, gt=0)
-    fault_clear_s: float = Field(1.0, ge=0)  # a fault condition must be gone this long before it clears
-    plc_watchdog_s: float = Field(0.0, ge=0)  # 0 disables the PLC life-sign watchdog
-    switch_time_s: float = Field(1.0, ge=0)  # zone-set switch: the more restrictive layout applies this long
+    clear_time_s: float = Field(1.0, ge=0, le=60)
+    frame_timeout_s: float = Field(0.5, ge=0.05, le=2.0)
+    fault_clear_s: float = Field(1.0, ge=0, le=60)  # a fault condition must be gone this long before it clears
+    plc_watchdog_s: float = Field(0.0, ge=0, le=10)  # 0 disables the PLC life-sign watchdog
+    switch_time_s: float = Field(1.0, ge=0, le=10)  # zone-set switch: the more restrictive layout applies this long
     ffc_stop: bool = True  # FFC blind time is a STOP (fault FFC_BLIND)
-    frozen_frames: int = Field(3, ge=2)  # this many identical consecutive frames outside FFC = frozen
-    min_valid_c: float = -40.0
-    max_valid_c: float = 400.0
-    tamper_uniform_k: float = Field(0.3, gt=0)  # scene spread (p99-p1) below this = masked camera
-    tamper_shift_k: float = Field(15.0, gt=0)  # scene median jump beyond this = blinded/covered
-    expected_shape: tuple[int, int] | None = None  # (height, width); None = the first frame's shape
+    frozen_frames: int = Field(3, ge=2, le=100)  # this many identical consecutive frames outside FFC = frozen
+    min_valid_c: float = Field(-40.0, ge=-273.15, le=1000)
+    max_valid_c: float = Field(400.0, ge=-273.15, le=1000)
+    tamper_uniform_k: float = Field(0.3, gt=0, le=10)  # scene spread (p99-p1) below this = masked camera
+    tamper_shift_k: float = Field(15.0, gt=0, le=200)  # scene median jump beyond this = blinded/covered
+    # (height, width); None = the first frame's shape
+    expected_shape: tuple[Annotated[int, Field(ge=2, le=4096)], Annotated[int, Field(ge=2, le=4096)]] | None = None
     shutdown_grace_s: float = Field(0.3, ge=0.2, le=5.0)  # the final STOP is served this long before closing
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SafetyConfig:
+        if self.min_valid_c >= self.max_valid_c:
+            raise ValueError(f"min_valid_c: must be below max_valid_c ({self.min_valid_c:g} >= {self.max_valid_c:g})")
+        return self
 
 
 class TlsConfig(Section):
@@ -354,7 +375,7 @@ class LoggingConfig(Section):
     level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
     event_log: str = "events.jsonl"  # relative to the working directory; "" disables persistence
     max_events: int = Field(10000, ge=100)
-    status_interval_s: float = Field(1.0, gt=0)
+    status_interval_s: float = Field(1.0, gt=0, le=3600)
 
 
 class MountingConfig(Section):
@@ -393,6 +414,10 @@ class Profile(Section):
 
     @model_validator(mode="after")
     def _unique_names(self) -> Profile:
+        try:
+            _polygons(self.detector.presence.mask)
+        except ValueError as err:
+            raise ValueError(f"detector.presence.mask{err}") from None
         if self.masks and not self.zones and self.zone_sets:
             raise ValueError("masks: the top-level masks belong to the top-level zones (set 0), and there are "
                              "none; give them as zone_sets[0].masks")
@@ -474,6 +499,8 @@ def _format_errors(err: ValidationError) -> str:
             msg = "unknown key (not part of the profile schema; check the spelling in docs/profile.md)"
         elif e["type"] == "literal_error":
             msg = f"{msg}; got {e.get('input')!r}"
+        elif e["type"] == "finite_number":
+            msg = f"must be a finite number (not .inf or .nan); got {e.get('input')!r}"
         elif e["type"] in ("less_than_equal", "greater_than_equal", "less_than", "greater_than"):
             msg = f"{msg}; got {e.get('input')!r}"
         if re.match(r"^[a-z_\[\]0-9.]+: ", msg):  # the validator already named a deeper key
@@ -495,18 +522,97 @@ def profile_from_dict(data: Any, source: str = "") -> Profile:
         raise ProfileError(_format_errors(err), source) from None
 
 
+# Hostile YAML (issue 19): a profile is a few kilobytes written by a person. Aliases are allowed a few times
+# (a polygon shared by two zone sets), never enough to expand into a billion nodes; nesting is shallow.
+MAX_PROFILE_BYTES = 1024 * 1024
+MAX_SET_VALUE_BYTES = 64 * 1024
+MAX_YAML_ALIASES = 32
+MAX_YAML_NODES = 200_000  # after alias expansion: every value of the loaded data counted where it is used
+MAX_YAML_DEPTH = 32
+
+
+class _LimitedLoader(yaml.SafeLoader):
+    """SafeLoader that refuses more than MAX_YAML_ALIASES aliases and nesting beyond MAX_YAML_DEPTH."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._aliases = 0
+        self._depth = 0
+
+    def compose_node(self, parent, index):  # noqa: ANN001, ANN201 - PyYAML's signature
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_YAML_ALIASES:
+                raise _YamlLimit(f"more than {MAX_YAML_ALIASES} YAML aliases (*name): refused "
+                                 "(alias bombs expand a small file into gigabytes)")
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise _YamlLimit(f"nested deeper than {MAX_YAML_DEPTH} levels: refused")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+class _YamlLimit(Exception):
+    """A YAML document beyond the limits above (never a yaml.YAMLError, so it is not misreported)."""
+
+
+def _count_nodes(data: Any) -> None:
+    """Refuse data that expands (through shared aliases) beyond MAX_YAML_NODES values; iterative, bounded."""
+    stack, seen = [data], 0
+    while stack:
+        node = stack.pop()
+        seen += 1
+        if seen > MAX_YAML_NODES:
+            raise _YamlLimit(f"more than {MAX_YAML_NODES} values after expanding aliases: refused")
+        if isinstance(node, dict):
+            stack.extend(node.keys())
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+
+
+def safe_yaml(text: str) -> Any:
+    """yaml.safe_load with the limits above. Raises yaml.YAMLError or _YamlLimit."""
+    loader = _LimitedLoader(text)
+    try:
+        data = loader.get_single_data()
+    finally:
+        loader.dispose()
+    _count_nodes(data)
+    return data
+
+
+def _yaml_problem(err: Exception) -> str:
+    if isinstance(err, _YamlLimit):
+        return str(err)
+    if isinstance(err, RecursionError):
+        return f"nested deeper than {MAX_YAML_DEPTH} levels: refused"
+    mark = getattr(err, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+    return f"not valid YAML{where}: {getattr(err, 'problem', None) or err}"
+
+
 def read_yaml(path: str | Path) -> Any:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        if p.is_dir():
+            raise ProfileError("is a directory, not a profile file", str(p))
+        with p.open("rb") as fh:
+            raw = fh.read(MAX_PROFILE_BYTES + 1)  # never read more than the cap, whatever the file is
     except OSError as err:
         raise ProfileError(f"cannot read the profile: {err.strerror}", str(p)) from None
+    if len(raw) > MAX_PROFILE_BYTES:
+        raise ProfileError(f"larger than {MAX_PROFILE_BYTES // 1024} KiB: refused (a profile is a few KiB)", str(p))
     try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ProfileError(f"not valid YAML{where}: {getattr(err, 'problem', err)}", str(p)) from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ProfileError(f"not UTF-8 text (byte {err.start})", str(p)) from None
+    try:
+        return safe_yaml(text)
+    except (yaml.YAMLError, _YamlLimit, RecursionError) as err:
+        raise ProfileError(_yaml_problem(err), str(p)) from None
 
 
 _SET_RE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\[\d+\])*)(?:\.([A-Za-z_][A-Za-z0-9_]*(?:\[\d+\])*))*$")
@@ -518,8 +624,12 @@ def apply_override(data: dict, assignment: str) -> None:
     key = key.strip()
     if not sep or not key or not _SET_RE.match(key):
         raise ProfileError(f"--set {assignment!r}: expected KEY=VALUE with a dotted key, e.g. modbus.port=15020")
+    if len(raw) > MAX_SET_VALUE_BYTES:
+        raise ProfileError(f"--set {key}: value longer than {MAX_SET_VALUE_BYTES // 1024} KiB: refused")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
+        value = safe_yaml(raw) if raw.strip() else ""
+    except (_YamlLimit, RecursionError) as err:
+        raise ProfileError(f"--set {key}: {_yaml_problem(err)}") from None
     except yaml.YAMLError:
         value = raw
     parts: list[str | int] = []

@@ -1,0 +1,140 @@
+"""Attacks on the profile (issue 19 points 2, 3, 6, 10): hostile YAML, non-finite numbers, unbounded
+timings, a protective zone too small to trip, protection removed by an edit.
+
+Each is refused with the key path and exit status 2 before any port opens (the CLI runs for real), or,
+for an edit of a running gateway, passes through STOP as docs/safety.md says.
+"""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from gateway.profile import MAX_PROFILE_BYTES, ProfileError, load_profile, profile_from_dict
+from tests.conftest import ROOT, free_port
+
+BILLION_LAUGHS = "".join(
+    f"{chr(97 + i)}: &{chr(97 + i)} [{', '.join([f'*{chr(96 + i)}'] * 9) if i else ', '.join(['lol'] * 9)}]\n"
+    for i in range(9))
+
+
+def run_cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "gateway", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def refused_before_any_port(tmp_path: Path, text: str, *overrides: str) -> str:
+    """Run `run` on a profile; assert exit 2, a one-line error, no web port opened. Returns stderr."""
+    web_port = free_port()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    res = run_cli("run", "--profile", str(bad), f"--set=web.port={web_port}", *[f"--set={o}" for o in overrides],
+                  "--seconds", "5")
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    with socket.socket() as s:
+        assert s.connect_ex(("127.0.0.1", web_port)) != 0
+    return res.stderr
+
+
+# --- hostile YAML (point 10) -------------------------------------------------------------------------
+
+def test_a_billion_laughs_profile_fails_fast_with_one_line_and_exit_2(tmp_path: Path) -> None:
+    assert len(BILLION_LAUGHS) < 600
+    t0 = time.monotonic()
+    err = refused_before_any_port(tmp_path, BILLION_LAUGHS)
+    assert "aliases" in err
+    print(f"billion laughs refused in {time.monotonic() - t0:.2f} s (process start included)")
+
+
+def test_a_billion_laughs_in_a_set_value_is_refused() -> None:
+    value = "[" + ", ".join(["*a"] * 40) + "]"
+    with pytest.raises(ProfileError, match="aliases"):
+        load_profile(None, overrides=[f"description={{a: &a [x, y], b: {value}}}"])
+    with pytest.raises(ProfileError, match="aliases"):
+        load_profile(None, overrides=["description={" + BILLION_LAUGHS.strip().replace("\n", ", ") + "}"])
+
+
+def test_a_few_aliases_are_still_fine(tmp_path: Path) -> None:
+    p = tmp_path / "shared.yaml"
+    p.write_text("zones:\n  - {name: robot, role: protective, polygon: &cell [[10, 10], [60, 10], [60, 50]]}\n"
+                 "zone_sets:\n  - name: b\n    zones: [{name: robot, role: protective, polygon: *cell}]\n")
+    assert load_profile(p).zone_sets[0].zones[0].polygon == load_profile(p).zones[0].polygon
+
+
+def test_deep_nesting_and_a_huge_file_are_refused(tmp_path: Path) -> None:
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("description: " + "[" * 5000 + "]" * 5000 + "\n")
+    with pytest.raises(ProfileError, match="nested deeper"):
+        load_profile(deep)
+    big = tmp_path / "big.yaml"
+    big.write_text("description: '" + "x" * (MAX_PROFILE_BYTES + 10) + "'\n")
+    with pytest.raises(ProfileError, match="larger than"):
+        load_profile(big)
+
+
+def test_a_profile_that_is_a_directory_or_binary_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(ProfileError, match="directory"):
+        load_profile(tmp_path)
+    b = tmp_path / "b.yaml"
+    b.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ProfileError, match="UTF-8"):
+        load_profile(b)
+
+
+# --- non-finite numbers, unbounded timings, ordered pairs (point 6) ----------------------------------
+
+@pytest.mark.parametrize(("override", "path"), [
+    ("safety.frame_timeout_s=.inf", "safety.frame_timeout_s"),
+    ("safety.clear_time_s=.nan", "safety.clear_time_s"),
+    ("safety.fault_clear_s=-.inf", "safety.fault_clear_s"),
+    ("source.synthetic.fps=.inf", "source.synthetic.fps"),
+    ("detector.presence.margin_sigma=.nan", "detector.presence.margin_sigma"),
+    ("zones[0].polygon=[[0, 0], [.inf, 0], [5, 5]]", "zones[0].polygon[1][0]"),
+    ("canopen.tpdo_inhibit_ms=.inf", "canopen.tpdo_inhibit_ms"),
+])
+def test_non_finite_numbers_are_refused_everywhere_with_the_key_path(override: str, path: str) -> None:
+    with pytest.raises(ProfileError, match=r"finite") as err:
+        load_profile(ROOT / "profiles" / "demo.yaml", overrides=[override])
+    assert f"{path}:" in str(err.value)
+
+
+def test_non_finite_numbers_in_the_yaml_file_are_refused(tmp_path: Path) -> None:
+    err = refused_before_any_port(tmp_path, "safety:\n  frame_timeout_s: .inf\n")
+    assert "safety.frame_timeout_s: must be a finite number" in err
+
+
+@pytest.mark.parametrize(("override", "path"), [
+    ("safety.frame_timeout_s=1000000", "safety.frame_timeout_s"),
+    ("safety.frame_timeout_s=2.5", "safety.frame_timeout_s"),
+    ("safety.clear_time_s=3600", "safety.clear_time_s"),
+    ("safety.fault_clear_s=100", "safety.fault_clear_s"),
+    ("safety.plc_watchdog_s=60", "safety.plc_watchdog_s"),
+    ("safety.switch_time_s=60", "safety.switch_time_s"),
+    ("safety.shutdown_grace_s=0.05", "safety.shutdown_grace_s"),
+    ("safety.shutdown_grace_s=60", "safety.shutdown_grace_s"),
+    ("safety.frozen_frames=100000", "safety.frozen_frames"),
+    ("safety.expected_shape=[0, 0]", "safety.expected_shape[0]"),
+    ("detector.presence.human_band_k=[20, 2]", "detector.presence.human_band_k"),
+    ("safety.min_valid_c=500", "safety.min_valid_c"),
+])
+def test_timings_are_bounded_and_pairs_ordered_with_the_key_path(override: str, path: str) -> None:
+    with pytest.raises(ProfileError) as err:
+        load_profile(ROOT / "profiles" / "demo.yaml", overrides=[override])
+    assert f"{path}:" in str(err.value)
+
+
+def test_an_unbounded_frame_timeout_is_refused_by_run_before_any_port(tmp_path: Path) -> None:
+    err = refused_before_any_port(tmp_path, "name: x\n", "safety.frame_timeout_s=1000000")
+    assert "safety.frame_timeout_s: Input should be less than or equal to 2" in err
+
+
+def test_a_polygon_with_thousands_of_points_is_refused() -> None:
+    poly = [[i % 100, i // 100] for i in range(1000)]
+    with pytest.raises(ProfileError, match=r"zones\[0\].polygon"):
+        profile_from_dict({"zones": [{"name": "a", "role": "protective", "polygon": poly}]})
