@@ -70,6 +70,7 @@ HANDLERS = {
     "events": "gateway.events:cmd_events",
     "devices": "gateway.sources.purethermal:cmd_devices",
     "health": "gateway.web.server:cmd_health",
+    "teach": "gateway.web.client:cmd_teach",
     "bench": "gateway.bench:cmd_bench",
 }
 
@@ -126,6 +127,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_profile_args(p)
     p.add_argument("--url", help="health URL (default: from the profile's web.host/web.port)")
     p.add_argument("--timeout", type=float, default=2.0)
+
+    p = sub.add_parser("teach", help="start, cancel or show the teach-in of the running gateway")
+    _add_profile_args(p)
+    p.add_argument("action", choices=("start", "cancel", "status"))
+    p.add_argument("--url", help="the gateway's base URL (default: from the profile's web.host/web.port)")
+    p.add_argument("--token-file", type=Path, help="file holding the access token (else $THERMAL_GATEWAY_TOKEN)")
+    p.add_argument("--confirm-empty", action="store_true",
+                   help="start: you confirm that the cell is empty and the machinery runs its normal cycle")
+    p.add_argument("--timeout", type=float, default=5.0)
 
     p = sub.add_parser("bench", help="run the benchmarks and print figures")
     p.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
