@@ -489,3 +489,109 @@ def test_health_command_against_a_gateway_process_like_the_docker_healthcheck(tm
         _, err = proc.communicate(timeout=15)
     assert proc.returncode == 0, err[-2000:]
     assert cli_main(health) == 1 and "unreachable" in capsys.readouterr().err
+
+
+# --- reset and teach-in from the page and the CLI ---------------------------------------------------
+
+def wait_status(gt, predicate, timeout: float = 20.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        status = json.loads(http("GET", gt.url("/status"))[1])
+        if predicate(status):
+            return status
+        time.sleep(0.1)
+    raise AssertionError(f"/status never matched; last: {status['telegram']} {status.get('teach')}")
+
+
+def test_reset_button_answers_the_pipelines_refusal_then_resets_like_coil_0(shared_data, tmp_path):
+    profile = replay_profile(shared_data, tmp_path, "safety.restart=manual")
+    with GatewayThread(profile) as gt:
+        refusal = gt.on_loop(gt.gateway.pipeline.reset_refusal)
+        if refusal:  # warming up, or a zone not yet clear long enough: the same reason coil 0 would log
+            status, body, _ = http("POST", gt.url("/api/reset"), {})
+            assert status == 409 and json.loads(body)["error"]
+        wait_status(gt, lambda s: s["telegram"]["flags"] & 1)  # WAITING_FOR_RESET
+        assert gt.on_loop(gt.gateway.pipeline.reset_refusal) == ""
+        status, body, _ = http("POST", gt.url("/api/reset"), {})
+        assert status == 202 and json.loads(body)["ok"]
+        wait_status(gt, lambda s: s["telegram"]["state"] != "STOP")
+        accepted = [e for e in gt.gateway.events.recent if e["kind"] == "reset_accepted"]
+        assert accepted and accepted[-1]["source"] == "web"
+        status, _, _ = http("POST", gt.url("/api/reset"), b"", headers={"Content-Type": "text/plain"})
+        assert status == 415  # a simple (form-like) request never resets
+
+
+def test_teach_in_from_the_api_needs_confirmation_shows_progress_and_cancels(shared_data, tmp_path):
+    profile = replay_profile(shared_data, tmp_path, f"data_dir={tmp_path}", "detector.presence.teach_duration_s=30")
+    with GatewayThread(profile) as gt:
+        status, body, _ = http("POST", gt.url("/api/teach"), {"action": "start"})
+        assert status == 400 and "cell is empty" in json.loads(body)["error"]
+        assert http("POST", gt.url("/api/teach"), {"action": "dance"})[0] == 400
+        wait_status(gt, lambda s: gt.on_loop(gt.gateway.pipeline.teach_refusal) == "")
+        status, body, _ = http("POST", gt.url("/api/teach"), {"action": "start", "confirm_empty": True})
+        assert status == 202, body
+        s = wait_status(gt, lambda s: s["teach"]["teaching"])
+        assert s["telegram"]["state"] == "STOP" and s["telegram"]["flags"] & 32  # Flag.TEACHING
+        assert 0 <= s["teach"]["progress"] <= 1 and s["teach"]["total_s"] == 30
+        status, body, _ = http("POST", gt.url("/api/teach"), {"action": "start", "confirm_empty": True})
+        assert status == 409 and "already running" in json.loads(body)["error"]
+        assert http("POST", gt.url("/api/teach"), {"action": "cancel"})[0] == 202
+        wait_status(gt, lambda s: not s["teach"]["teaching"])
+        status, body, _ = http("POST", gt.url("/api/teach"), {"action": "cancel"})
+        assert status == 409 and "no teach-in" in json.loads(body)["error"]
+        kinds = [e["kind"] for e in gt.gateway.events.recent]
+        assert "teach_started" in kinds
+
+
+def test_teach_command_drives_a_running_gateway_process(tmp_path, capsys):
+    import hashlib
+    import signal
+    import subprocess
+    import sys
+    web, modbus = free_port(), free_port()
+    token_file = tmp_path / "token"
+    token_file.write_text("s3cret\n")
+    sha = hashlib.sha256(b"s3cret").hexdigest()
+    sets = ["--set", f"web.port={web}", "--set", f"modbus.port={modbus}", "--set", f"web.token_sha256={sha}",
+            "--set", f"logging.event_log={tmp_path / 'events.jsonl'}", "--set", f"data_dir={tmp_path}"]
+    proc = subprocess.Popen([sys.executable, "-m", "gateway", "run", "--profile", "profiles/demo.yaml", *sets],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    url = f"http://127.0.0.1:{web}"
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and proc.poll() is None:
+            if http("GET", f"{url}/status")[0] == 200 if _listening(web) else False:
+                break
+            time.sleep(0.2)
+        assert cli_main(["teach", "status", "--url", url]) == 0
+        assert "teach-in: mode=optional teaching=False" in capsys.readouterr().out
+        assert cli_main(["teach", "start", "--url", url, "--token-file", str(token_file)]) == 2
+        assert "--confirm-empty" in capsys.readouterr().err
+        assert cli_main(["teach", "start", "--url", url, "--confirm-empty"]) == 1  # no token: read-only
+        assert "read-only" in capsys.readouterr().err
+        deadline = time.monotonic() + 20
+        while True:  # the gateway refuses while warming up, with its reason
+            code = cli_main(["teach", "start", "--url", url, "--token-file", str(token_file), "--confirm-empty"])
+            out, err = capsys.readouterr()
+            if code == 0 or time.monotonic() > deadline:
+                break
+            assert "refused (HTTP 409)" in err
+            time.sleep(0.3)
+        assert code == 0 and "teach-in start requested" in out
+        deadline = time.monotonic() + 10
+        while "teaching=True" not in out and time.monotonic() < deadline:
+            cli_main(["teach", "status", "--url", url])
+            out = capsys.readouterr().out
+        assert "teaching=True" in out and "state=STOP" in out
+        assert cli_main(["teach", "cancel", "--url", url, "--token-file", str(token_file)]) == 0
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=15)
+    assert proc.returncode == 0, err[-2000:]
+    assert cli_main(["teach", "status", "--url", url, "--timeout", "1"]) == 1
+
+
+def _listening(port: int) -> bool:
+    import socket
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0

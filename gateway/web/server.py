@@ -556,9 +556,17 @@ class WebServer:
         except Exception:
             log.exception("Pipeline.teach_info failed")
             return None
-        if value is None:
+        if not isinstance(value, dict):
             return None
-        return _plain(value) if not isinstance(value, dict) else {str(k): _plain(v) for k, v in value.items()}
+        out = {str(k): _plain(v) for k, v in value.items()}
+        running = getattr(self._pipeline(), "teaching", None)
+        start = getattr(running, "start_t", None)
+        if out.get("teaching") and isinstance(start, int | float):  # progress for the page
+            total = float(self.gateway.profile.detector.presence.teach_duration_s)
+            elapsed = max(0.0, self.gateway.now() - start)
+            out.update(elapsed_s=round(elapsed, 1), total_s=total,
+                       progress=round(min(1.0, elapsed / total), 3) if total > 0 else None)
+        return out
 
     def _blobs(self) -> list[dict]:
         det = getattr(self._pipeline(), "last_detection", None)
@@ -927,7 +935,7 @@ class WebServer:
                 return web.json_response({"ok": False, "error": refusal}, status=409)
         else:
             info = self.teach_info() or {}
-            if info.get("running") is False or info.get("state") in ("idle", "done", "none"):
+            if info.get("teaching") is False:
                 return web.json_response({"ok": False, "error": "no teach-in is running"}, status=409)
         request_teach(action, "web")
         return web.json_response({"ok": True, "action": action, "message": f"teach-in {action} requested"},
