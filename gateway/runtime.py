@@ -43,6 +43,13 @@ class Publisher(Protocol):
 
     def stats(self) -> dict: ...
 
+    # Optional: `linger_s() -> float`, how long the publisher must go on serving the final STOP telegram
+    # before `stop()` (Modbus: two poll periods of every connected client). See `Gateway.shutdown_grace_s`.
+
+
+DEFAULT_SHUTDOWN_GRACE_S = 0.3  # when the profile has no safety.shutdown_grace_s
+MAX_SHUTDOWN_GRACE_S = 5.0  # a publisher asking for more is capped here (a stop must not hang)
+
 
 # profile section -> "module:Class"; each is built only when `<section>.enabled` is true.
 PUBLISHERS: dict[str, str] = {
@@ -91,6 +98,10 @@ class RuntimeStats:
     frames: int = 0
     telegrams: int = 0
     watchdog_stops: int = 0
+    # Telegrams that came too late for the safety timing (/metrics late_telegrams_total): a frame's
+    # telegram published more than safety.frame_timeout_s after the frame's capture (realtime sources
+    # only), or a watchdog tick that ran more than one watchdog period after it was due.
+    late_telegrams: int = 0
     source_errors: int = 0
     started: float = field(default_factory=time.monotonic)
     processing_us: deque = field(default_factory=lambda: deque(maxlen=1000))
@@ -252,6 +263,8 @@ class Gateway:
                 continue
             now = self.now(frame)
             telegram = self.pipeline.process(frame, self.inbox.take(), now)
+            if self.realtime and time.monotonic() - frame.t > self.profile.safety.frame_timeout_s:
+                self.stats.late_telegrams += 1
             self.stats.frames += 1
             self.stats.frame_times.append(frame.t)
             self.stats.processing_us.append(telegram.processing_us)
@@ -276,11 +289,16 @@ class Gateway:
     async def _watchdog(self) -> None:
         # a fine period, so a stalled camera is STOP within frame_timeout_s plus a few ms
         period = min(0.02, self.profile.safety.frame_timeout_s / 4)
+        due = time.monotonic() + period
         while not self._stop.is_set():
-            await asyncio.sleep(period)
+            await asyncio.sleep(max(0.0, due - time.monotonic()))
+            now = time.monotonic()
+            if now - due > period:  # the loop was blocked: this tick (and any STOP it brings) is late
+                self.stats.late_telegrams += 1
+            due = max(due + period, now)  # no catching up after a stall
             if not self.realtime:
                 continue  # virtual time: frames are the clock
-            telegram = self.pipeline.tick(self.inbox.take(), time.monotonic())
+            telegram = self.pipeline.tick(self.inbox.take(), now)
             if telegram is not None:
                 self.stats.watchdog_stops += 1
                 self._publish(telegram)
@@ -318,6 +336,19 @@ class Gateway:
             "profile": {"name": self.profile.name, "crc32": f"{self.profile.crc32():#010x}"},
             "publishers": {p.name: p.stats() for p in self.publishers},
         }
+
+    def shutdown_grace_s(self, publishers: list[Publisher] | None = None) -> float:
+        """How long the final STOP telegram is served before the publishers stop:
+        max(safety.shutdown_grace_s, every publisher's linger_s()), capped at MAX_SHUTDOWN_GRACE_S."""
+        grace = float(getattr(self.profile.safety, "shutdown_grace_s", DEFAULT_SHUTDOWN_GRACE_S))
+        for pub in self.publishers if publishers is None else publishers:
+            linger = getattr(pub, "linger_s", None)
+            if callable(linger):
+                try:
+                    grace = max(grace, float(linger()))
+                except Exception:
+                    log.exception("publisher %s: linger_s failed", pub.name)
+        return min(max(grace, 0.0), MAX_SHUTDOWN_GRACE_S)
 
     def request_stop(self) -> None:
         self._stop.set()
@@ -366,6 +397,15 @@ class Gateway:
         finally:
             final = self.pipeline.shutdown(self.now())
             self._publish(final)
+            # The last thing a PLC reads must be this STOP: keep serving it (nothing else is published:
+            # the frame and watchdog tasks have ended) for the grace before any connection closes.
+            grace = self.shutdown_grace_s(started)
+            if grace > 0 and started:
+                log.info("shutdown: serving the final STOP telegram for %.3f s before closing", grace)
+                try:
+                    await asyncio.sleep(grace)
+                except asyncio.CancelledError:  # cancelled from outside: close now
+                    pass
             for pub in reversed(started):
                 try:
                     await pub.stop()

@@ -259,14 +259,21 @@ def test_zone_set_write_selects_it_and_a_set_that_does_not_exist_gets_illegal_da
         async with serving() as (pub, inbox, events), client(pub.port) as c:
             bad = await c.write_register(1, 2, device_id=1)  # only sets 0 and 1 exist
             assert bad.isError() and bad.exception_code == 3
-            assert inbox.take().zone_set is None
+            # ... and the request reaches the safety logic, which raises CONFIG_ERROR (STOP) for it
+            cmds = inbox.take()
+            assert cmds.zone_set == 2 and cmds.zone_set_source.startswith("modbus ")
             assert events.recent[-1]["kind"] == "write_refused"
             ok = await c.write_register(1, 1, device_id=1)
             assert not ok.isError()
             cmds = inbox.take()
             assert cmds.zone_set == 1 and cmds.zone_set_source.startswith("modbus ")
+            # holding register 1 reads back the ACTIVE set: still 0 until the safety logic switched
+            regs = (await c.read_holding_registers(1, count=4, device_id=1)).registers
+            assert regs == [0, 2, 2, 0b01]  # zone set 0: robot (protective), aisle (warning)
+            pub.publish(telegram(1, active_zone_set=1))
             regs = (await c.read_holding_registers(1, count=4, device_id=1)).registers
             assert regs == [1, 2, 1, 0b1]  # zone set 1 has one protective zone
+            assert (await c.read_input_registers(30, count=1, device_id=1)).registers == [1]
     run(scenario())
 
 
@@ -285,8 +292,11 @@ def test_writes_to_read_only_registers_get_illegal_data_address_and_change_nothi
             assert (await c.read_holding_registers(0, count=19, device_id=1)).registers == before
             assert inbox.take().plc_lifesign is None
             refused = [e for e in events.recent if e["kind"] == "write_refused"]
-            assert len(refused) == 4 and refused[0]["address"] == 9
+            assert len(refused) == 1 and refused[0]["address"] == 9 and refused[0]["count"] == 1
             assert pub.stats()["refused_writes"] == 4
+        # the three after the first, in one event when the interval ends (here: at stop)
+        summary = [e for e in events.recent if e["kind"] == "write_refused"][-1]
+        assert summary["count"] == 3 and summary["summary"] is True and summary["address"] == 7
     run(scenario())
 
 
@@ -311,7 +321,8 @@ def test_writes_from_a_peer_outside_write_allow_are_refused_and_logged(caplog):
             assert inbox.take() == type(inbox.take())()  # nothing arrived
             assert (await c.read_input_registers(0, count=28, device_id=1)).registers == telegram(3).registers()
             refused = [e for e in events.recent if e["kind"] == "write_refused"]
-            assert len(refused) == 3 and all(e["reason"] == "peer not in modbus.write_allow" for e in refused)
+            assert len(refused) == 1 and refused[0]["reason"] == "peer not in modbus.write_allow"
+            assert pub.stats()["refused_writes"] == 3
             connected = [e for e in events.recent if e["kind"] == "client_connected"]
             assert connected[0]["write_allowed"] is False
 
@@ -364,9 +375,9 @@ def test_another_unit_id_gets_gateway_target_failed_to_respond():
     (struct.pack(">BHHB", 4, 0, 1, 0), 3),  # wrong length
     (struct.pack(">BHH", 5, 0, 0x1234), 3),  # coil value neither 0x0000 nor 0xFF00
     (struct.pack(">BHHBH", 16, 0, 2, 2, 1), 3),  # byte count does not match quantity
-    (struct.pack(">BHH", 4, 20, 10), 2),  # beyond the status block
+    (struct.pack(">BHH", 4, 60, 10), 2),  # beyond the input registers (0-63)
     (struct.pack(">BHH", 2, 30, 3), 2),
-    (struct.pack(">BHH", 1, 2, 1), 2),
+    (struct.pack(">BHH", 1, 4, 1), 2),  # coils 0-3
 ])
 def test_malformed_requests_get_the_modbus_exception_answer(pdu, code):
     assert check_request(pdu) == code
@@ -549,21 +560,31 @@ def test_tls_enabled_without_a_certificate_is_a_profile_error():
         make_profile(tls={"enabled": True})
 
 
-def test_repeated_refused_writes_are_all_events_but_few_log_lines(caplog):
+def test_repeated_refused_writes_are_one_event_per_interval_with_the_count_and_few_log_lines(caplog):
     now = [0.0]
 
     async def scenario():
         async with serving(clock=lambda: now[0]) as (pub, _inbox, events), client(pub.port) as c:
             for _ in range(5):
                 await c.write_register(9, 1, device_id=1)
-            now[0] = 11.0
+            refused = [e for e in events.recent if e["kind"] == "write_refused"]
+            assert [e["count"] for e in refused] == [1]  # the first at once
+            now[0] = 10.5
+            pub.publish(telegram(1))  # the interval ended: its count in one event
+            refused = [e for e in events.recent if e["kind"] == "write_refused"]
+            assert [e["count"] for e in refused] == [1, 4]
             await c.write_register(9, 1, device_id=1)
-            assert len([e for e in events.recent if e["kind"] == "write_refused"]) == 6
+            now[0] = 40.0
+            pub.publish(telegram(2))
+            await c.write_register(9, 1, device_id=1)  # after a quiet interval: at once again
+            refused = [e for e in events.recent if e["kind"] == "write_refused"]
+            assert [e["count"] for e in refused] == [1, 4, 1, 1]
+            assert pub.stats()["refused_writes"] == 7
 
     with caplog.at_level(logging.WARNING, logger="gateway.fieldbus.modbus"):
         run(scenario())
     lines = [r.getMessage() for r in caplog.records if "refused write" in r.getMessage()]
-    assert len(lines) == 2 and "4 more like this" in lines[1]
+    assert len(lines) == 3 and "4 more like this" in lines[1]
 
 
 def test_a_telegram_published_before_start_is_served_from_the_start():
@@ -611,4 +632,140 @@ def test_run_to_completion_returns_at_once_or_refuses_a_coroutine_that_waits():
     async def scenario():
         with pytest.raises(RuntimeError, match="suspended"):
             run_to_completion(waits())
+    run(scenario())
+
+
+# --- teach-in, registers 28-63, device identification streams, max_clients, linger -------------------------
+
+def test_coils_2_and_3_request_a_teach_in_start_and_cancel_on_rising_edges():
+    async def scenario():
+        async with serving() as (pub, inbox, _events), client(pub.port) as c:
+            assert not (await c.write_coil(2, True, device_id=1)).isError()
+            cmds = inbox.take()
+            assert cmds.teach == "start" and cmds.teach_source.startswith("modbus 127.0.0.1:")
+            await c.write_coil(2, True, device_id=1)  # still 1: no new edge
+            assert inbox.take().teach is None
+            assert not (await c.write_coil(3, True, device_id=1)).isError()
+            assert inbox.take().teach == "cancel"
+            await c.write_coils(2, [False, False], device_id=1)
+            await c.write_coils(2, [True, False], device_id=1)
+            assert inbox.take().teach == "start"
+            assert pub.stats()["teach_requests"] == 3
+    run(scenario())
+
+
+def test_registers_28_to_63_carry_teach_crc_active_set_and_fence_counts_and_0_to_27_stay_the_telegram():
+    async def scenario():
+        async with serving() as (pub, _inbox, _events), client(pub.port) as c:
+            t = telegram(7, teach_crc=0xDEADBEEF, active_zone_set=1, fence_counts=((3, 2), (70000, 0)))
+            pub.publish(t)
+            block = (await c.read_input_registers(0, count=28, device_id=1)).registers
+            assert block == t.registers() and decode(block).counter == 7  # exactly as in map version 1
+            extra = (await c.read_input_registers(28, count=36, device_id=1)).registers
+            assert extra[:4] == [0xDEAD, 0xBEEF, 1, 0]
+            assert extra[4:8] == [3, 2, 0xFFFF, 0] and extra[8:] == [0] * 28
+            whole = (await c.read_input_registers(0, count=64, device_id=1)).registers
+            assert whole == block + extra
+    run(scenario())
+
+
+async def device_id_raw(port: int, read_code: int, object_id: int) -> bytes:
+    return await raw_exchange(port, bytes([0x2B, 0x0E, read_code, object_id]))
+
+
+def parse_device_id(answer: bytes) -> tuple[int, int, int, dict[int, bytes]]:
+    """(read code, conformity, more follows, objects) of an FC 43/14 answer PDU."""
+    assert answer[:2] == b"\x2b\x0e", answer
+    read_code, conformity, more, _next, count = answer[2:7]
+    objects, i = {}, 7
+    for _ in range(count):
+        oid, size = answer[i], answer[i + 1]
+        objects[oid] = answer[i + 2:i + 2 + size]
+        i += 2 + size
+    assert i == len(answer)
+    return read_code, conformity, more, objects
+
+
+@pytest.mark.parametrize("object_id", [3, 0x80, 0xFF])
+def test_a_basic_stream_from_an_object_outside_it_restarts_at_object_0(object_id):
+    async def scenario():
+        async with serving() as (pub, _inbox, _events):
+            code, conformity, more, objects = parse_device_id(await device_id_raw(pub.port, 1, object_id))
+            assert code == 1 and more == 0 and sorted(objects) == [0, 1, 2]
+            assert conformity == 0x82  # regular identification: what is served, no extended objects
+            async with client(pub.port) as c:
+                rr = await c.read_device_information(read_code=1, object_id=object_id, device_id=1)
+                assert sorted(rr.information) == [0, 1, 2] and rr.conformity == 0x82
+    run(scenario())
+
+
+def test_device_identification_streams_and_single_objects_follow_the_spec():
+    async def scenario():
+        async with serving() as (pub, _inbox, _events):
+            _code, _conf, _more, regular = parse_device_id(await device_id_raw(pub.port, 2, 0))
+            assert sorted(regular) == [0, 1, 2, 4, 5, 6] and regular[6] == b"unnamed"
+            _code, _conf, _more, tail = parse_device_id(await device_id_raw(pub.port, 2, 5))
+            assert sorted(tail) == [5, 6]  # a stream starting at a served object starts there
+            _code, _conf, _more, restart = parse_device_id(await device_id_raw(pub.port, 2, 3))
+            assert sorted(restart) == [0, 1, 2, 4, 5, 6]  # 3 (VendorUrl) is not served: restart
+            _code, _conf, _more, one = parse_device_id(await device_id_raw(pub.port, 4, 4))
+            assert list(one) == [4]
+            assert await device_id_raw(pub.port, 4, 3) == bytes([0xAB, 2])
+            assert await device_id_raw(pub.port, 4, 0x80) == bytes([0xAB, 2])
+    run(scenario())
+
+
+def test_an_idle_connection_of_the_same_host_makes_room_for_a_new_one():
+    async def scenario():
+        async with serving(max_clients=2) as (pub, _inbox, events):
+            async with client(pub.port) as a, client(pub.port):
+                await a.read_input_registers(0, count=1, device_id=1)
+                await asyncio.sleep(1.1)  # a and b idle longer than IDLE_EVICT_S; b is idle longest
+                await a.read_input_registers(0, count=1, device_id=1)
+                await asyncio.sleep(0.05)
+                async with client(pub.port) as fresh:
+                    assert not (await fresh.read_input_registers(0, count=28, device_id=1)).isError()
+                    assert pub.stats()["evicted"] == 1 and pub.stats()["clients"] == 2
+                    assert not (await a.read_input_registers(0, count=1, device_id=1)).isError()
+                assert any(e["kind"] == "client_disconnected" and "evicted" in e["reason"] for e in events.recent)
+    run(scenario())
+
+
+def test_read_only_clients_cannot_take_the_slot_kept_for_write_allow_hosts():
+    async def scenario():
+        # 127.0.0.1 may write; clients from 127.0.0.2 are read-only
+        async with serving(max_clients=2, write_allow=["127.0.0.1/32"]) as (pub, _inbox, _events):
+            async def reader_from(host: str):
+                reader, writer = await asyncio.open_connection("127.0.0.1", pub.port, local_addr=(host, 0))
+                writer.write(mbap(struct.pack(">BHH", 4, 0, 1)))
+                answer = await asyncio.wait_for(reader.read(100), 3)
+                return answer, writer
+            first, w1 = await reader_from("127.0.0.2")
+            assert first[7:9] == b"\x04\x02"
+            second, w2 = await reader_from("127.0.0.2")
+            assert second == b""  # the last slot is the write_allow hosts'
+            async with client(pub.port) as plc:
+                assert not (await plc.write_register(0, 5, device_id=1)).isError()
+            for w in (w1, w2):
+                w.close()
+            assert pub.stats()["rejected"] == 1
+    run(scenario())
+
+
+def test_linger_is_two_poll_periods_of_the_slowest_client_capped():
+    from gateway.fieldbus.modbus import LINGER_MARGIN_S, MAX_LINGER_S
+
+    async def scenario():
+        async with serving() as (pub, _inbox, _events):
+            assert pub.linger_s() == 0.0  # nobody connected
+            async with client(pub.port) as fast, client(pub.port) as slow:
+                for _ in range(5):
+                    await fast.read_input_registers(0, count=28, device_id=1)
+                    await asyncio.sleep(0.01)
+                for _ in range(3):
+                    await slow.read_input_registers(0, count=28, device_id=1)
+                    await asyncio.sleep(0.2)
+                linger = pub.linger_s()
+                assert 2 * 0.2 + LINGER_MARGIN_S <= linger <= MAX_LINGER_S
+                assert linger < 2 * 0.2 * 3  # the slow client's period, not a multiple of it
     run(scenario())

@@ -42,9 +42,13 @@ def test_the_markdown_generator_runs_from_the_command_line():
 
 
 def test_input_registers_are_the_status_block_of_the_telegram_codec():
-    assert [(p.address, p.size, p.name) for p in rmap.INPUT_REGISTERS] == \
+    # registers 0-27 are the telegram as it has always been (PLC programs read exactly that block)
+    assert [(p.address, p.size, p.name) for p in rmap.INPUT_REGISTERS[:len(STATUS_BLOCK)]] == \
         [(f.address, f.words, f.name) for f in STATUS_BLOCK]
-    assert rmap.table_size(rmap.Table.INPUT_REGISTERS) == REGISTER_COUNT
+    assert rmap.EXTRA_START == REGISTER_COUNT
+    assert [(p.address, p.size, p.name) for p in rmap.INPUT_REGISTERS[len(STATUS_BLOCK):]] == [
+        (28, 2, "teach_crc"), (30, 1, "active_zone_set"), (31, 1, "reserved_31"), (32, 32, "fence_counts")]
+    assert rmap.table_size(rmap.Table.INPUT_REGISTERS) == 64
 
 
 def test_every_fault_has_its_discrete_input_and_its_row_in_the_docs():
@@ -57,7 +61,7 @@ def test_every_fault_has_its_discrete_input_and_its_row_in_the_docs():
 
 def test_only_the_command_addresses_are_writable():
     writable = {(p.table, p.address) for points in rmap.TABLES.values() for p in points if p.writable}
-    assert writable == {(rmap.Table.COILS, 0), (rmap.Table.COILS, 1),
+    assert writable == {(rmap.Table.COILS, 0), (rmap.Table.COILS, 1), (rmap.Table.COILS, 2), (rmap.Table.COILS, 3),
                         (rmap.Table.HOLDING_REGISTERS, 0), (rmap.Table.HOLDING_REGISTERS, 1)}
 
 
@@ -74,8 +78,8 @@ def test_configuration_codes_cover_every_choice_of_the_profile_schema():
 
 
 def test_holding_values_fill_the_table_and_saturate_long_times():
-    profile = make_profile()
-    profile.safety.clear_time_s = 100.0
+    profile = make_profile().model_copy(deep=True)
+    profile.safety.__dict__["clear_time_s"] = 100.0  # beyond the schema's bound: the read-back saturates
     values = rmap.holding_values(profile)
     assert len(values) == rmap.table_size(rmap.Table.HOLDING_REGISTERS)
     assert all(0 <= v <= 0xFFFF for v in values)

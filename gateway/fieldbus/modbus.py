@@ -10,6 +10,9 @@ run them against a SimDevice datastore and encode the answers. The addresses com
 - the SimDevice `action` callback checks written values and turns writes into `CommandInbox` commands;
 - `publish()` replaces the status block with one slice assignment on the datastore's register list, so a
   read always sees one whole telegram.
+
+FC 43/14 (device identification) is answered here from `identity_objects()` (pymodbus' own handler serves
+no object for a stream restart and claims extended conformity).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from collections.abc import Callable
 from pymodbus.constants import ExcCodes
 from pymodbus.pdu import ExceptionResponse
 from pymodbus.pdu.device import ModbusDeviceIdentification
+from pymodbus.pdu.mei_message import ReadDeviceInformationResponse
 from pymodbus.server import ModbusTcpServer, ModbusTlsServer
 from pymodbus.server.requesthandler import ServerRequestHandler
 from pymodbus.simulator import DataType, SimData, SimDevice
@@ -55,6 +59,17 @@ MAX_ADU_LENGTH = 254  # MBAP length field: unit id + PDU (253 bytes), so an ADU 
 MAX_PENDING_REQUESTS = 16  # requests in one read (sent without waiting for answers); more: dropped
 MAX_UNSENT_BYTES = 64 * 1024  # answers a client does not read; more and it is dropped
 WARN_INTERVAL_S = 10.0  # refused writes and dropped clients: one log line per host and reason this often
+REFUSAL_INTERVAL_S = 10.0  # ... and one event per host, reason and interval (with the count)
+MAX_AGGREGATES = 1024  # distinct (kind, host, reason) windows kept; beyond that, the oldest is summarised
+POLL_HISTORY = 4  # request intervals kept per connection: its poll period is the longest of them
+LINGER_MARGIN_S = 0.05  # on top of two poll periods: the answer's own way through the loop
+MAX_LINGER_S = 3.0  # a client polling slower than every 1.5 s is not waited for (docs/modbus.md)
+IDLE_EVICT_S = 1.0  # a connection without a request this long may be evicted for a new one (max_clients)
+
+# FC 43/14 objects, by id: 0-2 basic, 3-6 regular (3 VendorUrl is not served); no extended objects.
+CONFORMITY_LEVEL = 0x82  # regular identification, stream and individual access
+BASIC_IDS = range(0x00, 0x03)
+REGULAR_IDS = range(0x00, 0x80)
 
 _peer: contextvars.ContextVar[str] = contextvars.ContextVar("modbus_peer", default="?")
 
@@ -189,6 +204,12 @@ def _identity(profile: Profile) -> ModbusDeviceIdentification:
     })
 
 
+def identity_objects(profile: Profile) -> dict[int, bytes]:
+    """The FC 43/14 objects served, by object id (VendorUrl, id 3, is not served)."""
+    texts = {0: VENDOR_NAME, 1: PRODUCT_CODE, 2: __version__, 4: PRODUCT_NAME, 5: MODEL_NAME, 6: profile.name}
+    return {oid: text.encode("utf-8")[:120] for oid, text in texts.items()}
+
+
 class _Connection(ServerRequestHandler):
     """One client connection: frames MBAP, checks each request, runs it on the datastore, answers in order."""
 
@@ -203,6 +224,9 @@ class _Connection(ServerRequestHandler):
         self._buffer = bytearray()
         self._idle: asyncio.TimerHandle | None = None
         self._last_rx = 0.0
+        self.opened = 0.0
+        self.last_request: float | None = None  # loop time of the last read that held a request
+        self._intervals: list[float] = []  # the last POLL_HISTORY intervals between requests
 
     # -- pymodbus / asyncio callbacks --
     def callback_connected(self) -> None:
@@ -210,7 +234,7 @@ class _Connection(ServerRequestHandler):
         peername = self.transport.get_extra_info("peername") or ("?", 0)
         self.peer = f"{peername[0]}:{peername[1]}"
         self.write_allowed = self.publisher.write_allowed(str(peername[0]))
-        self._last_rx = self.loop.time()
+        self._last_rx = self.opened = self.loop.time()
         self.publisher._accept(self)
 
     def callback_disconnected(self, exc: Exception | None) -> None:
@@ -238,10 +262,26 @@ class _Connection(ServerRequestHandler):
                 return
             answers.append(self._answer(bytes(buf[:6 + length])))
             del buf[:6 + length]
+        if answers:
+            self._note_request(self._last_rx)
         if answers and self.transport and not self.finished:
             self.transport.write(b"".join(answers))  # type: ignore[attr-defined]
             if self.transport.get_write_buffer_size() > MAX_UNSENT_BYTES:  # type: ignore[attr-defined]
                 self.drop("does not read its answers")
+
+    def _note_request(self, now: float) -> None:
+        if self.last_request is not None:
+            self._intervals.append(now - self.last_request)
+            del self._intervals[:-POLL_HISTORY]
+        self.last_request = now
+
+    def poll_period(self) -> float | None:
+        """This client's poll period: the longest of its last request intervals (None before two requests)."""
+        return max(self._intervals) if self._intervals else None
+
+    def idle_for(self, now: float) -> float:
+        """Seconds since this connection's last request (or since it opened, without any)."""
+        return now - (self.last_request if self.last_request is not None else self.opened)
 
     # -- request handling --
     def _answer(self, adu: bytes) -> bytes:
@@ -255,7 +295,10 @@ class _Connection(ServerRequestHandler):
             code = ExcCodes.ILLEGAL_FUNCTION
         else:
             code = check_request(pdu)
-        if not code:
+        if not code and fc == 43:
+            response = publisher._device_identification(pdu)
+            code = response.exception_code if isinstance(response, ExceptionResponse) else 0
+        elif not code:
             response = self._execute(unit, pdu)
             code = response.exception_code if isinstance(response, ExceptionResponse) else 0
         if code:
@@ -364,10 +407,16 @@ class ModbusPublisher:
         self._latest = [0] * REGISTER_COUNT
         self._stopping = False
         self._warned: dict[tuple[str, str], tuple[float, int]] = {}
+        # (kind, host, reason) -> [window end, count since the event, fields of the last occurrence]
+        self._aggregates: dict[tuple[str, str, str], list] = {}
+        self._next_sweep = float("inf")
+        self._extra = [0] * (rmap.table_size(Table.INPUT_REGISTERS) - REGISTER_COUNT)  # input registers 28-63
+        self._active_set = 0  # the zone set the holding registers read back (Telegram.active_zone_set)
+        self._objects = identity_objects(profile)
         self._stats = {key: 0 for key in (
             "requests", "exceptions", "connections", "refused_writes", "disconnects", "dropped",
             "rejected", "idle_timeouts", "telegrams", "resets", "ffc_requests", "zone_set_writes",
-            "lifesign_writes")}
+            "lifesign_writes", "teach_requests", "evicted")}
 
     # -- the interface the runtime calls --
     async def start(self) -> None:
@@ -403,30 +452,51 @@ class ModbusPublisher:
         self._servers.append(server)
 
     def publish(self, telegram: Telegram) -> None:
-        """Make `telegram` the status block (input registers 0-27, discrete inputs) in one step."""
+        """Make `telegram` the status block (input registers 0-63, discrete inputs) in one step."""
+        self._extra = rmap.extra_input_registers(telegram)
         self.publish_registers(telegram.registers())
         self._stats["telegrams"] += 1
+        if telegram.active_zone_set != self._active_set:
+            self._active_set = telegram.active_zone_set
+            self._refresh_readback()
+        if self.clock() >= self._next_sweep:
+            self._sweep_aggregates(self.clock())
 
     def publish_registers(self, registers: list[int]) -> None:
-        """The 28 status registers as they stand (e.g. a block from `Telegram.registers()`)."""
+        """The 28 status registers as they stand (e.g. a block from `Telegram.registers()`); registers 28-63
+        keep what the last `publish` put there."""
         self._latest = registers
         if self._status is not None and self._inputs is not None:
             # One slice assignment each: a request's read (one slice) sees all of a telegram or none of it.
-            self._status[0:REGISTER_COUNT] = registers
+            self._status[0:len(registers) + len(self._extra)] = registers + self._extra
             self._inputs[0:2] = rmap.discrete_input_words(registers)
+
+    def _refresh_readback(self) -> None:
+        """Holding register 1 and the zone-set read-back (2-6) show the ACTIVE zone set."""
+        if self._holding is not None:
+            readback = rmap.holding_values(self.profile, self._active_set)
+            self._holding[1:len(readback)] = readback[1:]
 
     def apply_profile(self, profile: Profile) -> None:
         """A changed profile (zone editor, CANopen threshold write): refresh the configuration read-back.
 
-        Holding registers 0 (life-sign) and 1 (zone set) keep what the PLC wrote; the rest follow `profile`.
+        Holding register 0 (life-sign) keeps what the PLC wrote; the rest follow `profile` and the active set.
         """
         self.profile = profile
-        if self._holding is not None:
-            readback = rmap.holding_values(profile, self._holding[1])
-            self._holding[2:len(readback)] = readback[2:]
+        self._objects = identity_objects(profile)
+        self._refresh_readback()
+
+    def linger_s(self) -> float:
+        """How long to go on serving after the final STOP telegram: two poll periods of the slowest
+        connected client (plus LINGER_MARGIN_S), at most MAX_LINGER_S; 0 without clients."""
+        periods = [p for conn in self._connections if (p := conn.poll_period()) is not None]
+        if not periods:
+            return 0.0
+        return min(MAX_LINGER_S, 2 * max(periods) + LINGER_MARGIN_S)
 
     async def stop(self) -> None:
         """Close every connection and stop listening."""
+        self._sweep_aggregates(float("inf"))  # the counts of the last interval
         self._stopping = True
         servers, self._servers = self._servers, []
         for server in servers:
@@ -438,6 +508,25 @@ class ModbusPublisher:
     def stats(self) -> dict:
         """Counters for /metrics: requests, exceptions, clients, refused writes, disconnects, ..."""
         return {**self._stats, "clients": len(self._connections)}
+
+    def _device_identification(self, pdu: bytes):
+        """FC 43/14 as the Modbus application protocol (6.21) says: a stream (read codes 1-3) starting at
+        an object id that is not a known object of that category restarts at object 0; read code 4 asks for
+        one object, and one that is not served is exception 02."""
+        read_code, object_id = pdu[2], pdu[3]
+        objects = self._objects
+        if read_code == 4:
+            if object_id not in objects:
+                return ExceptionResponse(pdu[0], ExcCodes.ILLEGAL_ADDRESS)
+            chosen = {object_id: objects[object_id]}
+        else:
+            category = BASIC_IDS if read_code == 1 else REGULAR_IDS if read_code == 2 else range(0x100)
+            ids = [i for i in objects if i in category]
+            start = object_id if object_id in ids else 0
+            chosen = {i: objects[i] for i in ids if i >= start}
+        response = ReadDeviceInformationResponse(read_code=read_code, information=chosen, dev_id=self.unit_id)
+        response.conformity = CONFORMITY_LEVEL
+        return response
 
     @property
     def port(self) -> int:
@@ -486,6 +575,11 @@ class ModbusPublisher:
                     self.inbox.request_ffc(source)
                     self._stats["ffc_requests"] += 1
                     log.info("modbus: FFC requested by %s", source)
+                elif coil in (2, 3):
+                    action = "start" if coil == 2 else "cancel"
+                    self.inbox.request_teach(action, source)
+                    self._stats["teach_requests"] += 1
+                    log.info("modbus: teach-in %s requested by %s", action, source)
         return None
 
     def _write_holding(self, offset: int, values: list[int], registers: list[int]) -> ExcCodes | None:
@@ -495,6 +589,10 @@ class ModbusPublisher:
                 return ExcCodes.ILLEGAL_ADDRESS
             low, high = rmap.value_range(point, self.profile)
             if not low <= value <= high:
+                if point.name == "zone_set":
+                    # the answer is exception 03, and the safety logic hears of it too: CONFIG_ERROR (STOP)
+                    self.inbox.select_zone_set(value, f"modbus {_peer.get()}")
+                    self._stats["zone_set_writes"] += 1
                 return ExcCodes.ILLEGAL_VALUE
         source = f"modbus {_peer.get()}"
         for i, value in enumerate(values):
@@ -505,18 +603,19 @@ class ModbusPublisher:
             elif name == "zone_set":
                 self.inbox.select_zone_set(value, source)
                 self._stats["zone_set_writes"] += 1
-                # the read-back of the zone set just requested (registers after it are read-only)
-                readback = rmap.holding_values(self.profile, value)
-                registers[2:len(readback)] = readback[2:]
+                # register 1 reads back the ACTIVE set: undo the datastore's copy of the request right after
+                # this write (the switch shows when the safety logic has made it, input register 30)
+                asyncio.get_running_loop().call_soon(self._refresh_readback)
         return None
 
     # -- connection bookkeeping (called by _Connection) --
     def _accept(self, conn: _Connection) -> None:
-        if len(self._connections) >= self.config.max_clients:
+        if not self._make_room(conn):
             self._stats["rejected"] += 1
             reason = f"too many clients (modbus.max_clients = {self.config.max_clients})"
-            log.warning("modbus: refused %s: %s", conn.peer, reason)
-            self._emit("client_dropped", peer=conn.peer, reason=reason)
+            host = conn.peer.rpartition(":")[0]
+            self._warn_limited((host, "rejected"), "modbus: refused %s: %s", conn.peer, reason)
+            self._aggregate("client_dropped", host, reason, peer=conn.peer)
             conn.finished = True
             conn.close()
             return
@@ -526,6 +625,36 @@ class ModbusPublisher:
         log.info("modbus: client %s connected%s", conn.peer, " (TLS)" if conn.tls else "")
         self._emit("client_connected", peer=conn.peer, tls=conn.tls, write_allowed=conn.write_allowed)
         conn.arm_idle_timer()
+
+    def _make_room(self, conn: _Connection) -> bool:
+        """True when `conn` may be served under modbus.max_clients, evicting an idle connection if needed.
+
+        One slot is kept for the write_allow hosts (when max_clients >= 2): read-only clients never take the
+        last one. When the clients' share is full, the connection of the same host idle the longest (no
+        request for IDLE_EVICT_S) makes way: a PLC reconnecting after a link loss replaces its half-open
+        connection. A write_allow host may also evict the longest-idle read-only connection."""
+        limit = self.config.max_clients
+        if not conn.write_allowed and limit >= 2 and self._allow:
+            limit -= 1
+        in_use = len(self._connections) if conn.write_allowed else sum(
+            1 for c in self._connections if not c.write_allowed)
+        if len(self._connections) < self.config.max_clients and in_use < limit:
+            return True
+        now = conn.loop.time()
+        host = conn.peer.rpartition(":")[0]
+        idle = [c for c in self._connections if c.idle_for(now) >= IDLE_EVICT_S]
+        candidates = [c for c in idle if c.peer.rpartition(":")[0] == host]
+        if not candidates and conn.write_allowed:
+            candidates = [c for c in idle if not c.write_allowed]
+        if not candidates:
+            return False
+        victim = max(candidates, key=lambda c: c.idle_for(now))
+        self._stats["evicted"] += 1
+        log.info("modbus: closing idle client %s (idle %.1f s) to make room for %s", victim.peer,
+                 victim.idle_for(now), conn.peer)
+        victim.finish(f"idle {victim.idle_for(now):.1f} s, evicted for a new connection from {conn.peer} "
+                      f"(modbus.max_clients = {self.config.max_clients})")
+        return True
 
     def _closed(self, conn: _Connection, reason: str, dropped: bool) -> None:
         if not conn.accepted:
@@ -538,16 +667,53 @@ class ModbusPublisher:
 
     def _dropped(self, conn: _Connection, reason: str) -> None:
         self._stats["dropped"] += 1
-        self._warn_limited((conn.peer.rpartition(":")[0], "dropped"), "modbus: dropped client %s: %s",
-                           conn.peer, reason)
-        self._emit("client_dropped", peer=conn.peer, reason=reason)
+        host = conn.peer.rpartition(":")[0]
+        self._warn_limited((host, "dropped"), "modbus: dropped client %s: %s", conn.peer, reason)
+        self._aggregate("client_dropped", host, reason, peer=conn.peer)
 
     def _refused(self, conn: _Connection, pdu: bytes, reason: str) -> None:
         self._stats["refused_writes"] += 1
         table, address = write_target(pdu)
-        self._warn_limited((conn.peer.rpartition(":")[0], reason), "modbus: refused write to %s %d from %s: %s",
+        host = conn.peer.rpartition(":")[0]
+        self._warn_limited((host, reason), "modbus: refused write to %s %d from %s: %s",
                            table.value, address, conn.peer, reason)
-        self._emit("write_refused", peer=conn.peer, table=table.value, address=address, reason=reason)
+        self._aggregate("write_refused", host, reason, peer=conn.peer, table=table.value, address=address)
+
+    def _aggregate(self, kind: str, host: str, reason: str, **fields) -> None:
+        """One event per (kind, host, reason) and REFUSAL_INTERVAL_S: the first occurrence at once (count 1),
+        the ones after it in the interval as one event with their `count` when the interval ends (a flood
+        from one peer costs one event per interval, not one per request)."""
+        now = self.clock()
+        key = (kind, host, reason)
+        window = self._aggregates.get(key)
+        while window is not None and now >= window[0]:  # (a reopened window may have ended too)
+            self._close_window(key, window)
+            window = self._aggregates.get(key)
+        if window is None:
+            if len(self._aggregates) >= MAX_AGGREGATES:
+                oldest = next(iter(self._aggregates))
+                self._close_window(oldest, self._aggregates[oldest], reopen=False)
+            self._emit(kind, reason=reason, count=1, **fields)
+            self._aggregates[key] = [now + REFUSAL_INTERVAL_S, 0, fields]
+        else:
+            window[1] += 1
+            window[2] = fields
+        self._next_sweep = min(self._next_sweep, self._aggregates[key][0])
+
+    def _close_window(self, key: tuple[str, str, str], window: list, reopen: bool = True) -> None:
+        kind, _host, reason = key
+        end, count, fields = window
+        del self._aggregates[key]
+        if count:
+            self._emit(kind, reason=reason, count=count, interval_s=REFUSAL_INTERVAL_S, summary=True, **fields)
+            if reopen:  # still going on: the next ones are counted into the next interval's event
+                self._aggregates[key] = [end + REFUSAL_INTERVAL_S, 0, fields]
+
+    def _sweep_aggregates(self, now: float) -> None:
+        for key, window in list(self._aggregates.items()):
+            if now >= window[0]:
+                self._close_window(key, window, reopen=now != float("inf"))
+        self._next_sweep = min((w[0] for w in self._aggregates.values()), default=float("inf"))
 
     def _warn_limited(self, key: tuple[str, str], message: str, *args) -> None:
         """A warning, at most once per WARN_INTERVAL_S for the same host and reason (a PLC that keeps

@@ -1,8 +1,10 @@
 """The Modbus register map: the one definition of every address the gateway serves over Modbus TCP.
 
-Four tables, 0-based (PDU) addresses. Input registers 0-27 are `gateway.telegram.STATUS_BLOCK` as it is;
-discrete inputs mirror its zone-clear and fault bits; coils and holding registers 0-1 carry commands from
-the PLC; the rest of the holding registers read back the configuration. The server (gateway.fieldbus.modbus),
+Four tables, 0-based (PDU) addresses. Input registers 0-27 are `gateway.telegram.STATUS_BLOCK` as it is
+(a block read of 0-27 is the telegram with its CRC, unchanged since map version 1); 28-63 carry what is not
+part of the telegram's CRC (teach-in CRC, the active zone set, fence counts); discrete inputs mirror the
+zone-clear and fault bits; coils and holding registers 0-1 carry commands from the PLC; the rest of the
+holding registers read back the configuration of the ACTIVE zone set. The server (gateway.fieldbus.modbus),
 the tests and docs/modbus.md (`python -m gateway.fieldbus.register_map --markdown`) all read this module.
 """
 
@@ -19,9 +21,10 @@ from typing import Literal
 from gateway import __version__
 from gateway.faults import FAULT_INFO, FAULTS, Fault
 from gateway.profile import Profile
-from gateway.telegram import MAX_ZONES, STATUS_BLOCK
+from gateway.telegram import MAX_ZONES, REGISTER_COUNT, STATUS_BLOCK, Telegram
 
-MAP_VERSION = 1  # holding register `map_version`; raise it when an address changes meaning
+MAP_VERSION = 2  # holding register `map_version`; raise it when an address changes meaning or is added
+MAX_FENCES = 16  # fence counts mapped at input registers 32-63
 
 
 class Table(StrEnum):
@@ -61,7 +64,17 @@ RESTART_CODES: dict[str, int] = {"auto": 1, "manual": 2}
 
 INPUT_REGISTERS: tuple[Point, ...] = tuple(
     Point(Table.INPUT_REGISTERS, f.address, f.words, f.name, "R", f.meaning) for f in STATUS_BLOCK
+) + (
+    Point(Table.INPUT_REGISTERS, 28, 2, "teach_crc", "R",
+          "CRC-32 of the taught cell model in use, high word first; 0 = none (not covered by the CRC in 26-27)"),
+    Point(Table.INPUT_REGISTERS, 30, 1, "active_zone_set", "R",
+          "the zone set the safety logic uses now (after a switch: once safety.switch_time_s has passed)"),
+    Point(Table.INPUT_REGISTERS, 31, 1, "reserved_31", "R", "reserved, reads 0"),
+    Point(Table.INPUT_REGISTERS, 32, 2 * MAX_FENCES, "fence_counts", "R",
+          f"fence i (profile order, i < {MAX_FENCES}): crossings in at 32 + 2i, out at 33 + 2i, since start, "
+          "saturating at 65535; 0 for fences that do not exist"),
 )
+EXTRA_START = REGISTER_COUNT  # input registers after the telegram: written with it in one slice
 
 
 def _fault_point(bit: int) -> Point:
@@ -87,16 +100,24 @@ COILS: tuple[Point, ...] = (
           0, 1),
     Point(Table.COILS, 1, 1, "ffc_request", "RW",
           "request a flat-field correction: acts on the rising edge; reads back the last value written", 0, 1),
+    Point(Table.COILS, 2, 1, "teach_start", "RW",
+          "teach-in start on the rising edge; writing it is the PLC's confirmation that the cell is empty and "
+          "the machinery runs its normal cycle. The write is answered OK; a refused start is a `teach_refused` "
+          "event and input register 5 bit 5 (teaching) stays 0", 0, 1),
+    Point(Table.COILS, 3, 1, "teach_cancel", "RW",
+          "cancel a running teach-in on the rising edge (the old cell model, if any, stays in use)", 0, 1),
 )
 
 HOLDING_REGISTERS: tuple[Point, ...] = (
     Point(Table.HOLDING_REGISTERS, 0, 1, "plc_lifesign", "RW",
           "PLC life-sign: the PLC changes it; unchanged for safety.plc_watchdog_s = fault (0 s disables)"),
     Point(Table.HOLDING_REGISTERS, 1, 1, "zone_set", "RW",
-          "requested zone set (index into the profile's zone sets); reads back the last accepted request",
+          "write: request a zone set (index into the profile's zone sets); a set that does not exist is "
+          "answered exception 03 and is a CONFIG_ERROR fault (STOP) until a valid set is selected. "
+          "Read: the ACTIVE zone set (input register 30), so it changes after safety.switch_time_s",
           0, None),
     Point(Table.HOLDING_REGISTERS, 2, 1, "zone_set_count", "R", "number of zone sets in the profile"),
-    Point(Table.HOLDING_REGISTERS, 3, 1, "zone_count", "R", "zones in the zone set of holding register 1"),
+    Point(Table.HOLDING_REGISTERS, 3, 1, "zone_count", "R", "zones in the active zone set (holding register 1)"),
     Point(Table.HOLDING_REGISTERS, 4, 1, "protective_zone_bits", "R",
           "bit i = 1 when zone i of that zone set is protective"),
     Point(Table.HOLDING_REGISTERS, 5, 1, "warning_zone_bits", "R", "bit i = 1 when zone i is a warning zone"),
@@ -186,6 +207,15 @@ def holding_values(profile: Profile, zone_set: int = 0) -> list[int]:
     for p in HOLDING_REGISTERS:
         out[p.address:p.address + p.size] = values[p.name]
     return out
+
+
+def extra_input_registers(telegram: Telegram) -> list[int]:
+    """Input registers 28-63 for `telegram`: teach CRC, active zone set, reserved, fence counts."""
+    crc = telegram.teach_crc & 0xFFFFFFFF
+    out = [crc >> 16, crc & 0xFFFF, telegram.active_zone_set & 0xFFFF, 0]
+    for fence_in, fence_out in telegram.fence_counts[:MAX_FENCES]:
+        out += [min(0xFFFF, max(0, int(fence_in))), min(0xFFFF, max(0, int(fence_out)))]
+    return out + [0] * (table_size(Table.INPUT_REGISTERS) - EXTRA_START - len(out))
 
 
 def discrete_input_words(status_registers: list[int]) -> list[int]:
