@@ -331,7 +331,11 @@ class CanopenConfig(Section):
     consumer_node_id: int | None = Field(None, ge=1, le=127)  # controller whose heartbeat is watched
     consumer_heartbeat_ms: int = Field(0, ge=0, le=65535)  # 0 disables the consumer
     tpdo_event_ms: int = Field(100, ge=0, le=65535)
-    tpdo_inhibit_ms: float = Field(10.0, ge=0)
+    tpdo_inhibit_ms: float = Field(10.0, ge=0, le=6553.5)
+    rpdo_timeout_ms: int = Field(0, ge=0, le=65535)  # 0x1400 sub 5: no RPDO1 this long = RPDO_TIMEOUT (STOP)
+    emcy_inhibit_ms: float = Field(0.0, ge=0, le=6553.5)  # 0x1015, in 100 us on the bus
+    serial_number: int | None = Field(None, ge=0, le=0xFFFFFFFF)  # 0x1018 sub 4; None = from /etc/machine-id
+    store_parameters: bool = True  # 0x1010/0x1011 and LSS store under data_dir; false = store is refused
     srdo: bool = False  # safety telegram laid out like CiA 304 SRDO (NOT certified); docs/canopen.md
 
     @model_validator(mode="after")

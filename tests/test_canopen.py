@@ -378,7 +378,8 @@ def test_sdo_reads_identity_names_versions_and_zone_states(gw):
     assert gw.node.sdo[0x1009].raw
     identity = gw.node.sdo[0x1018]
     od = canopen.import_od(str(eds_path()), NODE_ID)
-    assert [identity[n].raw for n in (1, 2, 3, 4)] == [od[0x1018][n].default for n in (1, 2, 3, 4)]
+    assert [identity[n].raw for n in (1, 2, 3)] == [od[0x1018][n].default for n in (1, 2, 3)]
+    assert identity[4].raw == gw.publisher.serial  # from the machine (or canopen.serial_number)
     assert gw.node.sdo[0x1014].raw == 0x80 + NODE_ID
 
     gw.publish(state=SafetyState.SLOW, zone_clear_bits=0b10, people=2, zone_people=(2, 0) + (0,) * 14)
@@ -388,7 +389,7 @@ def test_sdo_reads_identity_names_versions_and_zone_states(gw):
     assert [gw.node.sdo[0x2020][n].raw for n in (1, 2)] == [2, 0]
     assert gw.node.sdo[0x2005].raw == 2
     assert [gw.node.sdo[0x2022][n].raw for n in (1, 2)] == ["robot", "aisle"]
-    assert gw.node.sdo[0x2030][1].raw == 1000  # safety.clear_time_s in ms
+    assert gw.node.sdo[0x2040][1].raw == 1000  # safety.clear_time_s in ms
 
 
 def test_garbage_and_unknown_requests_get_aborts_and_the_node_stays_up(gw):
@@ -404,7 +405,7 @@ def test_garbage_and_unknown_requests_get_aborts_and_the_node_stays_up(gw):
     assert err.value.code == 0x06010002  # read-only
     with pytest.raises(SdoAbortedError) as err:
         gw.node.sdo.download(0x1017, 0, b"\x01")  # one byte for a UNSIGNED16
-    assert err.value.code == 0x06070010
+    assert err.value.code == 0x06070013  # length too low
 
     since = time.time()
     gw.send(0x600 + NODE_ID, bytes([0xE0, 0x00, 0x10, 0, 0, 0, 0, 0]))  # command specifier 7
@@ -431,15 +432,15 @@ def test_garbage_and_unknown_requests_get_aborts_and_the_node_stays_up(gw):
 
 def test_thresholds_are_readable_and_writable_only_in_pre_operational(gw1):
     gw1.wait_state(0x7F, 0)
-    gw1.node.sdo[0x2030][1].raw = 2500
+    gw1.node.sdo[0x2040][1].raw = 2500
     assert gw1.publisher.profile.safety.clear_time_s == 2.5
     with pytest.raises(SdoAbortedError) as err:
-        gw1.node.sdo[0x2030][2].raw = 0  # frame_timeout_s must be > 0: the profile schema refuses it
+        gw1.node.sdo[0x2040][2].raw = 0  # frame_timeout_s must be > 0: the profile schema refuses it
     assert err.value.code == 0x06090030
     assert gw1.publisher.profile.safety.frame_timeout_s == 0.5
     gw1.operational()
     with pytest.raises(SdoAbortedError) as err:
-        gw1.node.sdo[0x2030][1].raw = 100
+        gw1.node.sdo[0x2040][1].raw = 100
     assert err.value.code == 0x08000022  # not in this device state
     assert gw1.publisher.profile.safety.clear_time_s == 2.5
     since = gw1.nmt("RESET")
@@ -456,7 +457,7 @@ def test_rpdo1_commands_reach_the_inbox_on_their_edges(gw):
     gw.send(0x200 + NODE_ID, bytes([1, 1, 1]))
     time.sleep(0.2)
     cmds = gw.inbox.take()
-    assert cmds.reset and cmds.reset_source == "canopen"
+    assert cmds.reset and cmds.reset_source == "canopen rpdo"
     assert cmds.zone_set == 1 and cmds.ffc_request
     gw.send(0x200 + NODE_ID, bytes([1, 1, 1]))  # the same RPDO again is no new command
     time.sleep(0.2)
@@ -491,10 +492,10 @@ def test_sdo_commands_reach_the_inbox_and_bad_values_are_refused(gw1):
     assert cmds.reset and cmds.zone_set == 0 and cmds.ffc_request
     with pytest.raises(SdoAbortedError) as err:
         gw1.node.sdo[0x2011].raw = 7  # the profile has one zone set
-    assert err.value.code == 0x06090031
+    assert err.value.code == 0x06090030  # value range; and the safety logic is told (CONFIG_ERROR)
     with pytest.raises(SdoAbortedError):
         gw1.node.sdo[0x2010].raw = 2
-    assert gw1.inbox.take().zone_set is None
+    assert gw1.inbox.take().zone_set == 7
 
 
 # --- heartbeat consumer --------------------------------------------------------------------------------

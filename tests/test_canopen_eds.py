@@ -38,10 +38,11 @@ def test_eds_defaults_agree_with_the_profile_and_the_software():
         assert d[comm][5].default == cfg.tpdo_event_ms
         assert d[comm][3].default == round(cfg.tpdo_inhibit_ms * 10)
     assert d[0x100A].default == __version__
-    assert d[0x2030][1].default == round(safety.clear_time_s * 1000)
-    assert d[0x2030][2].default == round(safety.frame_timeout_s * 1000)
-    assert d[0x2030][3].default == round(PresenceConfig().min_margin_k * 1000)
-    assert set(node_module.THRESHOLD_KEYS) == {s for s in d[0x2030].subindices if s}
+    assert d[0x2040][1].default == round(safety.clear_time_s * 1000)
+    assert d[0x2040][2].default == round(safety.frame_timeout_s * 1000)
+    assert d[0x2040][3].default == round(PresenceConfig().min_margin_k * 1000)
+    assert set(node_module.THRESHOLD_KEYS) == {s for s in d[0x2040].subindices if s}
+    assert d[0x1400][5].default == cfg.rpdo_timeout_ms and d[0x1015].default == round(cfg.emcy_inhibit_ms * 10)
 
 
 def test_pdo_mappings_fit_a_frame_and_map_only_mappable_objects():
@@ -102,3 +103,37 @@ def test_the_srdo_timing_quoted_in_the_prose_is_the_eds_value():
     text = (ROOT / "docs" / "canopen.md").read_text(encoding="utf-8")
     assert f"(0x1301 sub 2, {d[0x1301][2].default} ms)" in text
     assert f"(0x1301 sub 3, {d[0x1301][3].default} ms)" in text
+
+
+def test_the_shipped_eds_is_the_one_written_from_the_definitions():
+    from gateway.fieldbus import od as definitions
+    assert node_module.eds_path().read_text(encoding="ascii") == definitions.render_eds(), (
+        "gateway/data/thermal-gateway.eds drifted from gateway/fieldbus/od.py: "
+        "run python -m gateway.fieldbus.od --write-eds")
+
+
+def test_the_eds_loads_in_the_canopen_master_without_a_warning(caplog):
+    import logging
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with caplog.at_level(logging.DEBUG, logger="canopen"):
+            network = canopen.Network()
+            network.add_node(0x20, str(node_module.eds_path()))
+    assert [r for r in caplog.records if r.levelno >= logging.WARNING] == []
+
+
+def test_the_eds_says_what_the_node_does():
+    import configparser
+    eds = configparser.RawConfigParser()
+    eds.optionxform = str  # type: ignore[assignment,method-assign]
+    eds.read_string(node_module.eds_text())
+    info = eds["FileInfo"]
+    assert info["ModificationTime"] and info["ModificationDate"] and info["ModifiedBy"]
+    assert eds["DeviceInfo"]["Granularity"] == "0"  # the mappings are fixed
+    assert eds["DeviceInfo"]["LSS_Supported"] == "1"
+    d = od()
+    for index in (0x1005, 0x1006, 0x1010, 0x1011, 0x1015, 0x1029, 0x2013, 0x200A, 0x2030):
+        assert index in d, f"0x{index:04X} is served but not in the EDS"
+    assert d[0x1016][0].default == 1 and max(d[0x1016].subindices) == 1  # exactly what is watched
+    assert max(d[0x2030].subindices) == 32  # 16 fences, in and out

@@ -1,93 +1,109 @@
-"""CANopen node (CiA 301) that publishes the status telegram and takes commands from the controller.
+"""CANopen node (CiA 301, LSS CiA 305) that publishes the status telegram and takes commands from the controller.
 
-Built on `canopen`'s LocalNode (object dictionary from the EDS, SDO server, data store) on any python-can
-interface. What LocalNode does not do by itself is done here, one service per module: the NMT state machine
-(`nmt`), heartbeat producer and consumer (`heartbeat`), EMCY with 0x1001/0x1003 (`emcy`) and TPDOs linked
-to the object dictionary with inhibit time and event timer (`pdo`).
+The node composes one module per CANopen service: the object dictionary (`od`, which also writes the EDS),
+the SDO server (`sdo_server`), NMT (`nmt`), heartbeat producer and consumer (`heartbeat`), EMCY with
+0x1001/0x1003/0x1015 (`emcy`), PDOs (`pdo`), SYNC (`sync`), the SRDO-like safety telegram (`srdo`), LSS
+(`lss`) and store/restore parameters (`stored_params`). canopen (the library) is used through its public API
+only: `import_od` to read the shipped EDS and `ODVariable.encode_raw/decode_raw` for the wire encoding.
+The bus is any python-can interface.
+
+Object access is one table, index -> handler (`_readers`, `_writers`); everything not in it reads its stored
+parameter or its EDS default, and writes a parameter when the EDS says it is writable.
 
 Threading: python-can's reader thread only hands frames to the asyncio loop; every service runs on the loop.
 If the loop stalls, heartbeats stop, which is what a controller must see when the gateway hangs.
-
-The EDS (gateway/data/thermal-gateway.eds) is the one source of truth for the object dictionary; docs/canopen.md
-is generated from it (`python -m gateway.fieldbus.canopen --write-doc docs/canopen.md`).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import configparser
-import json
+import hashlib
 import logging
-import re
 import sys
 import time
+import zlib
 from collections.abc import Callable
 from contextlib import suppress
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import can
-import canopen
 from canopen import objectdictionary
-from canopen.sdo import SdoAbortedError
-from canopen.sdo.constants import (
-    ABORT_APPLICATION_DEVICE_STATE,
-    ABORT_GENERAL_ERROR,
-    ABORT_INVALID_COMMAND_SPECIFIER,
-    ABORT_INVALID_VALUE,
-    ABORT_NO_DATA_AVAILABLE,
-    ABORT_VALUE_TOO_HIGH,
-)
 from pydantic import ValidationError
 
-from gateway import __version__
 from gateway.commands import CommandInbox
 from gateway.events import EventLog
 from gateway.faults import Fault, error_register
-from gateway.fieldbus import emcy, heartbeat, nmt, pdo, srdo
+from gateway.fieldbus import emcy, heartbeat, lss, nmt, pdo, srdo, stored_params, sync
+from gateway.fieldbus import sdo_server as abort
 from gateway.fieldbus.nmt import NmtState
+from gateway.fieldbus.od import (  # noqa: F401 (re-exported)
+    PRODUCT_CODE,
+    REVISION,
+    VENDOR_ID,
+    eds_path,
+    eds_text,
+    load_object_dictionary,
+    od_variable,
+)
+from gateway.fieldbus.sdo_server import SdoAbort, SdoServer
 from gateway.profile import Profile, ProfileError, profile_from_dict
 from gateway.telegram import Telegram, next_counter, stop_telegram
 
 log = logging.getLogger(__name__)
 
-EDS_RESOURCE = "data/thermal-gateway.eds"
 SOURCE = "canopen"
 
 SDO_RX_BASE = 0x600
 SDO_TX_BASE = 0x580
-RPDO1_BASE = 0x200
 
-# object dictionary indexes this module serves (their layout and meaning are in the EDS)
+# object dictionary indexes this module serves (their layout and meaning are in gateway/fieldbus/od.py)
 ERROR_REGISTER = 0x1001
 ERROR_HISTORY = 0x1003
+SYNC_COB_ID, CYCLE_PERIOD = 0x1005, 0x1006
+STORE, RESTORE = 0x1010, 0x1011
+EMCY_INHIBIT = 0x1015
 CONSUMER_HEARTBEAT = 0x1016
 PRODUCER_HEARTBEAT = 0x1017
+IDENTITY = 0x1018
+ERROR_BEHAVIOUR = 0x1029
 TPDO_COMM = (0x1800, 0x1801)
 TPDO_MAP = (0x1A00, 0x1A01)
 RPDO1_COMM, RPDO1_MAP = 0x1400, 0x1600
 STATE, ZONE_CLEAR, FAULTS, COUNTER, CHECK, PEOPLE, FLAGS = 0x2000, 0x2001, 0x2002, 0x2003, 0x2004, 0x2005, 0x2006
-FRAME_AGE, PROCESSING, PROFILE_CRC = 0x2007, 0x2008, 0x2009
-RESET_REQUEST, ZONE_SET, FFC_REQUEST = 0x2010, 0x2011, 0x2012
-ZONE_PEOPLE, ZONE_STATES, ZONE_NAMES = 0x2020, 0x2021, 0x2022
-THRESHOLDS = 0x2030
+FRAME_AGE, PROCESSING, PROFILE_CRC, TEACH_CRC = 0x2007, 0x2008, 0x2009, 0x200A
+RESET_REQUEST, ZONE_SET, FFC_REQUEST, TEACH = 0x2010, 0x2011, 0x2012, 0x2013
+COMMANDS = (RESET_REQUEST, ZONE_SET, FFC_REQUEST, TEACH)
+ZONE_PEOPLE, ZONE_STATES, ZONE_NAMES, FENCE_COUNTS = 0x2020, 0x2021, 0x2022, 0x2030
+THRESHOLDS = 0x2040
 COMMUNICATION_AREA = range(0x1000, 0x2000)
 
-# 0x2030 sub-index -> (profile attribute path, scale from the profile's unit to the object's unit)
+PDO_INVALID = 1 << 31
+PDO_EXTENDED = 1 << 29
+COB_MASK = 0x7FF
+
+TEACH_START, TEACH_CANCEL = 1, 2
+COMM_ERROR_PRE_OPERATIONAL, COMM_ERROR_NO_CHANGE, COMM_ERROR_STOPPED = 0, 1, 2
+# Our default for 0x1029 sub 1 (CiA 301's is 0): the fault already forces STOP into every TPDO; entering
+# PRE-OPERATIONAL would silence exactly the TPDOs that tell the controller why.
+DEFAULT_COMM_ERROR = COMM_ERROR_NO_CHANGE
+RPDO_TIMEOUT = getattr(Fault, "RPDO_TIMEOUT", 1 << 13)
+WARN_INTERVAL_S = 10.0  # refused frames: one log line per kind this often (as the Modbus refusals)
+LINGER_MIN_S = 0.2
+
+# 0x2040 sub-index -> (profile attribute path, scale from the profile's unit to the object's unit)
 THRESHOLD_KEYS: dict[int, tuple[tuple[str, ...], float]] = {
     1: (("safety", "clear_time_s"), 1000.0),
     2: (("safety", "frame_timeout_s"), 1000.0),
     3: (("detector", "presence", "min_margin_k"), 1000.0),
 }
 
-
 # objects that carry a field of the status telegram (Telegram attribute names); zone people are 0x2020 sub i+1
 TELEGRAM_OBJECTS: dict[int, str] = {STATE: "state", ZONE_CLEAR: "zone_clear_bits", FAULTS: "fault_bits",
                                     COUNTER: "counter", PEOPLE: "people", FLAGS: "flags",
                                     FRAME_AGE: "frame_age_ms", PROCESSING: "processing_us",
-                                    PROFILE_CRC: "profile_crc"}
+                                    PROFILE_CRC: "profile_crc", TEACH_CRC: "teach_crc"}
 
 
 def decode_tpdo(pdo_map: pdo.PdoMap, data: bytes | bytearray, node_id: int) -> dict[str, Any]:
@@ -106,28 +122,13 @@ def decode_tpdo(pdo_map: pdo.PdoMap, data: bytes | bytearray, node_id: int) -> d
     return out
 
 
-# --- the EDS ------------------------------------------------------------------------------------------
-
-def eds_path() -> Path:
-    """Path of the packaged EDS file."""
-    return Path(str(resources.files("gateway").joinpath(EDS_RESOURCE)))
-
-
-_NODEID_EXPR = re.compile(r"\$NODEID\s*\+\s*(0x[0-9A-Fa-f]+|\d+)")
-
-
-def eds_text(node_id: int | None = None) -> str:
-    """The EDS; with `node_id`, the $NODEID expressions resolved for that node (a DCF-like view)."""
-    text = eds_path().read_text(encoding="ascii")
-    if node_id is None:
-        return text
-    text = _NODEID_EXPR.sub(lambda m: f"0x{int(m.group(1), 0) + node_id:X}", text)
-    return re.sub(r"(?m)^NodeID=.*$", f"NodeID=0x{node_id:02X}", text)
-
-
-def load_object_dictionary(node_id: int) -> objectdictionary.ObjectDictionary:
-    """The object dictionary of the node, from the packaged EDS."""
-    return canopen.import_od(str(eds_path()), node_id)
+def machine_serial(path: str = "/etc/machine-id") -> int:
+    """0x1018 sub 4 when the profile sets none: CRC-32 of the machine ID (stable per installation), 0 if absent."""
+    try:
+        machine_id = Path(path).read_text(encoding="ascii").strip()
+    except (OSError, UnicodeDecodeError):
+        return 0
+    return zlib.crc32(hashlib.sha256(machine_id.encode()).digest()) if machine_id else 0
 
 
 def cmd_eds(args: argparse.Namespace) -> int:
@@ -140,31 +141,8 @@ def cmd_eds(args: argparse.Namespace) -> int:
     return 0
 
 
-# --- the node -----------------------------------------------------------------------------------------
-
 class CanopenError(RuntimeError):
     """The CAN interface named in the profile could not be opened."""
-
-
-class _Network(canopen.Network):
-    """canopen Network whose sends are counted and never raise into a protocol handler."""
-
-    def __init__(self, bus: can.BusABC, stats: dict[str, Any], sdo_tx: int) -> None:
-        super().__init__(bus)
-        self._stats = stats
-        self._sdo_tx = sdo_tx
-
-    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
-        if can_id == self._sdo_tx and data and data[0] == 0x80:
-            self._stats["sdo_aborts"] += 1
-        try:
-            super().send_message(can_id, data, remote)
-        except (can.CanError, OSError, RuntimeError, ValueError) as err:
-            self._stats["send_errors"] += 1
-            self._stats["last_error"] = f"send 0x{can_id:03X}: {err}"
-            log.warning("canopen: sending 0x%03X failed: %s", can_id, err)
-            return
-        self._stats["frames_sent"] += 1
 
 
 class _Forwarder(can.Listener):
@@ -190,7 +168,7 @@ class _Forwarder(can.Listener):
 
 
 class CanopenPublisher:
-    """The gateway as a CANopen node: TPDOs of the telegram, heartbeat, EMCY, SDO; commands from RPDO1/SDO."""
+    """The gateway as a CANopen node: TPDOs of the telegram, heartbeat, EMCY, SDO, SYNC, LSS; commands in."""
 
     name = "canopen"
 
@@ -199,53 +177,94 @@ class CanopenPublisher:
         self.profile = profile
         # set by the runtime: applies a changed profile everywhere (pipeline, CRC, every publisher)
         self.request_profile: Callable[[Profile], None] | None = None
+        # set by the runtime (Pipeline.teach_refusal): "" = a teach-in start would be accepted now
+        self.teach_refusal: Callable[[], str] | None = None
         self.cfg = profile.canopen
         self.inbox = inbox
         self.events = events
         self.clock = clock
-        self.node_id = self.cfg.node_id
         self._bus = bus
         self._own_bus = bus is None
         self._stats: dict[str, Any] = {
             "frames_sent": 0, "frames_received": 0, "send_errors": 0, "receive_errors": 0,
-            "sdo_requests": 0, "sdo_aborts": 0, "sdo_ignored": 0, "nmt_commands": 0, "nmt_ignored": 0,
-            "rpdo_received": 0, "rpdo_errors": 0, "tpdo_sent": 0, "srdo_sent": 0, "emcy_sent": 0, "heartbeats_sent": 0,
-            "boot_ups": 0, "last_error": "",
+            "sdo_requests": 0, "sdo_aborts": 0, "sdo_ignored": 0, "sdo_protocol_errors": 0,
+            "nmt_commands": 0, "nmt_ignored": 0, "rpdo_received": 0, "rpdo_errors": 0, "tpdo_sent": 0,
+            "srdo_sent": 0, "emcy_sent": 0, "emcy_dropped": 0, "heartbeats_sent": 0, "boot_ups": 0,
+            "sync_received": 0, "lss_requests": 0, "frames_refused": 0, "last_error": "",
         }
-
-        self.od = load_object_dictionary(self.node_id)
-        self.node = canopen.LocalNode(self.node_id, self.od)
-        # LocalNode's own heartbeat (started by a 0x1017 write) uses bus.send_periodic, which is broken on
-        # python-can-remote and ignores our NMT state; this module produces the heartbeat itself.
-        self.node._write_callbacks.remove(self.node.nmt.on_write)
-        # SdoServer.abort() packs the index of the last request; a first request that is garbage has none.
-        self.node.sdo._index, self.node.sdo._subindex = 0, 0
-        self.node.add_read_callback(self._on_read)
-        self.node.add_write_callback(self._on_write)
-
-        self.tpdos = tuple(pdo.read_map(self.od, f"TPDO{n + 1}", TPDO_COMM[n], TPDO_MAP[n]) for n in range(2))
-        self.rpdo1 = pdo.read_map(self.od, "RPDO1", RPDO1_COMM, RPDO1_MAP)
-        self.srdo1 = srdo.read_map(self.od)
-        self._srdo_timer = pdo.TransmitTimer(0.0, 0.0)
-        self._srdo_valid = False
+        data_dir = getattr(profile, "data_dir", ".") if self.cfg.store_parameters else None
+        self.stored = stored_params.StoredParameters.load(data_dir)
+        stored_id = self.stored.lss.get("node_id")
+        self.node_id = stored_id if stored_id is not None and 1 <= stored_id <= 127 else self.cfg.node_id
+        self.serial = self.cfg.serial_number if self.cfg.serial_number is not None else machine_serial()
+        timing = self.stored.lss.get("bit_timing", _bit_timing_index(self.cfg.bitrate))
+        self.lss = lss.LssSlave((VENDOR_ID, PRODUCT_CODE, REVISION, self.serial), self.node_id, timing,
+                                store=self._store_lss if self.stored.path else None)
+        self._load_od()
+        self.sdo = SdoServer(self)
         self.state = NmtState.INITIALISING
         self.history = emcy.ErrorHistory()
+        self._emcy_out = emcy.EmcyProducer()
+        self._emcy_reported = 0  # the fault bits the bus has been told about by EMCY
+        self._rpdo_length_error = False  # latched: one EMCY 0x8210 per OPERATIONAL session, not per frame
         self._telegram = Telegram()
         self._values: dict[tuple[int, int], int] = {}
-        self._commands: dict[int, int] = {}
+        self._params: dict[tuple[int, int], int] = {}
+        self._commands: dict[tuple[str, int], int] = {}  # (via, index) -> last value: RPDO and SDO edges apart
         self._rpdo_last: dict[int, int] = {}
         self._threshold_power_on = {sub: self._profile_value(THRESHOLD_KEYS[sub][0]) for sub in THRESHOLD_KEYS}
         self._timers = [pdo.TransmitTimer(0.0, 0.0) for _ in self.tpdos]
+        self._sync_counters = [sync.SyncCounter() for _ in self.tpdos]
+        self._srdo_timer = pdo.TransmitTimer(0.0, 0.0)
+        self._srdo_valid = False
+        self._rpdo_pending: bytes | None = None  # a synchronous RPDO waits for the next SYNC
+        self._rpdo_deadline: float | None = None
         self._hb = heartbeat.HeartbeatSchedule(0.0)
         self._consumer = heartbeat.HeartbeatConsumer(0, 0.0)
-        self._consumer_cob: int | None = None
-        self._network: _Network | None = None
+        self._external = 0  # fault bits this node reports into the inbox
+        self._routes: dict[int, Callable[[bytes], None]] = {}
+        self._warned: dict[str, tuple[float, int]] = {}
         self._notifier: can.Notifier | None = None
         self._tasks: list[asyncio.Task] = []
         self._wake_pdo = asyncio.Event()
         self._wake_hb = asyncio.Event()
-        self._wake_consumer = asyncio.Event()
+        self._wake_watch = asyncio.Event()
+        self._running = False
+        self._readers: dict[int, Callable[[int], Any]] = {
+            ERROR_REGISTER: lambda sub: error_register(self._telegram.fault_bits),
+            ERROR_HISTORY: self._read_history,
+            STORE: lambda sub: 1, RESTORE: lambda sub: 1,  # "saves on command" (CiA 301 bit 0)
+            IDENTITY: lambda sub: self.serial if sub == 4 else None,
+            CHECK: lambda sub: self._check_of(self.tpdos[0], pdo.pack(self.tpdos[0], self.value_of, self.node_id)),
+            ZONE_SET: lambda sub: self._telegram.active_zone_set & 0xFF,
+            RESET_REQUEST: lambda sub: self._commands.get(("sdo", RESET_REQUEST), 0),
+            FFC_REQUEST: lambda sub: self._commands.get(("sdo", FFC_REQUEST), 0),
+            TEACH: lambda sub: self._commands.get(("sdo", TEACH), 0),
+            srdo.COMM_INDEX: lambda sub: (srdo.DIRECTION_TRANSMIT if self.cfg.srdo else 0) if sub == 1 else None,
+            ZONE_NAMES: self._zone_name,
+            FENCE_COUNTS: self._fence_count,
+            THRESHOLDS: self._threshold_value,
+        }
+        self._writers: dict[int, Callable[[int, int], None]] = {
+            ERROR_HISTORY: self._write_history,
+            STORE: self._write_store, RESTORE: self._write_restore,
+            srdo.COMM_INDEX: self._write_srdo,
+            RPDO1_COMM: self._write_rpdo_comm,
+            TPDO_COMM[0]: lambda sub, value: self._write_tpdo_comm(0, sub, value),
+            TPDO_COMM[1]: lambda sub, value: self._write_tpdo_comm(1, sub, value),
+            RESET_REQUEST: lambda sub, value: self._command(RESET_REQUEST, value, "sdo"),
+            ZONE_SET: lambda sub, value: self._command(ZONE_SET, value, "sdo"),
+            FFC_REQUEST: lambda sub, value: self._command(FFC_REQUEST, value, "sdo"),
+            TEACH: lambda sub, value: self._command(TEACH, value, "sdo"),
+            THRESHOLDS: self._write_threshold,
+        }
         self._set_values(self._telegram)
+
+    def _load_od(self) -> None:
+        self.od = load_object_dictionary(self.node_id)
+        self.tpdos = tuple(pdo.read_map(self.od, f"TPDO{n + 1}", TPDO_COMM[n], TPDO_MAP[n]) for n in range(2))
+        self.rpdo1 = pdo.read_map(self.od, "RPDO1", RPDO1_COMM, RPDO1_MAP)
+        self.srdo1 = srdo.read_map(self.od)
 
     # --- life cycle ---------------------------------------------------------------------------------
 
@@ -259,22 +278,24 @@ class CanopenPublisher:
             except Exception as err:
                 raise CanopenError(f"canopen: cannot open interface {self.cfg.interface!r} channel "
                                    f"{self.cfg.channel!r}: {err}") from err
-        self._network = _Network(self._bus, self._stats, SDO_TX_BASE + self.node_id)
-        self._network.add_node(self.node)  # subscribes LocalNode's SDO and NMT handlers; replaced below
-        self._network.unsubscribe(SDO_RX_BASE + self.node_id)
-        self._network.unsubscribe(nmt.NMT_COB_ID)
-        self._network.subscribe(SDO_RX_BASE + self.node_id, self._on_sdo_request)
-        self._network.subscribe(nmt.NMT_COB_ID, self._on_nmt)
-        self._network.subscribe(RPDO1_BASE + self.node_id, self._on_rpdo1)
+        self._running = True
         self._notifier = can.Notifier(self._bus, [_Forwarder(loop, self._on_message, self._stats)], timeout=0.1)
+        self._apply_stored_application()
         self._boot(nmt.Reset.NODE, reason="power-on")
         self._tasks = [loop.create_task(coro, name=f"canopen-{name}") for name, coro in (
-            ("heartbeat", self._heartbeat_loop()), ("tpdo", self._pdo_loop()),
-            ("consumer", self._consumer_loop()))]
+            ("heartbeat", self._heartbeat_loop()), ("tpdo", self._pdo_loop()), ("watch", self._watch_loop()))]
+
+    def linger_s(self) -> float:
+        """How long the node must stay on the bus after the final STOP telegram: the final TPDO (after its
+        inhibit time) and at least two heartbeats / event-timer periods, so the controller sees STOP + SHUTDOWN."""
+        periods = [self._hb.period_s] + [t.event_s for t in self._timers if t.event_s > 0]
+        inhibit = max((t.inhibit_s for t in self._timers), default=0.0)
+        return min(2.0, max(LINGER_MIN_S, 2 * max(periods) + inhibit))
 
     async def stop(self) -> None:
-        """Send the last STOP telegram (with EMCY SHUTDOWN), a last heartbeat as STOPPED, then close."""
-        if self._network is not None:
+        """Send the last STOP telegram (with EMCY SHUTDOWN) unless it went already, a last heartbeat as
+        STOPPED, then close."""
+        if self._running:
             last = self._telegram
             if not last.fault_bits & Fault.SHUTDOWN:
                 self.publish(stop_telegram("canopen stopping", fault_bits=last.fault_bits | Fault.SHUTDOWN,
@@ -282,11 +303,15 @@ class CanopenPublisher:
                                            counter=next_counter(last.counter), t=self.clock()))
             now = self.clock()
             waits = [w - now for t, w in ((t, t.next_wake(now)) for t in self._timers) if t.pending and w]
-            if waits:  # respect the inhibit time for the final TPDO, briefly
+            emcy_wake = self._emcy_out.next_wake()
+            if emcy_wake is not None:
+                waits.append(emcy_wake - now)
+            if waits:  # respect the inhibit times for the final TPDO and EMCY, briefly
                 await asyncio.sleep(min(0.2, max(0.0, *waits)))
-                self._service_pdos(self.clock())
+                self._service(self.clock())
             self._set_state(NmtState.STOPPED, "shutdown")
             self._send_heartbeat()
+        self._running = False
         for task in self._tasks:
             task.cancel()
         for task in self._tasks:
@@ -296,46 +321,52 @@ class CanopenPublisher:
         if self._notifier is not None:
             await asyncio.to_thread(self._notifier.stop, 1.0)
             self._notifier = None
-        if self._network is not None:
-            with suppress(Exception):
-                del self._network[self.node_id]
-            self._network = None
         if self._own_bus and self._bus is not None:
             with suppress(Exception):
                 self._bus.shutdown()
             self._bus = None
 
     def stats(self) -> dict:
-        """Counters and state for /metrics and the status page."""
+        """Counters and state for /metrics and the status page (with what is stored and merged over the profile)."""
         return {
             **self._stats,
+            "sdo_protocol_errors": self.sdo.protocol_errors,
+            "emcy_dropped": self._emcy_out.dropped,
             "nmt_state": self.state.name,
             "nmt_state_code": int(self.state),  # as in the heartbeat: 0x7F pre-operational, 5 operational, 4 stopped
             "node_id": self.node_id,
+            "profile_node_id": self.cfg.node_id,
             "interface": self.cfg.interface,
             "channel": self.cfg.channel,
             "heartbeat_ms": round(self._hb.period_s * 1000),
             "consumer_lost": self._consumer.lost,
             "consumer_node_id": self._consumer.node_id,
+            "rpdo_timeout": bool(self._external & RPDO_TIMEOUT),
             "error_register": error_register(self._telegram.fault_bits),
             "error_history": len(self.history),
             "counter": self._telegram.counter,
+            "serial_number": self.serial,
+            "lss": {"state": "configuration" if self.lss.state == lss.CONFIGURATION else "waiting",
+                    "pending_node_id": self.lss.pending_node_id,
+                    "bit_timing_kbit": lss.BIT_TIMINGS_KBIT.get(self.lss.bit_timing)},
+            "stored": self.stored.info(),
         }
 
     # --- telegrams ----------------------------------------------------------------------------------
 
     def publish(self, telegram: Telegram) -> None:
-        """Take a new telegram: EMCY on a fault change, TPDOs on change (NMT and inhibit time permitting)."""
+        """Take a new telegram: EMCY on a fault change, TPDOs on change (NMT, SYNC and inhibit time permitting)."""
         old_faults = self._telegram.fault_bits
         self._telegram = telegram
         self._set_values(telegram)
         if telegram.fault_bits != old_faults:
             for message in emcy.fault_change_messages(old_faults, telegram.fault_bits):
-                self._emcy(message)
+                self.history.record(message)
+            self._report_faults()
         for timer in (*self._timers, self._srdo_timer):
             timer.change()
-        if self._network is not None:
-            self._service_pdos(self.clock())
+        if self._running:
+            self._service(self.clock())
             self._wake_pdo.set()
 
     def _set_values(self, t: Telegram) -> None:
@@ -349,6 +380,8 @@ class CanopenPublisher:
         v[(FRAME_AGE, 0)] = min(0xFFFF, max(0, int(t.frame_age_ms)))
         v[(PROCESSING, 0)] = min(0xFFFF, max(0, int(t.processing_us)))
         v[(PROFILE_CRC, 0)] = t.profile_crc & 0xFFFFFFFF
+        v[(TEACH_CRC, 0)] = getattr(t, "teach_crc", 0) & 0xFFFFFFFF
+        v[(ZONE_SET, 0)] = getattr(t, "active_zone_set", 0) & 0xFF
         for i in range(16):
             people = t.zone_people[i] if i < len(t.zone_people) else 0
             v[(ZONE_PEOPLE, i + 1)] = min(255, max(0, int(people)))
@@ -363,40 +396,87 @@ class CanopenPublisher:
             offset += e.bits // 8
         return 0
 
-    def _value_of(self, index: int, subindex: int) -> int:
+    def value_of(self, index: int, subindex: int) -> int:
+        """The current value of a mappable object (what a TPDO carries), 0 when it has none."""
         value = self._values.get((index, subindex))
         if value is None:
-            value = self._commands.get(index, 0)
+            value = self._commands.get(("sdo", index), 0)
         return value
 
-    def _service_pdos(self, now: float) -> None:
+    _value_of = value_of  # the web page's TPDO view still asks by the old name
+
+    def _tpdo_enabled(self, n: int) -> bool:
+        return not self._param(TPDO_COMM[n], 1) & PDO_INVALID
+
+    def _tpdo_cob(self, n: int) -> int:
+        return self._param(TPDO_COMM[n], 1) & COB_MASK
+
+    def _service(self, now: float) -> None:
+        """Send what is due: queued EMCY (inhibit time), event-driven TPDOs, the SRDO."""
+        while nmt.emcy_allowed(self.state) and (message := self._emcy_out.due(now)) is not None:
+            self._send(emcy.emcy_cob_id(self.node_id), message.payload())
+            self._stats["emcy_sent"] += 1
         if not nmt.pdo_allowed(self.state):
             return
-        for pdo_map, timer in zip(self.tpdos, self._timers, strict=True):
-            if timer.due(now):
-                self._send(pdo_map.cob_id, pdo.pack(pdo_map, self._value_of, self.node_id))
-                self._stats["tpdo_sent"] += 1
-                timer.sent(now)
+        for n, (pdo_map, timer) in enumerate(zip(self.tpdos, self._timers, strict=True)):
+            if self._tpdo_enabled(n) and not sync.is_synchronous(self._param(TPDO_COMM[n], 2)) and timer.due(now):
+                self._send_tpdo(n, pdo_map, timer, now)
         if self._srdo_valid and self._srdo_timer.due(now):
-            normal, inverted = srdo.frames(self.srdo1, self._value_of, self.node_id)
+            normal, inverted = srdo.frames(self.srdo1, self.value_of, self.node_id)
             self._send(self.srdo1.cob_id_normal, normal)
             self._send(self.srdo1.cob_id_inverted, inverted)
             self._stats["srdo_sent"] += 1
             self._srdo_timer.sent(now)
 
+    def _send_tpdo(self, n: int, pdo_map: pdo.PdoMap, timer: pdo.TransmitTimer, now: float) -> None:
+        self._send(self._tpdo_cob(n), pdo.pack(pdo_map, self.value_of, self.node_id))
+        self._stats["tpdo_sent"] += 1
+        timer.sent(now)
+
+    def _report_faults(self) -> None:
+        """EMCY for the change between what the bus was told and the fault bits now (when EMCY may go out)."""
+        current = self._telegram.fault_bits
+        if not nmt.emcy_allowed(self.state) or current == self._emcy_reported:
+            return
+        for message in emcy.fault_change_messages(self._emcy_reported, current):
+            self._emcy(message)
+        self._emcy_reported = current
+
     def _emcy(self, message: emcy.EmcyMessage) -> None:
-        self.history.record(message)
         if self.events is not None:
             self.events.emit("emcy", source=SOURCE, code=f"0x{message.code:04X}", register=message.register,
                              fault_bits=message.fault_bits, changed_bits=message.changed_bits,
-                             sent=self._network is not None and nmt.emcy_allowed(self.state))
-        if self._network is not None and nmt.emcy_allowed(self.state):
-            self._send(emcy.emcy_cob_id(self.node_id), message.payload())
-            self._stats["emcy_sent"] += 1
+                             sent=self._running and nmt.emcy_allowed(self.state))
+        self._emcy_out.offer(message)
+        if self._running:
+            self._service(self.clock())
+            self._wake_pdo.set()
 
     def _send(self, cob_id: int, data: bytes) -> None:
-        if self._network is not None:
-            self._network.send_message(cob_id, data)
+        if self._bus is None or not self._running:
+            return
+        if cob_id == SDO_TX_BASE + self.node_id and data and data[0] == 0x80:
+            self._stats["sdo_aborts"] += 1
+        try:
+            self._bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
+        except (can.CanError, OSError, RuntimeError, ValueError) as err:
+            self._stats["send_errors"] += 1
+            self._stats["last_error"] = f"send 0x{cob_id:03X}: {err}"
+            self._warn("send", "canopen: sending 0x%03X failed: %s", cob_id, err)
+            return
+        self._stats["frames_sent"] += 1
+
+    def _warn(self, kind: str, fmt: str, *args: Any) -> None:
+        """One log line per kind per WARN_INTERVAL_S; how many were suppressed is said with the next one."""
+        now = self.clock()
+        last, suppressed = self._warned.get(kind, (float("-inf"), 0))
+        if now - last < WARN_INTERVAL_S:
+            self._warned[kind] = (last, suppressed + 1)
+            return
+        self._warned[kind] = (now, 0)
+        if suppressed:
+            fmt += f" ({suppressed} more like it in the last {WARN_INTERVAL_S:.0f} s)"
+        log.warning(fmt, *args)
 
     # --- NMT ----------------------------------------------------------------------------------------
 
@@ -408,55 +488,118 @@ class CanopenPublisher:
         if self.events is not None:
             self.events.emit("nmt_state", source=SOURCE, state=state.name, previous=previous.name, reason=reason)
         if state == NmtState.OPERATIONAL:
+            self._rpdo_length_error = False
+            timeout_ms = self._param(RPDO1_COMM, 5)
+            self._rpdo_deadline = self.clock() + timeout_ms / 1000.0 if timeout_ms else None  # armed at start
+            self._wake_watch.set()
             for timer in (*self._timers, self._srdo_timer):  # the controller gets the current telegram at once
                 timer.restart()
                 timer.change()
-            self._service_pdos(self.clock())
+            for counter in self._sync_counters:
+                counter.reset()
+        self._report_faults()  # a fault raised while STOPPED gets its EMCY now
+        self._service(self.clock())
         self._wake_pdo.set()
 
     def _boot(self, reset: nmt.Reset, reason: str) -> None:
         """Reset (communication area, or everything), boot-up message, PRE-OPERATIONAL."""
         self._set_state(NmtState.INITIALISING, reason)
+        if self.lss.pending_node_id is not None and self.lss.pending_node_id != self.node_id \
+                and 1 <= self.lss.pending_node_id <= 127:
+            self._change_node_id(self.lss.pending_node_id)
+        self.lss.pending_node_id = None
         if reset == nmt.Reset.NODE:
-            self.node.data_store.clear()
             self._commands.clear()
             self._rpdo_last.clear()
             for sub, value in self._threshold_power_on.items():  # application parameters: power-on values
                 path = THRESHOLD_KEYS[sub][0]
                 if self._profile_value(path) != value:
                     self._change_profile(self._with_value(path, value))
-        else:
-            for index in [i for i in self.node.data_store if i in COMMUNICATION_AREA]:
-                del self.node.data_store[index]
         self._commission()
+        self._emcy_reported = 0  # after a boot-up the master knows nothing: active faults get their EMCY again
         self._send(heartbeat.heartbeat_cob_id(self.node_id), b"\x00")
         self._stats["boot_ups"] += 1
         self._set_state(nmt.booted(self.state).state, "boot-up")
 
+    def _change_node_id(self, node_id: int) -> None:
+        log.info("canopen: node-ID %d -> %d (LSS)", self.node_id, node_id)
+        if self.events is not None:
+            self.events.emit("canopen_node_id", source=SOURCE, node_id=node_id, previous=self.node_id)
+        self.node_id = node_id
+        self.lss.node_id = node_id
+        self._load_od()
+
     def _commission(self) -> None:
-        """Communication parameters from the profile (as a stored configuration would set them)."""
+        """Communication parameters: EDS defaults, then the profile's values, then what 0x1010 stored."""
         cfg = self.cfg
-        self._store(PRODUCER_HEARTBEAT, 0, cfg.heartbeat_ms)
-        self._store(CONSUMER_HEARTBEAT, 1,
-                    heartbeat.encode_consumer_entry(cfg.consumer_node_id, cfg.consumer_heartbeat_ms))
+        self._params.clear()
+        for obj in self.od.values():
+            if obj.index not in COMMUNICATION_AREA or obj.index in (ERROR_HISTORY, STORE, RESTORE):
+                continue
+            variables = [obj] if isinstance(obj, objectdictionary.ODVariable) else list(obj.subindices.values())
+            for v in variables:
+                if v.writable and isinstance(v.default, int):
+                    self._params[(v.index, v.subindex)] = v.default
+        self._params[(PRODUCER_HEARTBEAT, 0)] = cfg.heartbeat_ms
+        self._params[(CONSUMER_HEARTBEAT, 1)] = heartbeat.encode_consumer_entry(cfg.consumer_node_id,
+                                                                                cfg.consumer_heartbeat_ms)
         for comm in TPDO_COMM:
-            self._store(comm, 3, min(0xFFFF, round(cfg.tpdo_inhibit_ms * 10)))
-            self._store(comm, 5, cfg.tpdo_event_ms)
-        self._apply_heartbeat(cfg.heartbeat_ms)
-        self._apply_consumer(self._load(CONSUMER_HEARTBEAT, 1))
+            self._params[(comm, 3)] = min(0xFFFF, round(cfg.tpdo_inhibit_ms * 10))
+            self._params[(comm, 5)] = cfg.tpdo_event_ms
+        self._params[(RPDO1_COMM, 5)] = cfg.rpdo_timeout_ms
+        self._params[(EMCY_INHIBIT, 0)] = min(0xFFFF, round(cfg.emcy_inhibit_ms * 10))
+        self._params[(ERROR_BEHAVIOUR, 1)] = DEFAULT_COMM_ERROR
+        for (index, sub), value in self.stored.objects.items():
+            if index in COMMUNICATION_AREA and (index, sub) in self._params:
+                try:
+                    self._check_param(index, sub, value)
+                except SdoAbort as err:
+                    self._warn("stored", "canopen: stored 0x%04X sub %d = %d ignored: %s", index, sub, value, err)
+                    continue
+                self._params[(index, sub)] = value
+        self._apply_all()
+
+    def _apply_stored_application(self) -> None:
+        """Stored application parameters (0x2040) merged over the profile, at start-up."""
+        for (index, sub), value in self.stored.objects.items():
+            if index == THRESHOLDS and sub in THRESHOLD_KEYS:
+                try:
+                    self._write_threshold(sub, value, event=False)
+                except SdoAbort:
+                    self._warn("stored", "canopen: stored 0x%04X sub %d = %d refused by the profile schema",
+                               index, sub, value)
+        self._threshold_power_on = {sub: self._profile_value(THRESHOLD_KEYS[sub][0]) for sub in THRESHOLD_KEYS}
+
+    def _param(self, index: int, subindex: int) -> int:
+        value = self._params.get((index, subindex))
+        if value is None:
+            default = od_variable(self.od, index, subindex).default
+            return default if isinstance(default, int) else 0
+        return value
+
+    def _apply_all(self) -> None:
+        self._apply_heartbeat(self._param(PRODUCER_HEARTBEAT, 0))
+        self._apply_consumer(self._param(CONSUMER_HEARTBEAT, 1))
         for n in range(len(self.tpdos)):
-            self._apply_tpdo_timing(n)
+            self._apply_tpdo(n)
+        self._emcy_out.inhibit_s = self._param(EMCY_INHIBIT, 0) / 10000.0
         self._apply_srdo()
+        self._route()
 
-    def _od_var(self, index: int, subindex: int) -> objectdictionary.ODVariable:
-        entry = self.od[index]
-        return entry if isinstance(entry, objectdictionary.ODVariable) else entry[subindex]
-
-    def _store(self, index: int, subindex: int, value: int) -> None:
-        self.node.data_store.setdefault(index, {})[subindex] = self._od_var(index, subindex).encode_raw(value)
-
-    def _load(self, index: int, subindex: int) -> int:
-        return self._od_var(index, subindex).decode_raw(self.node.get_data(index, subindex))
+    def _route(self) -> None:
+        """COB-ID -> handler for what this node receives now (its node-ID, 0x1005, 0x1016, 0x1400)."""
+        routes: dict[int, Callable[[bytes], None]] = {
+            nmt.NMT_COB_ID: self._on_nmt,
+            SDO_RX_BASE + self.node_id: self._on_sdo_request,
+            lss.MASTER_COB_ID: self._on_lss,
+            sync.sync_cob_id(self._param(SYNC_COB_ID, 0)): self._on_sync,
+        }
+        rpdo_cob = self._param(RPDO1_COMM, 1)
+        if not rpdo_cob & PDO_INVALID:
+            routes[rpdo_cob & COB_MASK] = self._on_rpdo1
+        if self._consumer.enabled:
+            routes[heartbeat.heartbeat_cob_id(self._consumer.node_id)] = self._on_consumer_heartbeat
+        self._routes = routes
 
     def _apply_heartbeat(self, period_ms: int) -> None:
         self._hb = heartbeat.HeartbeatSchedule(period_ms / 1000.0)
@@ -468,24 +611,17 @@ class CanopenPublisher:
         was_lost = self._consumer.lost
         self._consumer = heartbeat.HeartbeatConsumer(node_id, timeout_ms / 1000.0)
         self._consumer.arm(self.clock())
-        if self._network is not None:
-            if self._consumer_cob is not None:
-                self._network.unsubscribe(self._consumer_cob, self._on_consumer_heartbeat)
-                self._consumer_cob = None
-            if self._consumer.enabled:
-                self._consumer_cob = heartbeat.heartbeat_cob_id(node_id)
-                self._network.subscribe(self._consumer_cob, self._on_consumer_heartbeat)
         if was_lost and self._consumer.enabled:
             self._consumer.lost = True  # a reset or a rewrite does not clear a loss; only a heartbeat does
         elif was_lost:
-            self.inbox.set_external_fault(SOURCE, 0)  # consumer disabled: nothing is watched any more
-        self._wake_consumer.set()
+            self._set_external(Fault.CAN_HEARTBEAT_LOST, False)  # consumer disabled: nothing is watched any more
+        self._wake_watch.set()
 
-    def _apply_tpdo_timing(self, n: int) -> None:
-        inhibit_100us = self._load(TPDO_COMM[n], 3)
-        event_ms = self._load(TPDO_COMM[n], 5)
+    def _apply_tpdo(self, n: int) -> None:
         timer = self._timers[n]
-        timer.inhibit_s, timer.event_s = inhibit_100us / 10000.0, event_ms / 1000.0
+        timer.inhibit_s, timer.event_s = self._param(TPDO_COMM[n], 3) / 10000.0, self._param(TPDO_COMM[n], 5) / 1000.0
+        self._sync_counters[n].transmission_type = self._param(TPDO_COMM[n], 2)
+        self._sync_counters[n].reset()
         if n == 0:
             self._srdo_timer.inhibit_s = timer.inhibit_s
         self._wake_pdo.set()
@@ -493,25 +629,44 @@ class CanopenPublisher:
     def _apply_srdo(self) -> None:
         """SRDO1 runs when the profile enables it and 0x13FE says the configuration is valid."""
         self._srdo_valid = (self.cfg.srdo and self.node_id <= srdo.MAX_NODE_ID
-                            and self._load(srdo.CONFIG_VALID_INDEX, 0) == srdo.CONFIG_VALID)
+                            and self._param(srdo.CONFIG_VALID_INDEX, 0) == srdo.CONFIG_VALID)
         self._srdo_timer.inhibit_s = self._timers[0].inhibit_s
-        self._srdo_timer.event_s = self._load(srdo.COMM_INDEX, 2) / 1000.0
+        self._srdo_timer.event_s = self._param(srdo.COMM_INDEX, 2) / 1000.0
         self._wake_pdo.set()
+
+    def _set_external(self, bit: int, active: bool) -> None:
+        bits = (self._external | bit) if active else (self._external & ~bit)
+        if bits != self._external:
+            self._external = bits
+            self.inbox.set_external_fault(SOURCE, bits)
+
+    def _communication_error(self, what: str) -> None:
+        """0x1029 sub 1: what a lost heartbeat or an RPDO timeout does to the NMT state (OPERATIONAL only)."""
+        behaviour = self._param(ERROR_BEHAVIOUR, 1)
+        if self.state != NmtState.OPERATIONAL or behaviour == COMM_ERROR_NO_CHANGE:
+            return
+        target = NmtState.STOPPED if behaviour == COMM_ERROR_STOPPED else NmtState.PRE_OPERATIONAL
+        self._set_state(target, f"communication error: {what} (0x1029 sub 1 = {behaviour})")
 
     # --- received frames ----------------------------------------------------------------------------
 
     def _on_message(self, msg: can.Message) -> None:
         self._stats["frames_received"] += 1
-        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or self._network is None:
+        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or not self._running:
+            return
+        handler = self._routes.get(msg.arbitration_id)
+        if handler is None:
             return
         try:
-            self._network.notify(msg.arbitration_id, msg.data, msg.timestamp)
-        except Exception as err:  # a bad frame must never stop the node
+            handler(bytes(msg.data))
+        except Exception as err:  # a bad frame must never stop the node, nor flood the log
             self._stats["receive_errors"] += 1
-            self._stats["last_error"] = f"handling 0x{msg.arbitration_id:03X}: {err}"
-            log.exception("canopen: handling 0x%03X failed", msg.arbitration_id)
+            self._stats["last_error"] = f"handling 0x{msg.arbitration_id:03X}: {err!r}"
+            self._warn(f"handler 0x{msg.arbitration_id:03X}", "canopen: handling 0x%03X failed: %r",
+                       msg.arbitration_id, err)
+            log.debug("canopen: handling 0x%03X failed", msg.arbitration_id, exc_info=True)
 
-    def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
+    def _on_nmt(self, data: bytes) -> None:
         command = nmt.parse_command(data, self.node_id)
         if command is None:
             self._stats["nmt_ignored"] += 1
@@ -523,135 +678,302 @@ class CanopenPublisher:
         else:
             self._set_state(transition.state, reason=command.name.lower())
 
-    def _on_sdo_request(self, can_id: int, data: bytearray, timestamp: float) -> None:
+    def _on_sdo_request(self, data: bytes) -> None:
         if not nmt.sdo_allowed(self.state):
             self._stats["sdo_ignored"] += 1  # CiA 301: no SDO in STOPPED, not even an abort
             return
         self._stats["sdo_requests"] += 1
-        if len(data) != 8 or data[0] >> 5 == 7:
-            index = int.from_bytes(data[1:3], "little") if len(data) >= 3 else 0
-            subindex = data[3] if len(data) >= 4 else 0
-            code = ABORT_INVALID_COMMAND_SPECIFIER if len(data) == 8 else ABORT_GENERAL_ERROR
-            self._send(SDO_TX_BASE + self.node_id,
-                       bytes([0x80]) + index.to_bytes(2, "little") + bytes([subindex]) + code.to_bytes(4, "little"))
-            return
-        self.node.sdo.on_request(can_id, data, timestamp)
+        errors = self.sdo.protocol_errors
+        for frame in self.sdo.on_request(data, self.clock()):
+            self._send(SDO_TX_BASE + self.node_id, frame)
+        if self.sdo.protocol_errors != errors:
+            self._stats["frames_refused"] += 1
+            self._warn("sdo", "canopen: SDO request %s refused (no transfer in progress or unknown command "
+                       "specifier): abort 0x%08X", data.hex(" "), abort.INVALID_COMMAND)
 
-    def _on_rpdo1(self, can_id: int, data: bytearray, timestamp: float) -> None:
+    def _on_lss(self, data: bytes) -> None:
+        self._stats["lss_requests"] += 1
+        before = (self.lss.state, self.lss.pending_node_id, self.lss.bit_timing)
+        response = self.lss.on_request(data)
+        if response is not None:
+            self._send(lss.SLAVE_COB_ID, response)
+        after = (self.lss.state, self.lss.pending_node_id, self.lss.bit_timing)
+        if after != before and self.events is not None:
+            self.events.emit("canopen_lss", source=SOURCE, state=after[0], pending_node_id=after[1],
+                             bit_timing_kbit=lss.BIT_TIMINGS_KBIT.get(after[2]))
+
+    def _store_lss(self, node_id: int, bit_timing: int) -> bool:
+        return self.stored.save_lss(node_id, bit_timing)
+
+    def _on_sync(self, data: bytes) -> None:
+        if len(data) > 1:
+            self._stats["frames_refused"] += 1  # CiA 301: a SYNC carries 0 bytes or a 1-byte counter
+            return
+        self._stats["sync_received"] += 1
         if not nmt.pdo_allowed(self.state):
             return
-        try:
-            values = pdo.unpack(self.rpdo1, data)
-        except ValueError:
+        now = self.clock()
+        if self._rpdo_pending is not None:
+            pending, self._rpdo_pending = self._rpdo_pending, None
+            self._apply_rpdo(pending)
+        for n, (pdo_map, timer, counter) in enumerate(zip(self.tpdos, self._timers, self._sync_counters,
+                                                          strict=True)):
+            if self._tpdo_enabled(n) and sync.is_synchronous(counter.transmission_type) \
+                    and counter.on_sync(timer.pending):
+                self._send_tpdo(n, pdo_map, timer, now)
+
+    def _on_rpdo1(self, data: bytes) -> None:
+        if not nmt.pdo_allowed(self.state):
+            return
+        if len(data) < self.rpdo1.length:
             self._stats["rpdo_errors"] += 1
-            self._emcy(emcy.EmcyMessage(emcy.PDO_LENGTH_ERROR, error_register(self._telegram.fault_bits),
-                                        self._telegram.fault_bits))
+            if not self._rpdo_length_error:  # one EMCY for the error, not one per frame
+                self._rpdo_length_error = True
+                message = emcy.EmcyMessage(emcy.PDO_LENGTH_ERROR, error_register(self._telegram.fault_bits),
+                                           self._telegram.fault_bits)
+                self.history.record(message)
+                self._emcy(message)
             return
         self._stats["rpdo_received"] += 1
-        for (index, _sub), value in values.items():
+        timeout_ms = self._param(RPDO1_COMM, 5)
+        self._rpdo_deadline = self.clock() + timeout_ms / 1000.0 if timeout_ms else None
+        if self._external & RPDO_TIMEOUT:
+            self._set_external(RPDO_TIMEOUT, False)
+            if self.events is not None:
+                self.events.emit("canopen_rpdo", source=SOURCE, status="restored")
+        self._wake_watch.set()
+        if sync.is_synchronous(self._param(RPDO1_COMM, 2)):
+            self._rpdo_pending = data  # CiA 301: a synchronous RPDO takes effect at the next SYNC
+            return
+        self._apply_rpdo(data)
+
+    def _apply_rpdo(self, data: bytes) -> None:
+        for (index, _sub), value in pdo.unpack(self.rpdo1, data).items():
             if self._rpdo_last.get(index) == value:
                 continue  # a cyclic RPDO repeats itself; only changes are commands
             self._rpdo_last[index] = value
-            self._command(index, value, via="rpdo")
+            with suppress(SdoAbort):
+                self._command(index, value, via="rpdo")
 
-    def _on_consumer_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+    def _on_consumer_heartbeat(self, data: bytes) -> None:
+        if not heartbeat.is_heartbeat(data):
+            self._stats["frames_refused"] += 1  # a zero-length or garbage frame is no sign of life
+            return
         if self._consumer.heard(self.clock()):
-            self.inbox.set_external_fault(SOURCE, 0)
+            self._set_external(Fault.CAN_HEARTBEAT_LOST, False)
             if self.events is not None:
                 self.events.emit("canopen_heartbeat", source=SOURCE, node_id=self._consumer.node_id,
                                  status="restored")
-        self._wake_consumer.set()
+        self._wake_watch.set()
 
     # --- commands -----------------------------------------------------------------------------------
 
     def _command(self, index: int, value: int, via: str) -> None:
-        """A write to 0x2010..0x2012 by SDO or RPDO1. Raises SdoAbortedError for a refused SDO write."""
-        previous = self._commands.get(index, 0)
+        """A write to 0x2010..0x2013 by SDO or RPDO1. Raises SdoAbort for a refused SDO write (the RPDO
+        path ignores it). RPDO and SDO keep their own edges."""
+        source = f"{SOURCE} {via}"
+        previous = self._commands.get((via, index), 0)
         if index in (RESET_REQUEST, FFC_REQUEST):
-            if via == "sdo" and value > 1:
-                raise SdoAbortedError(ABORT_VALUE_TOO_HIGH)
+            if value > 1 and via == "sdo":
+                raise SdoAbort(abort.VALUE_TOO_HIGH)
             value = 1 if value else 0
-            self._commands[index] = value
+            self._commands[(via, index)] = value
             if value and not previous:  # rising edge
                 if index == RESET_REQUEST:
-                    self.inbox.request_reset(SOURCE)
+                    self.inbox.request_reset(source)
                 else:
-                    self.inbox.request_ffc(SOURCE)
+                    self.inbox.request_ffc(source)
                 self._command_event("reset" if index == RESET_REQUEST else "ffc", value, via)
         elif index == ZONE_SET:
-            sets = len(self.profile.zone_set_list())
-            if via == "sdo" and value >= sets:
-                raise SdoAbortedError(ABORT_VALUE_TOO_HIGH)
-            self._commands[index] = value
-            self.inbox.select_zone_set(value, SOURCE)  # a set that does not exist is a CONFIG_ERROR (STOP)
+            self._commands[(via, index)] = value
+            # forwarded even when the set does not exist: the safety logic raises CONFIG_ERROR (STOP)
+            self.inbox.select_zone_set(value, source)
             self._command_event("zone_set", value, via)
+            if value >= len(self.profile.zone_set_list()):
+                raise SdoAbort(abort.VALUE_RANGE, "no such zone set")
+        elif index == TEACH:
+            if value not in (0, TEACH_START, TEACH_CANCEL):
+                raise SdoAbort(abort.VALUE_RANGE)
+            self._commands[(via, index)] = value
+            if value == 0:
+                return
+            action = "start" if value == TEACH_START else "cancel"
+            refusal = self.teach_refusal() if (action == "start" and self.teach_refusal is not None) else ""
+            if refusal:
+                self._command_event("teach", value, via, refused=refusal)
+                raise SdoAbort(abort.DEVICE_STATE, refusal)
+            request_teach = getattr(self.inbox, "request_teach", None)
+            if request_teach is None:
+                raise SdoAbort(abort.CANNOT_TRANSFER, "this build has no teach-in")
+            request_teach(action, source)
+            self._command_event("teach", value, via)
 
-    def _command_event(self, what: str, value: int, via: str) -> None:
+    def _command_event(self, what: str, value: int, via: str, **extra: Any) -> None:
         if self.events is not None:
-            self.events.emit("command", source=SOURCE, command=what, value=value, via=via)
+            self.events.emit("command", source=f"{SOURCE} {via}", command=what, value=value, via=via, **extra)
 
-    # --- SDO callbacks (object dictionary access) ---------------------------------------------------
+    # --- SDO object access (sdo_server.ObjectAccess) ------------------------------------------------
 
-    def _on_read(self, index: int, subindex: int, od: objectdictionary.ODVariable) -> Any:
-        if index == ERROR_REGISTER:
-            return error_register(self._telegram.fault_bits)
-        if index == ERROR_HISTORY:
-            if subindex == 0:
-                return len(self.history)
-            value = self.history.entry(subindex)
-            if value is None:
-                raise SdoAbortedError(ABORT_NO_DATA_AVAILABLE)
-            return value
-        if index == CHECK:  # the check of the TPDO1 the current values give
-            return self._check_of(self.tpdos[0], pdo.pack(self.tpdos[0], self._value_of, self.node_id))
-        if (index, subindex) in self._values:
-            return self._values[(index, subindex)]
-        if index in (RESET_REQUEST, ZONE_SET, FFC_REQUEST):
-            return self._commands.get(index, 0)
-        if index == srdo.COMM_INDEX and subindex == 1:
-            return srdo.DIRECTION_TRANSMIT if self.cfg.srdo else 0
-        if index == ZONE_NAMES and subindex > 0:
-            zones = self.profile.zone_set_list()[0].zones
-            return zones[subindex - 1].name if subindex <= len(zones) else ""
-        if index == THRESHOLDS and subindex in THRESHOLD_KEYS:
-            return self._threshold_value(subindex)
-        return None
+    def _variable(self, index: int, subindex: int) -> objectdictionary.ODVariable:
+        if index not in self.od:
+            raise SdoAbort(abort.NOT_IN_OD)
+        try:
+            return od_variable(self.od, index, subindex)
+        except KeyError:
+            raise SdoAbort(abort.NO_SUBINDEX) from None
 
-    def _on_write(self, index: int, subindex: int, od: objectdictionary.ODVariable, data: bytes) -> None:
-        value = od.decode_raw(data)
-        if index == PRODUCER_HEARTBEAT:
-            self._apply_heartbeat(value)
-        elif index == CONSUMER_HEARTBEAT and subindex == 1:
+    def upload(self, index: int, subindex: int) -> bytes:
+        var = self._variable(index, subindex)
+        if var.access_type == "wo":
+            raise SdoAbort(abort.READ_WRITE_ONLY)
+        value = None
+        reader = self._readers.get(index)
+        if reader is not None:
+            value = reader(subindex)
+        if value is None:
+            value = self._values.get((index, subindex))
+        if value is None:
+            value = self._params.get((index, subindex), var.default)
+        if value is None:
+            value = "" if var.data_type == objectdictionary.VISIBLE_STRING else 0
+        try:
+            return var.encode_raw(value)
+        except (ValueError, TypeError, OverflowError) as err:
+            raise SdoAbort(abort.GENERAL_ERROR, str(err)) from None
+
+    def download(self, index: int, subindex: int, data: bytes, size_known: bool) -> None:
+        var = self._variable(index, subindex)
+        if not var.writable:
+            raise SdoAbort(abort.WRITE_READ_ONLY)
+        size = len(var) // 8 if var.data_type != objectdictionary.VISIBLE_STRING else None
+        if size is not None:
+            if not size_known:  # expedited without size indicated: the object's size says how much
+                data = data[:size]
+            if len(data) > size:
+                raise SdoAbort(abort.LENGTH_TOO_HIGH)
+            if len(data) < size:
+                raise SdoAbort(abort.LENGTH_TOO_LOW)
+        value = var.decode_raw(data)
+        writer = self._writers.get(index)
+        if writer is not None:
+            writer(subindex, value)
+        else:  # a communication parameter: checked, kept, applied
+            self._write_param(index, subindex, value)
+
+    # --- SDO handlers -------------------------------------------------------------------------------
+
+    def _read_history(self, subindex: int) -> int:
+        if subindex == 0:
+            return len(self.history)
+        value = self.history.entry(subindex)
+        if value is None:
+            raise SdoAbort(abort.NO_DATA)
+        return value
+
+    def _write_history(self, subindex: int, value: int) -> None:
+        if subindex != 0 or value != 0:
+            raise SdoAbort(abort.VALUE_RANGE)  # CiA 301: only 0 (clear) may be written
+        self.history.clear()
+
+    def _check_param(self, index: int, subindex: int, value: int) -> None:
+        """Raises SdoAbort when `value` is not acceptable for a communication parameter."""
+        if index == CONSUMER_HEARTBEAT:
             node_id, timeout_ms = heartbeat.decode_consumer_entry(value)
             if value and not (1 <= node_id <= 127 and timeout_ms):
-                raise SdoAbortedError(ABORT_INVALID_VALUE)
-            self._store(index, subindex, value)
-            self._apply_consumer(value)
-        elif index == ERROR_HISTORY and subindex == 0:
-            if value != 0:
-                raise SdoAbortedError(ABORT_INVALID_VALUE)  # CiA 301: only 0 (clear) may be written
-            self.history.clear()
-        elif index in TPDO_COMM and subindex in (3, 5):
-            self._store(index, subindex, value)
-            self._apply_tpdo_timing(TPDO_COMM.index(index))
-        elif index == srdo.COMM_INDEX and subindex == 2:
-            if self.state != NmtState.PRE_OPERATIONAL:
-                raise SdoAbortedError(ABORT_APPLICATION_DEVICE_STATE)
-            self._store(index, subindex, value)
-            self._store(srdo.CONFIG_VALID_INDEX, 0, 0)  # CiA 304: a changed SRDO parameter must be re-validated
-            self._apply_srdo()
-        elif index == srdo.CONFIG_VALID_INDEX:
-            self._store(index, subindex, value)
-            self._apply_srdo()
-        elif index in (RESET_REQUEST, ZONE_SET, FFC_REQUEST):
-            self._command(index, value, via="sdo")
-        elif index == THRESHOLDS:
-            if self.state != NmtState.PRE_OPERATIONAL:
-                raise SdoAbortedError(ABORT_APPLICATION_DEVICE_STATE)
-            self._write_threshold(subindex, value)
-            if self.events is not None:
-                path, _ = THRESHOLD_KEYS[subindex]
-                self.events.emit("parameter", source=SOURCE, key=".".join(path), value=value, object=f"0x{index:04X}sub{subindex}")
+                raise SdoAbort(abort.VALUE_RANGE)
+        elif index == SYNC_COB_ID and value & (sync.GENERATE_BIT | PDO_EXTENDED):
+            raise SdoAbort(abort.VALUE_RANGE, "the node is a SYNC consumer only, 11-bit COB-IDs")
+        elif index == ERROR_BEHAVIOUR and value not in (0, 1, 2):
+            raise SdoAbort(abort.VALUE_RANGE)
+        elif index in (*TPDO_COMM, RPDO1_COMM) and subindex == 1:
+            if value & PDO_EXTENDED or not 0x001 <= value & COB_MASK <= 0x7FF:
+                raise SdoAbort(abort.VALUE_RANGE)
+        elif index in (*TPDO_COMM, RPDO1_COMM) and subindex == 2:
+            if not sync.transmission_type_ok(value, tx=index != RPDO1_COMM):
+                raise SdoAbort(abort.VALUE_RANGE, "transmission types 0-240, 254, 255")
+
+    def _write_param(self, index: int, subindex: int, value: int) -> None:
+        self._check_param(index, subindex, value)
+        self._params[(index, subindex)] = value
+        self._apply_all()
+
+    def _write_srdo(self, subindex: int, value: int) -> None:
+        if self.state != NmtState.PRE_OPERATIONAL:
+            raise SdoAbort(abort.DEVICE_STATE)
+        self._params[(srdo.COMM_INDEX, subindex)] = value
+        self._params[(srdo.CONFIG_VALID_INDEX, 0)] = 0  # CiA 304: a changed SRDO parameter must be re-validated
+        self._apply_all()
+
+    def _write_pdo_cob_id(self, index: int, value: int) -> None:
+        """CiA 301: bit 31 disables the PDO; the COB-ID itself may change only while it is disabled."""
+        self._check_param(index, 1, value)
+        current = self._param(index, 1)
+        if not value & PDO_INVALID and not current & PDO_INVALID and (value ^ current) & COB_MASK:
+            raise SdoAbort(abort.VALUE_RANGE, "disable the PDO (bit 31) before changing its COB-ID")
+        self._params[(index, 1)] = value
+        self._apply_all()
+
+    def _write_rpdo_comm(self, subindex: int, value: int) -> None:
+        if subindex == 1:
+            self._write_pdo_cob_id(RPDO1_COMM, value)
+            return
+        self._write_param(RPDO1_COMM, subindex, value)
+        if subindex == 5:  # a new deadline starts now
+            self._rpdo_deadline = self.clock() + value / 1000.0 if value else None
+            if not value:
+                self._set_external(RPDO_TIMEOUT, False)
+            self._wake_watch.set()
+
+    def _write_tpdo_comm(self, n: int, subindex: int, value: int) -> None:
+        if subindex == 1:
+            self._write_pdo_cob_id(TPDO_COMM[n], value)
+        else:
+            self._write_param(TPDO_COMM[n], subindex, value)
+
+    def _storable(self) -> dict[tuple[int, int], int]:
+        values = {k: v for k, v in self._params.items() if od_variable(self.od, *k).writable}
+        for sub in THRESHOLD_KEYS:
+            values[(THRESHOLDS, sub)] = self._threshold_value(sub)
+        return values
+
+    def _write_store(self, subindex: int, value: int) -> None:
+        if value != stored_params.SAVE_SIGNATURE:
+            raise SdoAbort(abort.CANNOT_TRANSFER, "write 'save' (0x65766173)")
+        if self.stored.path is None:
+            raise SdoAbort(abort.CANNOT_TRANSFER, "storing is disabled (canopen.store_parameters)")
+        if not self.stored.save(self._storable(), subindex):
+            raise SdoAbort(abort.HARDWARE_ERROR, self.stored.error)
+        if self.events is not None:
+            self.events.emit("parameter", source=SOURCE, key="canopen.stored", value=subindex,
+                             object=f"0x{STORE:04X}sub{subindex}", file=str(self.stored.path))
+
+    def _write_restore(self, subindex: int, value: int) -> None:
+        if value != stored_params.LOAD_SIGNATURE:
+            raise SdoAbort(abort.CANNOT_TRANSFER, "write 'load' (0x64616F6C)")
+        if self.stored.path is None:
+            raise SdoAbort(abort.CANNOT_TRANSFER, "storing is disabled (canopen.store_parameters)")
+        if not self.stored.restore(subindex):
+            raise SdoAbort(abort.CANNOT_TRANSFER)
+        if self.events is not None:
+            self.events.emit("parameter", source=SOURCE, key="canopen.restored", value=subindex,
+                             object=f"0x{RESTORE:04X}sub{subindex}", file=str(self.stored.path))
+
+    def _zone_name(self, subindex: int) -> str | None:
+        if subindex == 0:
+            return None
+        sets = self.profile.zone_set_list()
+        active = getattr(self._telegram, "active_zone_set", 0)
+        zones = sets[active].zones if 0 <= active < len(sets) else []
+        return zones[subindex - 1].name if subindex <= len(zones) else ""
+
+    def _fence_count(self, subindex: int) -> int | None:
+        if subindex == 0:
+            return None
+        fence, direction = divmod(subindex - 1, 2)
+        counts = getattr(self._telegram, "fence_counts", ())
+        return min(0xFFFF, int(counts[fence][direction])) if fence < len(counts) else 0
+
+    # --- guarded writes (thresholds) ----------------------------------------------------------------
 
     def _profile_section(self, path: tuple[str, ...]) -> Any:
         node: Any = self.profile
@@ -662,18 +984,25 @@ class CanopenPublisher:
     def _profile_value(self, path: tuple[str, ...]) -> Any:
         return getattr(self._profile_section(path), path[-1])
 
-    def _threshold_value(self, subindex: int) -> int:
+    def _threshold_value(self, subindex: int) -> int | None:
+        if subindex not in THRESHOLD_KEYS:
+            return None
         path, scale = THRESHOLD_KEYS[subindex]
         return max(0, min(0xFFFF, round(float(self._profile_value(path)) * scale)))
 
-    def _write_threshold(self, subindex: int, value: int) -> None:
-        """Guarded write: the profile schema validates it, else the SDO gets 'invalid value'."""
+    def _write_threshold(self, subindex: int, value: int, event: bool = True) -> None:
+        """Guarded write: PRE-OPERATIONAL only, and the profile schema validates it."""
+        if event and self.state != NmtState.PRE_OPERATIONAL:
+            raise SdoAbort(abort.DEVICE_STATE)
         path, scale = THRESHOLD_KEYS[subindex]
         try:
             new = self._with_value(path, value / scale)
         except (ValidationError, ProfileError):
-            raise SdoAbortedError(ABORT_INVALID_VALUE) from None
+            raise SdoAbort(abort.VALUE_RANGE) from None
         self._change_profile(new)
+        if event and self.events is not None:
+            self.events.emit("parameter", source=SOURCE, key=".".join(path), value=value,
+                             object=f"0x{THRESHOLDS:04X}sub{subindex}")
 
     def _with_value(self, path: tuple[str, ...], value: Any) -> Profile:
         """A validated copy of the profile with one key changed (the live profile is never mutated)."""
@@ -720,141 +1049,65 @@ class CanopenPublisher:
     async def _pdo_loop(self) -> None:
         while True:
             now = self.clock()
-            self._service_pdos(now)
-            timers = (*self._timers, self._srdo_timer) if self._srdo_valid else self._timers
-            wakes = [w for w in (t.next_wake(now) for t in timers) if w is not None]
-            until = min(wakes) if wakes and nmt.pdo_allowed(self.state) else None
+            self._service(now)
+            wakes: list[float] = []
+            if nmt.pdo_allowed(self.state):
+                timers = [t for n, t in enumerate(self._timers)
+                          if self._tpdo_enabled(n) and not sync.is_synchronous(self._sync_counters[n].transmission_type)]
+                if self._srdo_valid:
+                    timers.append(self._srdo_timer)
+                wakes += [w for w in (t.next_wake(now) for t in timers) if w is not None]
+            emcy_wake = self._emcy_out.next_wake() if nmt.emcy_allowed(self.state) else None
+            if emcy_wake is not None:
+                wakes.append(emcy_wake)
             self._wake_pdo.clear()
-            await self._wait(self._wake_pdo, until)
+            await self._wait(self._wake_pdo, min(wakes) if wakes else None)
 
-    async def _consumer_loop(self) -> None:
+    async def _watch_loop(self) -> None:
+        """The controller's heartbeat (0x1016) and the RPDO deadline (0x1400 sub 5)."""
         while True:
             now = self.clock()
             consumer = self._consumer
             if consumer.check(now):
-                self.inbox.set_external_fault(SOURCE, Fault.CAN_HEARTBEAT_LOST)
+                self._set_external(Fault.CAN_HEARTBEAT_LOST, True)
                 log.warning("canopen: heartbeat of node %d lost", consumer.node_id)
                 if self.events is not None:
                     self.events.emit("canopen_heartbeat", source=SOURCE, node_id=consumer.node_id, status="lost")
-            until = consumer.deadline() + 0.001 if consumer.enabled and not consumer.lost else None
-            self._wake_consumer.clear()
-            await self._wait(self._wake_consumer, until)
+                self._communication_error(f"heartbeat of node {consumer.node_id} lost")
+            deadline = self._rpdo_deadline
+            if deadline is not None and now > deadline and self.state == NmtState.OPERATIONAL:
+                self._rpdo_deadline = None
+                if not self._external & RPDO_TIMEOUT:
+                    self._set_external(RPDO_TIMEOUT, True)
+                    log.warning("canopen: RPDO1 not received within %d ms", self._param(RPDO1_COMM, 5))
+                    if self.events is not None:
+                        self.events.emit("canopen_rpdo", source=SOURCE, status="timeout",
+                                         timeout_ms=self._param(RPDO1_COMM, 5))
+                    self._communication_error("RPDO1 timeout")
+            wakes = [w for w in (consumer.deadline() + 0.001 if consumer.enabled and not consumer.lost else None,
+                                 self._rpdo_deadline + 0.001 if self._rpdo_deadline is not None else None)
+                     if w is not None]
+            self._wake_watch.clear()
+            await self._wait(self._wake_watch, min(wakes) if wakes else None)
 
 
-# --- documentation generated from the EDS -------------------------------------------------------------
-
-DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "canopen.md"
-_TYPE_NAMES = {0x1: "BOOLEAN", 0x5: "UNSIGNED8", 0x6: "UNSIGNED16", 0x7: "UNSIGNED32", 0x9: "VISIBLE_STRING"}
-
-
-def _doc_od() -> str:
-    od = load_object_dictionary(1)
-    raw = canopen.import_od(str(eds_path()), None)
-    eds = configparser.RawConfigParser()  # canopen keeps no Description of arrays and records
-    eds.optionxform = str  # type: ignore[assignment,method-assign]
-    eds.read_string(eds_text())
-    lines = ["| index | sub | name | type | access | default | PDO | meaning |",
-             "|---|---|---|---|---|---|---|---|"]
-
-    def row(var: objectdictionary.ODVariable, raw_var: objectdictionary.ODVariable, sub: str) -> None:
-        default = getattr(raw_var, "default_raw", None) or ""
-        lines.append(f"| 0x{var.index:04X} | {sub} | {var.name} | {_TYPE_NAMES.get(var.data_type, hex(var.data_type))}"
-                     f" | {var.access_type} | {default} | {'yes' if var.pdo_mappable else ''} | {var.description} |")
-
-    for obj in od.values():
-        raw_obj = raw[obj.index]
-        if isinstance(obj, objectdictionary.ODVariable):
-            row(obj, raw_obj, "")
-        else:
-            lines.append(f"| 0x{obj.index:04X} | | **{obj.name}** | {type(obj).__name__[2:].upper()} | | | | "
-                         f"{eds.get(f'{obj.index:04X}', 'Description', fallback='')} |")
-            for sub, var in obj.subindices.items():
-                row(var, raw_obj[sub], str(sub))
-    return "\n".join(lines)
+def _bit_timing_index(bitrate: int) -> int:
+    """CiA 305 bit timing table index of `bitrate` (250 kbit/s when it is not in the table)."""
+    for index, kbit in lss.BIT_TIMINGS_KBIT.items():
+        if kbit * 1000 == bitrate:
+            return index
+    return 3
 
 
-def _doc_pdo() -> str:
-    od = load_object_dictionary(1)
-    maps = [pdo.read_map(od, f"TPDO{n + 1}", TPDO_COMM[n], TPDO_MAP[n]) for n in range(2)]
-    maps.append(pdo.read_map(od, "RPDO1", RPDO1_COMM, RPDO1_MAP))
-    lines = []
-    for m in maps:
-        lines += [f"**{m.name}**, COB-ID 0x{m.cob_id - 1:03X} + node ID, {m.length} bytes, little-endian:", "",
-                  "| bytes | object | name | bits |", "|---|---|---|---|"]
-        offset = 0
-        for e in m.entries:
-            size = e.bits // 8
-            var = od[e.index]
-            var = var if isinstance(var, objectdictionary.ODVariable) else var[e.subindex]
-            span = f"{offset}" if size == 1 else f"{offset}-{offset + size - 1}"
-            lines.append(f"| {span} | 0x{e.index:04X}sub{e.subindex} | {var.name} | {e.bits} |")
-            offset += size
-        lines.append("")
-    return "\n".join(lines).rstrip()
-
-
-def _doc_emcy() -> str:
-    from gateway.faults import FAULTS
-    lines = ["| fault bit | fault | EMCY code | error register (0x1001) |", "|---|---|---|---|"]
-    for info in FAULTS:
-        lines.append(f"| {int(info.fault).bit_length() - 1} | {info.fault.name} ({info.title}) | "
-                     f"0x{info.emcy_code:04X} | 0x{error_register(info.fault):02X} |")
-    lines.append(f"| - | all faults cleared (error reset) | 0x{emcy.ERROR_RESET:04X} | 0x00 |")
-    lines.append(f"| - | RPDO1 shorter than its mapping (not a fault, no STOP) | 0x{emcy.PDO_LENGTH_ERROR:04X} | "
-                 "current |")
-    return "\n".join(lines)
-
-
-# what each canopen.* profile key does (defaults come from the schema)
-PROFILE_KEY_MEANINGS = {
-    "enabled": "run the node",
-    "interface": "python-can interface: `socketcan` on a plant PC, `virtual` in one process, `remote` "
-                 "(python-can-remote) across processes",
-    "channel": "`can0` for socketcan, `ws://127.0.0.1:54701/` for remote",
-    "bitrate": "passed to python-can (socketcan takes the bitrate from `ip link`, see wiring)",
-    "node_id": "1..127 (1..64 with `srdo`)",
-    "heartbeat_ms": "producer heartbeat 0x1017 after boot-up; 0 disables",
-    "consumer_node_id": "the controller whose heartbeat 0x1016 watches; none disables",
-    "consumer_heartbeat_ms": "its heartbeat timeout; 0 disables",
-    "tpdo_event_ms": "TPDO event timer (0x1800/0x1801 sub 5): a TPDO at least this often; 0 = on change only",
-    "tpdo_inhibit_ms": "TPDO inhibit time (sub 3, in 100 us): no two TPDOs (or SRDOs) closer than this",
-    "srdo": "also send the SRDO-like safety telegram (NOT certified), see below",
-}
-
-
-def _doc_profile() -> str:
-    from gateway.profile import CanopenConfig
-    lines = ["| key | default | meaning |", "|---|---|---|"]
-    for name, info in CanopenConfig.model_fields.items():
-        default = "none" if info.default is None else json.dumps(info.default)
-        lines.append(f"| `canopen.{name}` | `{default}` | {PROFILE_KEY_MEANINGS[name]} |")
-    return "\n".join(lines)
-
-
-DOC_SECTIONS: dict[str, Callable[[], str]] = {"profile": _doc_profile, "od": _doc_od, "pdo": _doc_pdo,
-                                              "emcy": _doc_emcy}
-
-
+# the docs generator lives in canopen_doc; `python -m gateway.fieldbus.canopen --write-doc` still works
 def render_doc(text: str) -> str:
-    """`text` with every `<!-- BEGIN GENERATED name -->...<!-- END GENERATED name -->` block regenerated."""
-    for name, make in DOC_SECTIONS.items():
-        pattern = re.compile(rf"(<!-- BEGIN GENERATED {name} -->\n).*?(<!-- END GENERATED {name} -->)", re.S)
-        if not pattern.search(text):
-            raise ValueError(f"docs/canopen.md: the block 'GENERATED {name}' is missing")
-        body = make()
-        text = pattern.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(2), text)
-    return text
+    from gateway.fieldbus.canopen_doc import render_doc as render
+    return render(text)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m gateway.fieldbus.canopen",
-                                     description="Regenerate docs/canopen.md from the EDS.")
-    parser.add_argument("--write-doc", type=Path, default=DOC_PATH, metavar="PATH")
-    args = parser.parse_args(argv)
-    text = args.write_doc.read_text(encoding="utf-8")
-    args.write_doc.write_text(render_doc(text), encoding="utf-8")
-    print(f"wrote {args.write_doc} (EDS {eds_path().name}, software {__version__})")
-    return 0
+    from gateway.fieldbus.canopen_doc import main as doc_main
+    return doc_main(argv)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ Pure code: `fault_change_messages(old, new)` says what to send when the telegram
 from __future__ import annotations
 
 import struct
+from collections import deque
 from dataclasses import dataclass, field
 
 from gateway.faults import FAULT_INFO, Fault, error_register
@@ -77,12 +78,20 @@ class ErrorHistory:
     depth: int = HISTORY_DEPTH
     entries: list[int] = field(default_factory=list)
 
-    def record(self, message: EmcyMessage) -> None:
-        """Keep an error (not an error reset): bits 0-15 the code, bits 16-31 the fault bits then active."""
+    def record(self, message: EmcyMessage) -> bool:
+        """Keep an error (not an error reset): bits 0-15 the code, bits 16-31 the fault bits then active.
+
+        An entry identical to the newest one is not entered again (False), so a repeating error cannot
+        push the earlier, different errors out of the history.
+        """
         if message.code == ERROR_RESET:
-            return
-        self.entries.insert(0, ((message.fault_bits & 0xFFFF) << 16) | (message.code & 0xFFFF))
+            return False
+        entry = ((message.fault_bits & 0xFFFF) << 16) | (message.code & 0xFFFF)
+        if self.entries and self.entries[0] == entry:
+            return False
+        self.entries.insert(0, entry)
         del self.entries[self.depth:]
+        return True
 
     def clear(self) -> None:
         self.entries.clear()
@@ -95,3 +104,35 @@ class ErrorHistory:
         if 1 <= subindex <= len(self.entries):
             return self.entries[subindex - 1]
         return None
+
+
+QUEUE_DEPTH = 32  # EMCYs waiting for the inhibit time; beyond it the oldest waiting one is dropped (counted)
+
+
+@dataclass
+class EmcyProducer:
+    """EMCY transmission with the inhibit time of 0x1015: messages wait, in order, none closer than it."""
+
+    inhibit_s: float = 0.0
+    last_sent: float | None = None
+    queue: deque = field(default_factory=lambda: deque(maxlen=QUEUE_DEPTH))
+    dropped: int = 0
+
+    def offer(self, message: EmcyMessage) -> None:
+        if len(self.queue) == self.queue.maxlen:
+            self.dropped += 1
+        self.queue.append(message)
+
+    def due(self, now: float) -> EmcyMessage | None:
+        """The next message to send now, if the inhibit time allows one."""
+        if not self.queue:
+            return None
+        if self.last_sent is not None and now - self.last_sent < self.inhibit_s:
+            return None
+        self.last_sent = now
+        return self.queue.popleft()
+
+    def next_wake(self) -> float | None:
+        if not self.queue:
+            return None
+        return (self.last_sent or 0.0) + self.inhibit_s

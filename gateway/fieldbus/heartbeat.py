@@ -14,6 +14,14 @@ def heartbeat_cob_id(node_id: int) -> int:
     return HEARTBEAT_BASE + node_id
 
 
+VALID_STATES = frozenset((0x00, 0x04, 0x05, 0x7F))
+
+
+def is_heartbeat(data: bytes | bytearray) -> bool:
+    """A heartbeat (or boot-up) frame: exactly one byte holding an NMT state. Others do not keep a node alive."""
+    return len(data) == 1 and (data[0] & 0x7F) in VALID_STATES
+
+
 def encode_consumer_entry(node_id: int | None, timeout_ms: int) -> int:
     """0x1016 sub-entry: node ID in bits 16-22, timeout in ms in bits 0-15 (0 = disabled)."""
     if not node_id or not timeout_ms:
