@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import asyncio
 import os
+import re
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from dataclasses import dataclass
@@ -26,13 +28,14 @@ import yaml
 from pymodbus.client import AsyncModbusTcpClient, ModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
+from gateway.events import read_events
 from gateway.faults import Fault
 from gateway.fieldbus import pdo
 from gateway.fieldbus.canopen import eds_path
 from gateway.profile import load_profile
 from gateway.runtime import Gateway
 from gateway.telegram import SafetyState, decode
-from tests.conftest import can_remote_server, free_port
+from tests.conftest import ROOT, can_remote_server, free_port, require_tool
 
 NODE_ID = 0x20
 
@@ -286,12 +289,12 @@ def test_sigterm_publishes_a_final_stop_and_exits_0(tmp_path: Path) -> None:
     client.close()
     assert proc.returncode == 0, out
     assert "publishing STOP" in out
-    kinds = [line for line in events.read_text().splitlines() if '"shutdown"' in line]
-    assert kinds, "the event log was not flushed on SIGTERM"
+    kinds = [e["kind"] for e in read_events(events)]
+    assert "shutdown" in kinds, "the event log was not flushed on SIGTERM"
 
 
 def test_a_canopen_threshold_write_changes_the_profile_crc_and_the_modbus_read_back(tmp_path: Path) -> None:
-    """One profile change, seen everywhere: SDO 0x2030 sub 1 (clear_time_s) → pipeline, CRC, Modbus."""
+    """One profile change, seen everywhere: SDO 0x2040 sub 1 (clear_time_s) → pipeline, CRC, Modbus."""
     from pymodbus.client import AsyncModbusTcpClient as Client
 
     scenario = write_scenario(tmp_path, duration_s=20, people=[])
@@ -312,7 +315,7 @@ def test_a_canopen_threshold_write_changes_the_profile_crc_and_the_modbus_read_b
         await asyncio.sleep(1.0)
         before = (await client.read_input_registers(0, count=28, device_id=1)).registers
         hold_before = (await client.read_holding_registers(0, count=19, device_id=1)).registers
-        await asyncio.to_thread(setattr, node.sdo[0x2030][1], "raw", 2500)  # clear_time_s = 2.5 s, in PRE-OP
+        await asyncio.to_thread(setattr, node.sdo[0x2040][1], "raw", 2500)  # clear_time_s = 2.5 s, in PRE-OP
         await asyncio.sleep(0.5)
         after = (await client.read_input_registers(0, count=28, device_id=1)).registers
         hold_after = (await client.read_holding_registers(0, count=19, device_id=1)).registers
@@ -330,3 +333,102 @@ def test_a_canopen_threshold_write_changes_the_profile_crc_and_the_modbus_read_b
     assert crc(before) == profile.crc32()
     assert crc(after) == gw.profile.crc32() != profile.crc32()
     assert hold_before[9] == 500 and hold_after[9] == 2500  # clear_time_ms read-back
+
+
+class BlockPoller(threading.Thread):
+    """A PLC stand-in: pymodbus' sync client polling input registers 0-27 every `period_s` on one connection."""
+
+    def __init__(self, port: int, period_s: float = 0.002) -> None:
+        super().__init__(daemon=True)
+        self.port, self.period_s = port, period_s
+        self.blocks: list[list[int]] = []
+        self.closed = threading.Event()
+        self.connected = threading.Event()
+
+    def run(self) -> None:
+        client = ModbusTcpClient("127.0.0.1", port=self.port, timeout=1, retries=0)
+        try:
+            if not client.connect():
+                return
+            self.connected.set()
+            while True:
+                try:
+                    rr = client.read_input_registers(0, count=28, device_id=1)
+                except (ModbusException, OSError):
+                    return  # the connection closed: polling is over
+                if rr.isError():
+                    return
+                self.blocks.append(list(rr.registers))
+                time.sleep(self.period_s)
+        finally:
+            client.close()
+            self.closed.set()
+
+
+def mbpoll_blocks(text: str) -> list[list[int]]:
+    """The 28-register blocks in mbpoll's output (`[i]: value` lines, one group per poll)."""
+    blocks, current = [], []
+    for line in text.splitlines():
+        m = re.match(r"\[(\d+)\]:\s+(-?\d+)", line.strip())
+        if m:
+            index, value = int(m.group(1)), int(m.group(2)) & 0xFFFF
+            if index == 0:
+                current = []
+            current.append(value)
+            if index == 27:
+                blocks.append(current)
+    return blocks
+
+
+def is_shutdown_stop(block: list[int]) -> bool:
+    t = decode(block)  # raises on a bad CRC
+    return t.state == SafetyState.STOP and bool(t.fault_bits & Fault.SHUTDOWN)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_every_poller_reads_the_shutdown_stop_before_its_connection_closes(tmp_path: Path, sig) -> None:
+    """Issue 19.1 / 18: four pymodbus pollers at 2 ms and mbpoll at 20 ms; the gateway gets the signal; each of
+    them must have read the STOP telegram with the SHUTDOWN bit (valid CRC) as the last thing before the close,
+    in every one of three runs."""
+    mbpoll = require_tool("mbpoll")
+    for attempt in range(3):
+        port = free_port()
+        cmd = [sys.executable, "-m", "gateway", "run", "--profile", str(ROOT / "profiles" / "demo.yaml"),
+               f"--set=modbus.port={port}", "--set=web.enabled=false",
+               f"--set=logging.event_log={tmp_path / f'events{attempt}.jsonl'}"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        mb = None
+        try:
+            _wait_port(port, proc)
+            pollers = [BlockPoller(port) for _ in range(4)]
+            for p in pollers:
+                p.start()
+            mb = subprocess.Popen([mbpoll, "-m", "tcp", "-a", "1", "-0", "-t", "3", "-r", "0", "-c", "28",
+                                   "-l", "20", "-p", str(port), "127.0.0.1"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            assert all(p.connected.wait(10) for p in pollers)
+            time.sleep(1.0)  # running and polled
+            proc.send_signal(sig)
+            out, _ = proc.communicate(timeout=30)
+            assert proc.returncode == 0, out
+            for p in pollers:
+                assert p.closed.wait(10)
+            try:
+                mb_out, _ = mb.communicate(timeout=3)  # mbpoll ends on the closed connection
+            except subprocess.TimeoutExpired:
+                mb.send_signal(signal.SIGINT)
+                mb_out, _ = mb.communicate(timeout=5)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            if mb is not None and mb.poll() is None:
+                mb.kill()
+        for i, p in enumerate(pollers):
+            assert p.blocks, f"run {attempt}: poller {i} read nothing"
+            assert is_shutdown_stop(p.blocks[-1]), (attempt, i, decode(p.blocks[-1], check_crc=False))
+            first = next(k for k, b in enumerate(p.blocks) if is_shutdown_stop(b))
+            assert all(is_shutdown_stop(b) for b in p.blocks[first:])  # nothing after the final STOP
+            assert any(not is_shutdown_stop(b) for b in p.blocks[:first])  # it was polling while running
+        blocks = mbpoll_blocks(mb_out)
+        assert blocks and is_shutdown_stop(blocks[-1]), (attempt, mb_out[-1500:])
+        assert "serving the final STOP telegram" in out

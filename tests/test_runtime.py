@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gateway.events import read_events
 from gateway.faults import Fault
 from gateway.frame import Frame
 from gateway.profile import load_profile
@@ -113,16 +114,19 @@ def test_a_failing_source_is_a_fault_not_a_crash(tmp_path: Path) -> None:
 def test_event_log_records_start_and_shutdown(tmp_path: Path) -> None:
     gw = Gateway(_profile(tmp_path), source=HangingSource(frames=3), publishers=[Collect()], max_seconds=0.8)
     asyncio.run(gw.run())
-    text = (tmp_path / "events.jsonl").read_text()
+    kinds = [e["kind"] for e in read_events(tmp_path / "events.jsonl")]
     for kind in ("startup", "profile_loaded", "shutdown"):
-        assert f'"{kind}"' in text
+        assert kind in kinds
 
 
 def test_run_replays_a_whole_recording_as_fast_as_possible(shared_data: Path, tmp_path: Path) -> None:
     res = subprocess.run(
         [sys.executable, "-m", "gateway", "run", "--replay", str(shared_data / "mlx90641-den"), "--speed", "0",
          "--profile", str(ROOT / "profiles" / "demo.yaml"), f"--set=modbus.port={free_port()}",
-         "--set=web.enabled=false", f"--set=logging.event_log={tmp_path / 'e.jsonl'}"],
+         "--set=web.enabled=false", f"--set=logging.event_log={tmp_path / 'e.jsonl'}",
+         # the demo's zones are drawn for 160x120; this recording is 16x12
+         "--set=zones=[{name: cell, role: protective, rect: [0, 0, 16, 12]}]", "--set=zone_sets=[]",
+         "--set=fences=[]", "--set=masks=[]"],
         cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     assert "end of recording" in res.stderr
@@ -166,3 +170,63 @@ def test_a_port_in_use_is_a_clear_error(tmp_path: Path) -> None:
     assert res.returncode == 1
     assert f"modbus.port: cannot listen on 127.0.0.1:{port}" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+class Lingering(Collect):
+    """A publisher that asks for a linger and notes what it was given between the final STOP and stop()."""
+
+    def __init__(self, linger: float) -> None:
+        super().__init__()
+        self.linger = linger
+        self.stop_t: float | None = None
+        self.final_t: float | None = None
+
+    def linger_s(self) -> float:
+        return self.linger
+
+    def publish(self, telegram) -> None:
+        super().publish(telegram)
+        if telegram.fault_bits & Fault.SHUTDOWN:
+            self.final_t = time.monotonic()
+
+    async def stop(self) -> None:
+        self.stop_t = time.monotonic()
+
+
+def test_the_final_stop_is_served_for_the_grace_and_nothing_is_published_after_it(tmp_path: Path) -> None:
+    slow = Lingering(0.6)
+    gw = Gateway(_profile(tmp_path, "safety.shutdown_grace_s=0.2"), source=HangingSource(frames=1000),
+                 publishers=[Collect(), slow], max_seconds=1.0)
+    assert gw.shutdown_grace_s() == 0.6  # the longest linger wins over safety.shutdown_grace_s
+    assert asyncio.run(gw.run()) == 0
+    assert slow.final_t is not None and slow.stop_t is not None
+    assert slow.stop_t - slow.final_t >= 0.6  # served that long before any publisher stopped
+    final = [i for i, t in enumerate(slow.telegrams) if t.fault_bits & Fault.SHUTDOWN]
+    assert final == [len(slow.telegrams) - 1]  # the shutdown STOP is the last telegram, nothing after it
+    assert slow.telegrams[-1].state == SafetyState.STOP
+
+
+def test_the_grace_is_the_profiles_without_lingering_publishers_and_is_capped(tmp_path: Path) -> None:
+    from gateway.runtime import MAX_SHUTDOWN_GRACE_S
+
+    gw = Gateway(_profile(tmp_path, "safety.shutdown_grace_s=0.4"), source=HangingSource(frames=1),
+                 publishers=[Collect()])
+    assert gw.shutdown_grace_s() == 0.4
+    gw = Gateway(_profile(tmp_path), source=HangingSource(frames=1), publishers=[Lingering(60.0)])
+    assert gw.shutdown_grace_s() == MAX_SHUTDOWN_GRACE_S
+
+
+class StaleCamera(HangingSource):
+    """Delivers frames captured long ago (a capture path that lags behind)."""
+
+    def read(self, timeout: float):
+        frame = super().read(timeout)
+        if frame is not None:
+            frame.t = time.monotonic() - 5.0
+        return frame
+
+
+def test_a_telegram_published_after_frame_timeout_from_its_capture_is_late(tmp_path: Path) -> None:
+    gw = Gateway(_profile(tmp_path), source=StaleCamera(frames=5), publishers=[Collect()], max_seconds=1.0)
+    asyncio.run(gw.run())
+    assert gw.stats.frames >= 1 and gw.stats.late_telegrams >= gw.stats.frames
