@@ -34,7 +34,21 @@ def default_profile_path() -> Path | None:
 def resolve_profile(args: argparse.Namespace) -> Profile:
     """The profile named by --profile (default: see default_profile_path) with the --set overrides."""
     path = getattr(args, "profile", None) or default_profile_path()
-    return load_profile(path, overrides=getattr(args, "set", None) or ())
+    profile = load_profile(path, overrides=getattr(args, "set", None) or ())
+    if getattr(args, "command", None) == "run":  # the layout check of `check`, before any port opens
+        checked_layout(profile, str(path) if path else "<built-in defaults>")
+    return profile
+
+
+def checked_layout(profile: Profile, source: str) -> Profile:
+    """The profile, after gateway.layout.check_layout on its frame size (ProfileError naming the file)."""
+    from gateway.layout import check_layout  # late: the layout check needs the detectors
+
+    try:
+        check_layout(profile)
+    except ProfileError as err:
+        raise ProfileError(str(err), source) from None
+    return profile
 
 
 def _add_profile_args(p: argparse.ArgumentParser) -> None:
@@ -47,7 +61,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     status = EXIT_OK
     for path in args.profiles:
         try:
-            profile = load_profile(path, overrides=args.set)
+            profile = checked_layout(load_profile(path, overrides=args.set), str(path))
         except ProfileError as err:
             print(f"error: {err}", file=sys.stderr)
             status = EXIT_USAGE
@@ -105,6 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, metavar="OUT", help="write the results as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="plot decisions against ground truth")
     p.add_argument("--kelvin-per-count", type=float, default=None, help="scale for raw14 recordings")
+    p.add_argument("--teach-frames", type=int, default=0, metavar="N",
+                   help="teach the cell on frames [0, N) of each input (live teach-in path); not scored")
 
     p = sub.add_parser("record", help="record frames (and synthetic ground truth) to a recording folder")
     _add_profile_args(p)

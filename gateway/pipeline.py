@@ -22,7 +22,9 @@ from gateway.detection import Detection, Detector, make_detector
 from gateway.events import EventLog
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
-from gateway.profile import Profile
+from gateway.layout import check_layout
+from gateway.profile import Profile, ProfileError
+from gateway.protection import ProtectionDiff, protection_changes
 from gateway.safety import SafetyLogic
 from gateway.stream_health import StreamHealth
 from gateway.telegram import Flag, Telegram, config_identity
@@ -100,7 +102,8 @@ class Pipeline:
         self._pending: Commands | None = None
         self._occupied: dict[tuple[int, int], list[float]] = {}
         self._resolved: tuple[ResolvedZoneSet, ...] | None = None
-        self._zones_key: tuple | None = None  # (shape, active set, previous set) last given to configure_zones
+        self._zones_key: tuple | None = None
+        self._layout_problem = ""  # check_layout on the real frame size failed (CONFIG_ERROR)  # (shape, active set, previous set) last given to configure_zones
         self.teaching: _Teaching | None = None
         self.taught = None  # the TaughtModel in use (gateway.detection.teach), None = none
         self._taught_at: str | None = None
@@ -349,8 +352,19 @@ class Pipeline:
         if self._detector_problem:
             conditions |= Fault.CONFIG_ERROR
             messages[int(Fault.CONFIG_ERROR)] = self._detector_problem
+        if self._layout_problem:
+            conditions |= Fault.CONFIG_ERROR
+            messages.setdefault(int(Fault.CONFIG_ERROR), self._layout_problem)
         conditions = self._teach_conditions(int(conditions), messages)
         return int(conditions), messages
+
+    def _check_layout(self, shape: tuple[int, int]) -> str:
+        """check_layout on the frames that really arrive (start-up checked the expected size)."""
+        try:
+            check_layout(self.profile, (int(shape[0]), int(shape[1])))
+        except ProfileError as err:
+            return f"the layout does not fit the {shape[1]}x{shape[0]} frames: {err}"
+        return ""
 
     def _publish(self, telegram: Telegram) -> Telegram:
         flags = telegram.flags | (Flag.TEACHING if self.teaching is not None else 0)
@@ -406,6 +420,10 @@ class Pipeline:
                 if sets is not self._resolved:
                     self._resolved = sets
                     self.safety.set_problems = {s.index: s.problem() for s in sets if s.problem()}
+                    self._layout_problem = self._check_layout(detection.mask.shape)
+                    if self._layout_problem:
+                        conditions |= Fault.CONFIG_ERROR
+                        messages.setdefault(int(Fault.CONFIG_ERROR), self._layout_problem)
                 occupancy = self.zone_map.update(detection)
                 if self.teaching is not None:
                     self.teaching.frames += 1
@@ -530,29 +548,58 @@ class Pipeline:
                                               commands=self._commands(None, now),
                                               conditions=conditions | Fault.SHUTDOWN, messages=messages))
 
-    def apply_profile(self, profile: Profile, now: float) -> None:
-        """A new profile takes effect (zone editor): new zones start unknown, i.e. need clear_time_s clear."""
+    def apply_profile(self, profile: Profile, now: float) -> ProtectionDiff:
+        """A new profile takes effect (zone editor, a publisher): checked, compared, applied.
+
+        The layout is checked first (`check_layout` on the current frame size: ProfileError, nothing changes).
+        A change that touches a protective zone, the safety settings or the detector (`protection_changes`)
+        is a STOP for clear_time_s with every zone unknown and, in manual mode, the interlock armed. An edit
+        of warning and monitor zones only makes the changed zones unknown (SLOW until they were seen clear)
+        and keeps the history of every other zone: it neither blanks the protective zone bits nor arms the
+        interlock. Logged as `profile_loaded` with the losses and the before/after geometry.
+        """
+        shape = self.shape
+        check_layout(profile, shape)
         old = self.profile
+        diff = protection_changes(old, profile, shape)
+        if self.teaching is not None:
+            self._teach_abort(now, "the profile changed")
         self.profile = profile
         crc = profile.crc32()
         if profile.detector != old.detector:
             self.detector = self._make_detector(profile)
             self.ready = False
+            self._zones_key = None
         if profile.safety != old.safety:
             self.health = StreamHealth(profile.safety)
+        if (profile.detector != old.detector or profile.data_dir != old.data_dir or profile.name != old.name):
+            self._load_taught(profile)
         self.safety.config = profile.safety
         self.safety.profile_crc = crc
-        zones_changed = profile.zone_set_list() != old.zone_set_list() or profile.fences != old.fences
-        if zones_changed:
+        zones_changed = (profile.zone_set_list() != old.zone_set_list() or profile.fences != old.fences
+                         or profile.detector.presence.mask != old.detector.presence.mask)
+        if zones_changed or diff.protective_changed:
+            previous_map = self.zone_map
             self.zone_map = self._make_zone_map(profile)
-            self.safety.set_layouts(self.zone_map.specs, [s.name for s in profile.zone_set_list()], now)
+            self.zone_map.carry_over(previous_map)
+            keep = None
+            if not diff.protective_changed:
+                changed = diff.changed_zones()
+                keep = {(si, spec.name) for si, specs in enumerate(self.zone_map.specs) for spec in specs
+                        if (si, spec.name) not in changed}
+            self.safety.set_layouts(self.zone_map.specs, [s.name for s in profile.zone_set_list()], now, keep=keep)
             self.safety.set_problems = {s.index: s.problem() for s in self.zone_sets if s.problem()}
             self._occupied.clear()
             self._resolved = None
+        if diff.protective_changed:
+            self.safety.protective_change(now, "profile changed: protection "
+                                          + ("lost: " + "; ".join(diff.lost) if diff.lost else "changed"))
         if self.events is not None:
             self.events.emit("profile_loaded", t=round(now, 3), profile=profile.name, crc32=f"{crc:#010x}",
-                             zones_changed=zones_changed, source="apply_profile")
-
+                             previous_crc32=f"{old.crc32():#010x}", zones_changed=zones_changed,
+                             protective_changed=diff.protective_changed, interlock_armed=diff.protective_changed,
+                             lost=diff.lost, changes=diff.changes, source="apply_profile")
+        return diff
 
 
 def _mtime_iso(path: Path) -> str | None:

@@ -90,17 +90,31 @@ class SafetyLogic:
         # the last step's decision before the interlock, for reset_refusal() between two steps
         self._last_demand: tuple[SafetyState, str] = (SafetyState.STOP, "no telegram yet")
         self._now = float("-inf")
+        self.stop_until = float("-inf")  # a protective change: STOP until then (then the release rules)
+        self.stop_reason = ""
+        self._stop_pending = False
         self.set_layouts(layouts, zone_set_names)
 
     # --- configuration ------------------------------------------------------------------------------
 
     def set_layouts(self, layouts: Sequence[Sequence[ZoneSpec]], names: Sequence[str] = (),
-                    now: float | None = None) -> None:
-        """New zone layouts (profile applied): their history is unknown, i.e. occupied as of `now`."""
+                    now: float | None = None, keep: set[tuple[int, str]] | None = None) -> None:
+        """New zone layouts (profile applied): their history is unknown, i.e. occupied as of `now`, except
+        for the zones named in `keep` ((set index, zone name)) whose spec did not change."""
+        old = {}
+        if keep:
+            for si, specs in enumerate(getattr(self, "layouts", ())):
+                for zi, spec in enumerate(specs):
+                    old[(si, spec.name)] = (spec, self._last_occupied[si][zi])
         self.layouts = [tuple(s) for s in layouts]
         self.set_names = list(names) or [f"set {i}" for i in range(len(self.layouts))]
         t = now if now is not None else (self.start_t if self.start_t is not None else 0.0)
         self._last_occupied = [[t] * len(s) for s in self.layouts]
+        for si, specs in enumerate(self.layouts):
+            for zi, spec in enumerate(specs):
+                prev = old.get((si, spec.name))
+                if keep and (si, spec.name) in keep and prev is not None and prev[0] == spec:
+                    self._last_occupied[si][zi] = prev[1]
         if self.active_set >= len(self.layouts):
             self.active_set = 0
         self.previous_set = None
@@ -109,6 +123,16 @@ class SafetyLogic:
     @property
     def active_faults(self) -> int:
         return sum(bit for bit, latch in self._latches.items() if latch.active)
+
+    def protective_change(self, now: float, reason: str) -> None:
+        """Protection changed (profile applied): STOP for clear_time_s, the interlock armed in manual mode.
+
+        The caller also makes the zones unknown (set_layouts without `keep`), so the release then waits for
+        clear_time_s of frames that show every zone clear, and in manual mode for a reset."""
+        self.stop_until = now + max(self.config.clear_time_s, 0.0)
+        self.stop_reason = reason
+        self._stop_pending = True
+        self.interlocked = True
 
     @property
     def switching(self) -> bool:
@@ -165,8 +189,11 @@ class SafetyLogic:
             demand, demand_reason = SafetyState.STOP, "fault: " + ", ".join(fault_names(faults))
         elif hold:
             demand, demand_reason = SafetyState.STOP, hold
+        elif self.stop_reason and (now < self.stop_until or self._stop_pending):
+            demand, demand_reason = SafetyState.STOP, self.stop_reason
         elif not ready:
             demand, demand_reason = SafetyState.STOP, "warming up"
+        self._stop_pending = False  # at least one STOP telegram follows a protective change
 
         self._last_demand = (demand, demand_reason)
         if cmds.reset:

@@ -205,6 +205,14 @@ class ZoneMap:
         self._tracks: dict[int, tuple[tuple[float, float], int]] = {}  # track -> (centroid, last update)
         self._updates = 0
 
+    def carry_over(self, previous: ZoneMap) -> None:
+        """Keep the fence counts (by fence name) and the track history of the map this one replaces."""
+        for name, counts in previous._counts.items():
+            if name in self._counts:
+                self._counts[name] = list(counts)
+        self._tracks = dict(previous._tracks)
+        self._updates = previous._updates
+
     def fence_counts(self) -> tuple[tuple[int, int], ...]:
         """(in, out) crossings per fence in profile order since start, each saturating at 65535."""
         return tuple((min(0xFFFF, c[0]), min(0xFFFF, c[1])) for c in self._counts.values())

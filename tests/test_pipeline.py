@@ -543,3 +543,145 @@ def test_the_telegram_carries_the_active_zone_set_and_the_fence_counts():
     assert t.fence_counts == ((0, 1),) or t.fence_counts == ((1, 0),)
     t = r.frame(commands=Commands(zone_set=1))
     assert t.active_zone_set == 1
+
+
+# --- profile edits: what arms the interlock (issue 18, issue 19 point 3) ------------------------------
+
+def edited(profile, **zone_changes):
+    """A copy of `profile` with zones[i] fields changed: edited(p, approach={"rect": [...]})."""
+    data = profile.model_dump()
+    for z in data["zones"]:
+        z.update(zone_changes.get(z["name"], {}))
+    if "_drop" in zone_changes:
+        data["zones"] = [z for z in data["zones"] if z["name"] not in zone_changes["_drop"]]
+    return profile_from_dict(data)
+
+
+def test_moving_a_warning_zone_neither_stops_nor_arms_the_interlock_and_keeps_the_protective_bits():
+    rig = Rig(cell_profile(restart="manual"))
+    rig.frames(8)
+    rig.frame(commands=Commands(reset=True, reset_source="t"))
+    t = rig.frames(2)
+    assert t.state == RUN and t.zone_clear_bits & 0b111 == 0b111
+    moved = edited(rig.pipe.profile, approach={"polygon": None, "rect": [30, 0, 80, 60]})
+    diff = rig.pipe.apply_profile(moved, rig.now)
+    assert not diff.protective_changed and diff.lost == []
+    loaded = rig.last("profile_loaded")
+    assert loaded["interlock_armed"] is False
+    assert loaded["changes"][0]["zone"] == "approach" and loaded["changes"][0]["after"]["polygon"][0] == [30.0, 0.0]
+    t = rig.frame()
+    assert t.state == SLOW  # the moved warning zone is unknown for the clear time: SLOW, never STOP
+    assert t.zone_clear_bits & 0b001 and t.zone_clear_bits & 0b100 and not t.zone_clear_bits & 0b010
+    assert not t.flags & Flag.WAITING_FOR_RESET
+    assert rig.frames(5).state == RUN  # no reset needed
+
+
+def test_demoting_the_protective_zone_is_stop_clear_time_and_a_reset_in_manual_mode():
+    rig = Rig(profile_from_dict({**cell_profile(restart="manual").model_dump(), "allow_no_protective": False}))
+    rig.frames(8)
+    rig.frame(commands=Commands(reset=True, reset_source="t"))
+    assert rig.frames(2).state == RUN
+    # demote robot, keep a protective zone in the set: a new small protective 'door' zone
+    data = rig.pipe.profile.model_dump()
+    data["zones"][0]["role"] = "monitor"
+    data["zones"].append({"name": "door", "role": "protective", "rect": [0, 0, 30, 30]})
+    diff = rig.pipe.apply_profile(profile_from_dict(data), rig.now)
+    assert diff.protective_changed and any("demoted protective -> monitor" in x for x in diff.lost)
+    t = rig.frame()
+    assert t.state == STOP and t.zone_clear_bits == 0 and "profile changed" in t.reason
+    t = rig.frames(6)
+    assert t.state == STOP and t.flags & Flag.WAITING_FOR_RESET  # clear time passed: the reset is missing
+    assert rig.frame(commands=Commands(reset=True, reset_source="t")).state == RUN
+    assert rig.last("profile_loaded")["interlock_armed"] is True
+
+
+def test_making_every_zone_monitor_is_refused_without_allow_no_protective():
+    from gateway.profile import ProfileError
+
+    rig = Rig(cell_profile())
+    rig.frames(8)
+    data = rig.pipe.profile.model_dump()
+    data["zones"][0]["role"] = "monitor"
+    data["zones"][1]["role"] = "monitor"
+    before = rig.pipe.profile
+    with pytest.raises(ProfileError, match="no protective zone"):
+        rig.pipe.apply_profile(profile_from_dict(data), rig.now)
+    assert rig.pipe.profile is before  # nothing changed
+
+
+def test_with_allow_no_protective_removing_protection_still_passes_through_stop():
+    rig = Rig(cell_profile())
+    assert rig.frames(8).state == RUN
+    data = rig.pipe.profile.model_dump()
+    data["zones"] = [{"name": "bench", "role": "monitor", "rect": [0, 0, 20, 60]}]
+    data["zone_sets"] = []
+    data["allow_no_protective"] = True
+    diff = rig.pipe.apply_profile(profile_from_dict(data), rig.now)
+    assert "zone set 0 ('default') is left without a protective zone" in diff.lost
+    assert rig.frame().state == STOP  # at least clear_time_s of STOP, even with nothing left to protect
+    assert rig.frames(5).state == RUN
+
+
+def test_a_profile_with_a_tiny_protective_zone_is_refused_when_applied():
+    from gateway.profile import ProfileError
+
+    rig = Rig(cell_profile())
+    rig.frames(3)
+    tiny = edited(rig.pipe.profile, robot={"rect": [60, 20, 64, 24]})  # 16 px; a person: 24 px at 80x60
+    with pytest.raises(ProfileError, match=r"zones\[0\].rect: protective zone 'robot' covers 16 px"):
+        rig.pipe.apply_profile(tiny, rig.now)
+
+
+def test_fence_counts_survive_a_profile_edit():
+    rig = Rig()
+    for x in (20, 25, 35, 40):
+        rig.frame(person=(x, 30))
+    assert rig.pipe.last_telegram.fence_counts == ((1, 0),)
+    rig.pipe.apply_profile(edited(rig.pipe.profile, bench={"rect": [0, 0, 25, 60]}), rig.now)
+    assert rig.frame().fence_counts == ((1, 0),)
+
+
+def test_a_layout_that_does_not_fit_the_real_frames_is_a_configuration_error():
+    # checked against 120x160 at start-up, but the camera delivers 60x80: the zone lies outside
+    profile = profile_from_dict({"zones": [{"name": "far", "role": "protective", "rect": [100, 70, 150, 110]}]})
+    rig = Rig(profile)
+    t = rig.frame()
+    assert t.fault_bits == Fault.CONFIG_ERROR and t.state == STOP
+
+
+# --- zone-set refusal (issue 18): CONFIG_ERROR, the old set stays, a valid one clears it ---------------
+
+def test_a_missing_zone_set_is_config_error_with_zone_set_refused_keeps_the_old_set_until_a_valid_one():
+    rig = Rig(cell_profile(fault_clear_s=0.3))
+    assert rig.frames(8).state == RUN
+    t = rig.frame(commands=Commands(zone_set=7, zone_set_source="modbus"))
+    assert t.state == STOP and t.fault_bits & Fault.CONFIG_ERROR and t.active_zone_set == 0
+    refused = rig.last("zone_set_refused")
+    assert refused["requested"] == 7 and refused["source"] == "modbus" and refused["active"] == 0
+    assert rig.frames(10).fault_bits & Fault.CONFIG_ERROR  # stays until a valid selection
+    t = rig.frame(commands=Commands(zone_set=1, zone_set_source="modbus"))
+    assert t.active_zone_set == 1
+    t = rig.frames(4)
+    assert not t.fault_bits & Fault.CONFIG_ERROR  # fault_clear_s after the valid selection
+    assert rig.frames(6).state == RUN
+
+
+# --- configure_zones: the detector's blanking follows the active zone set -----------------------------
+
+def test_configure_zones_gets_the_masks_of_the_active_set_and_its_guarded_zones(tmp_path):
+    data = cell_profile().model_dump()
+    data["masks"] = [[[0, 0], [10, 0], [10, 10], [0, 10]]]
+    data["zone_sets"][0]["masks"] = [[[40, 40], [50, 40], [50, 50], [40, 50]]]
+    det = TeachableHotSpots()
+    rig = Rig(profile_from_dict(data), detector=det)
+    rig.frame()
+    blank, guarded = det.zones[-1]
+    assert blank[5, 5] and not blank[45, 45]
+    assert guarded[30, 60] and guarded[5, 40] and not guarded[30, 10]  # robot + approach, not the bench
+    rig.frame(commands=Commands(zone_set=1))
+    blank, guarded = det.zones[-1]
+    # switching: both sets apply, so only what both blank stays blank (nothing here), guarded is the union
+    assert not blank.any() and guarded.all()
+    rig.frames(12)
+    blank, guarded = det.zones[-1]
+    assert blank[45, 45] and not blank[5, 5]

@@ -138,3 +138,64 @@ def test_a_polygon_with_thousands_of_points_is_refused() -> None:
     poly = [[i % 100, i // 100] for i in range(1000)]
     with pytest.raises(ProfileError, match=r"zones\[0\].polygon"):
         profile_from_dict({"zones": [{"name": "a", "role": "protective", "polygon": poly}]})
+
+
+# --- a protective zone too small to trip (point 2) ---------------------------------------------------
+
+def test_a_5x5_protective_zone_is_refused_by_run_before_any_port(tmp_path: Path) -> None:
+    err = refused_before_any_port(tmp_path, "zones:\n  - {name: robot, role: protective, rect: [95, 35, 100, 40]}\n")
+    assert "zones[0].rect: protective zone 'robot' covers 25 px" in err
+
+
+def test_a_bow_tie_or_off_frame_zone_is_refused_by_run_before_any_port(tmp_path: Path) -> None:
+    err = refused_before_any_port(
+        tmp_path, "zones:\n  - {name: robot, role: protective, polygon: [[10, 10], [90, 90], [90, 10], [10, 90]]}\n")
+    assert "crosses itself" in err
+    err = refused_before_any_port(tmp_path, "zones:\n  - {name: robot, role: protective, rect: [500, 500, 600, 600]}\n")
+    assert "lies outside the 160x120 frame" in err
+
+
+# --- protection removed by an edit (point 3) -----------------------------------------------------------
+
+def _cell(restart: str = "manual") -> dict:
+    return {"name": "attack", "safety": {"restart": restart, "clear_time_s": 0.5, "fault_clear_s": 0.3},
+            "zones": [{"name": "robot", "role": "protective", "rect": [50, 10, 80, 50]},
+                      {"name": "approach", "role": "warning", "rect": [35, 0, 80, 60]}]}
+
+
+def _running_cell(restart: str = "manual"):
+    from tests.test_pipeline import HotSpots, Rig
+
+    rig = Rig(profile_from_dict(_cell(restart)), detector=HotSpots())
+    rig.frames(8)
+    from gateway.commands import Commands
+
+    rig.frame(commands=Commands(reset=True, reset_source="t"))
+    assert rig.frames(2).state.name == "RUN"
+    return rig
+
+
+def test_demoting_robot_to_monitor_in_manual_mode_is_stop_and_needs_a_reset() -> None:
+    from gateway.commands import Commands
+    from gateway.telegram import Flag
+
+    rig = _running_cell()
+    data = _cell()
+    data["zones"][0]["role"] = "monitor"
+    data["zones"][1]["role"] = "protective"  # keep a protective zone, or the edit is refused outright
+    diff = rig.pipe.apply_profile(profile_from_dict(data), rig.now)
+    assert "zone 'robot' (set 0) demoted protective -> monitor" in diff.lost
+    states = [rig.frame().state.name for _ in range(20)]
+    assert set(states) == {"STOP"}  # the old code gave SLOW for 1 s, then RUN, without a reset
+    assert rig.pipe.last_telegram.flags & Flag.WAITING_FOR_RESET
+    assert rig.frame(commands=Commands(reset=True, reset_source="t")).state.name == "RUN"
+
+
+def test_making_every_zone_monitor_is_refused() -> None:
+    rig = _running_cell()
+    data = _cell()
+    for z in data["zones"]:
+        z["role"] = "monitor"
+    with pytest.raises(ProfileError, match="no protective zone"):
+        rig.pipe.apply_profile(profile_from_dict(data), rig.now)
+    assert rig.frame().state.name == "RUN"  # the running profile is untouched

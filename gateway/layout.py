@@ -1,0 +1,213 @@
+"""Layout check: the zones, masks and fences of a profile placed on a frame, refused where they cannot protect.
+
+One function, `check_layout(profile, shape)`, runs the same checks for `thermal-gateway check`, for `run`
+before any port opens, and for the web zone editor before it applies a proposal. It raises ProfileError
+naming the key path (`zone_sets[1].zones[0].polygon: ...`). What it refuses (docs/safety.md, "Layout check"):
+- a zone set without zones, or without a protective zone (unless `allow_no_protective: true`);
+- a self-intersecting (bow-tie) polygon or one without area;
+- a zone that covers no pixel of the frame (wholly outside it);
+- a protective or warning zone smaller than the smallest person the detector reports, or smaller than its
+  own `min_blob_px` (it could never trip), or whose `min_blob_px` is larger than that smallest person;
+- blanking masks (detector.presence.mask + the set's masks) that leave less of a protective zone unblanked
+  than it needs to trip.
+`layout_shape(profile)` is the frame size a profile is checked against before any frame exists.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from gateway.profile import Profile, ProfileError
+from gateway.zones import QUADRANT_NAMES, ZoneMap, polygon_mask
+
+DEFAULT_SHAPE = (120, 160)  # Lepton 3.5
+
+
+def layout_shape(profile: Profile) -> tuple[int, int]:
+    """(height, width) the profile's zones are placed on before the first frame: expected_shape, else the
+    synthetic source's size, else the replay recording's frames.npy header, else 120x160."""
+    if profile.safety.expected_shape:
+        h, w = profile.safety.expected_shape
+        return int(h), int(w)
+    src = profile.source
+    if src.kind == "synthetic":
+        return int(src.synthetic.height), int(src.synthetic.width)
+    if src.kind == "replay":
+        if src.replay.width and src.replay.height:
+            return int(src.replay.height), int(src.replay.width)
+        shape = _npy_frame_shape(Path(src.replay.path))
+        if shape is not None:
+            return shape
+    return DEFAULT_SHAPE
+
+
+def _npy_frame_shape(path: Path) -> tuple[int, int] | None:
+    """H, W from a recording's frames.npy header (N x H x W), without reading the frames; None if unknown."""
+    npy = path / "frames.npy" if path.is_dir() else path
+    if npy.suffix != ".npy":
+        return None
+    try:
+        with npy.open("rb") as fh:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, _, _ = np.lib.format.read_array_header_1_0(fh)
+            else:
+                shape, _, _ = np.lib.format.read_array_header_2_0(fh)
+    except (OSError, ValueError):
+        return None
+    if len(shape) == 3 and shape[1] > 0 and shape[2] > 0:
+        return int(shape[1]), int(shape[2])
+    if len(shape) == 2 and shape[0] > 0 and shape[1] > 0:
+        return int(shape[0]), int(shape[1])
+    return None
+
+
+def set_paths(profile: Profile) -> list[str]:
+    """The key path of each zone set in `zone_set_list()` order: 'zones' for set 0 from the top level."""
+    paths = []
+    if profile.zones or not profile.zone_sets:
+        paths.append("")
+    paths.extend(f"zone_sets[{i}]." for i in range(len(profile.zone_sets)))
+    return paths
+
+
+def zone_path(profile: Profile, set_index: int, zone_index: int) -> str:
+    """The key path of zone `zone_index` of set `set_index` (a preset's zones name the preset)."""
+    prefix = set_paths(profile)[set_index]
+    cfg = profile.zone_set_list()[set_index]
+    if cfg.preset == "quadrants":
+        if zone_index < len(QUADRANT_NAMES):
+            return f"{prefix}preset"
+        zone_index -= len(QUADRANT_NAMES)
+    return f"{prefix}zones[{zone_index}]"
+
+
+def _shape_key(profile: Profile, set_index: int, zone_index: int, path: str) -> str:
+    if path.endswith("preset"):
+        return path
+    cfg = profile.zone_set_list()[set_index]
+    offset = len(QUADRANT_NAMES) if cfg.preset == "quadrants" else 0
+    return f"{path}.rect" if cfg.zones[zone_index - offset].rect is not None else f"{path}.polygon"
+
+
+def _masks_path(profile: Profile, set_index: int) -> str:
+    prefix = set_paths(profile)[set_index]
+    return f"{prefix}masks" if prefix else "masks"
+
+
+def smallest_person(profile: Profile, shape: tuple[int, int]) -> int:
+    """The smallest blob, in pixels, the configured detector reports as a person in this frame size."""
+    try:
+        from gateway.detection import smallest_person_px
+    except ImportError:  # older detection package: its blob minimum
+        from gateway.detection.blobs import min_blob_px
+
+        p = profile.detector.presence
+        return min_blob_px(shape, p.min_blob_fraction, p.min_blob_floor_px)
+    return int(smallest_person_px(profile.detector, shape))
+
+
+def self_intersection(points: list[tuple[float, float]]) -> tuple[int, int] | None:
+    """Indexes (i, j) of two non-adjacent edges that cross or touch, None for a simple polygon.
+
+    Edge i runs from point i to point i+1 (the last one closes the ring). Vectorised over all edge pairs.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    n = len(p)
+    if n < 4:
+        return None
+    a, b = p, np.roll(p, -1, axis=0)
+    i, j = np.triu_indices(n, k=2)
+    keep = ~((i == 0) & (j == n - 1))  # the first and the last edge share point 0
+    i, j = i[keep], j[keep]
+
+    def orient(p0, p1, q):
+        return np.sign((p1[:, 0] - p0[:, 0]) * (q[:, 1] - p0[:, 1]) - (p1[:, 1] - p0[:, 1]) * (q[:, 0] - p0[:, 0]))
+
+    a1, b1, a2, b2 = a[i], b[i], a[j], b[j]
+    d1, d2 = orient(a2, b2, a1), orient(a2, b2, b1)
+    d3, d4 = orient(a1, b1, a2), orient(a1, b1, b2)
+    proper = (d1 * d2 < 0) & (d3 * d4 < 0)
+
+    def on_segment(p0, p1, q, d):
+        return (d == 0) & (np.minimum(p0[:, 0], p1[:, 0]) <= q[:, 0]) & (q[:, 0] <= np.maximum(p0[:, 0], p1[:, 0])) \
+            & (np.minimum(p0[:, 1], p1[:, 1]) <= q[:, 1]) & (q[:, 1] <= np.maximum(p0[:, 1], p1[:, 1]))
+
+    touch = on_segment(a2, b2, a1, d1) | on_segment(a2, b2, b1, d2) | on_segment(a1, b1, a2, d3) \
+        | on_segment(a1, b1, b2, d4)
+    hit = np.flatnonzero(proper | touch)
+    if hit.size == 0:
+        return None
+    return int(i[hit[0]]), int(j[hit[0]])
+
+
+def _area(points: list[tuple[float, float]]) -> float:
+    p = np.asarray(points, dtype=np.float64)
+    x, y = p[:, 0], p[:, 1]
+    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2)
+
+
+def blanking_mask(profile: Profile, set_index: int, shape: tuple[int, int]) -> np.ndarray:
+    """H×W bool: what the detector ignores while set `set_index` is active (presence.mask + the set's masks)."""
+    cfg = profile.zone_set_list()[set_index]
+    out = np.zeros(shape, dtype=bool)
+    for poly in list(profile.detector.presence.mask) + list(cfg.masks):
+        out |= polygon_mask([tuple(pt) for pt in poly], shape)
+    return out
+
+
+def check_layout(profile: Profile, shape: tuple[int, int] | None = None) -> None:
+    """Refuse (ProfileError with the key path) a layout that cannot protect on frames of `shape`."""
+    shape = layout_shape(profile) if shape is None else (int(shape[0]), int(shape[1]))
+    h, w = shape
+    smallest = smallest_person(profile, shape)
+    zone_map = ZoneMap(profile.zone_set_list(), profile.fences)
+    resolved = zone_map.resolve(shape)
+    set_configs = profile.zone_set_list()
+    for si, rset in enumerate(resolved):
+        cfg = set_configs[si]
+        where = set_paths(profile)[si] or ""
+        zones_key = f"{where}zones"
+        if not rset.zones:
+            raise ProfileError(f"{zones_key}: zone set {si} ({cfg.name!r}) has no zones: nothing would be "
+                               "watched (add a protective zone)")
+        if not profile.allow_no_protective and not any(z.role == "protective" for z in rset.zones):
+            raise ProfileError(f"{zones_key}: zone set {si} ({cfg.name!r}) has no protective zone, so it can "
+                               "never give STOP; add one, or set allow_no_protective: true if that is intended")
+        blank = blanking_mask(profile, si, shape)
+        for zone in rset.zones:
+            path = zone_path(profile, si, zone.index)
+            pts = [tuple(pt) for pt in zone.polygon]
+            shape_key = _shape_key(profile, si, zone.index, path)
+            crossing = self_intersection(pts)
+            if crossing is not None:
+                e0, e1 = crossing
+                raise ProfileError(f"{shape_key}: zone {zone.name!r} crosses itself (edge {e0} meets edge {e1}): "
+                                   "draw its outline without a bow-tie")
+            if _area(pts) <= 0:
+                raise ProfileError(f"{shape_key}: zone {zone.name!r} has no area (its points are on one line)")
+            if zone.pixels == 0:
+                raise ProfileError(f"{shape_key}: zone {zone.name!r} lies outside the {w}x{h} frame "
+                                   "(covers no pixel)")
+            if zone.role == "monitor":
+                continue
+            need = max(zone.min_blob_px, smallest)
+            if zone.pixels < need:
+                why = (f"its own min_blob_px ({zone.min_blob_px} px)" if zone.min_blob_px >= smallest else
+                       f"the smallest person the detector reports ({smallest} px)")
+                raise ProfileError(f"{shape_key}: {zone.role} zone {zone.name!r} covers {zone.pixels} px of the "
+                                   f"{w}x{h} frame, fewer than {why}: it could not trip; make it larger")
+            if zone.role == "protective" and zone.min_blob_px > smallest:
+                raise ProfileError(f"{path}.min_blob_px: {zone.min_blob_px} px is more than the smallest person "
+                                   f"the detector reports ({smallest} px): a small person inside protective "
+                                   f"zone {zone.name!r} would not trip it")
+            if zone.role == "protective" and blank.any():
+                zmask = polygon_mask(pts, shape)
+                left = int((zmask & ~blank).sum())
+                if left < zone.min_blob_px:
+                    what = "all" if left == 0 else f"all but {left} px"
+                    raise ProfileError(f"{_masks_path(profile, si)}: blanking covers {what} of protective zone "
+                                       f"{zone.name!r} ({zone.pixels} px; it needs {zone.min_blob_px} px to "
+                                       "trip); a mask never silently disables a protective zone")

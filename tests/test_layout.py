@@ -1,0 +1,90 @@
+"""check_layout: what `check`, `run` start-up and the zone editor refuse, each with its key path (issue 18, 19)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gateway.layout import check_layout, layout_shape, self_intersection
+from gateway.profile import ProfileError, load_profile, profile_from_dict
+from tests.conftest import ROOT
+
+ROBOT = {"name": "robot", "role": "protective", "rect": [60, 30, 120, 90]}
+
+
+def refused(data: dict, match: str, shape=None) -> str:
+    with pytest.raises(ProfileError, match=match) as err:
+        check_layout(profile_from_dict(data), shape)
+    return str(err.value)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "profiles").glob("*.yaml")), ids=lambda p: p.name)
+def test_every_shipped_profile_passes_the_layout_check(path: Path) -> None:
+    check_layout(load_profile(path))
+
+
+def test_the_shape_comes_from_expected_shape_the_synthetic_source_a_recording_or_the_lepton(tmp_path: Path) -> None:
+    assert layout_shape(profile_from_dict({"safety": {"expected_shape": [24, 32]}})) == (24, 32)
+    assert layout_shape(profile_from_dict({"source": {"synthetic": {"width": 80, "height": 60}}})) == (60, 80)
+    np.save(tmp_path / "frames.npy", np.zeros((3, 12, 16), dtype=np.float32))
+    rec = profile_from_dict({"source": {"kind": "replay", "replay": {"path": str(tmp_path)}}})
+    assert layout_shape(rec) == (12, 16)
+    assert layout_shape(profile_from_dict({"source": {"kind": "purethermal"}})) == (120, 160)
+
+
+def test_a_zone_wholly_outside_the_frame_is_refused_with_its_key_path() -> None:
+    refused({"zones": [ROBOT, {"name": "far", "role": "warning", "rect": [200, 200, 300, 300]}]},
+            r"^zones\[1\]\.rect: zone 'far' lies outside the 160x120 frame")
+
+
+def test_an_empty_zone_list_and_a_set_without_a_protective_zone_are_refused() -> None:
+    refused({}, r"^zones: zone set 0 \('default'\) has no zones")
+    refused({"zones": [ROBOT], "zone_sets": [{"name": "night", "zones": [
+        {"name": "w", "role": "warning", "rect": [0, 0, 80, 60]}]}]},
+            r"^zone_sets\[0\]\.zones: zone set 1 \('night'\) has no protective zone")
+    check_layout(profile_from_dict({"allow_no_protective": True,
+                                    "zones": [{"name": "w", "role": "warning", "rect": [0, 0, 80, 60]}]}))
+
+
+def test_a_bow_tie_polygon_is_refused() -> None:
+    refused({"zones": [{"name": "bow", "role": "protective", "polygon": [[10, 10], [90, 90], [90, 10], [10, 90]]}]},
+            r"^zones\[0\]\.polygon: zone 'bow' crosses itself")
+    assert self_intersection([(0, 0), (10, 0), (10, 10), (0, 10)]) is None
+    assert self_intersection([(0, 0), (10, 0), (5, 5), (10, 10), (0, 10), (5, 5)]) is not None  # touches itself
+
+
+def test_a_protective_zone_smaller_than_the_smallest_person_is_refused() -> None:
+    # issue 19: a 5x5 px robot zone (25 px) never tripped; at 160x120 presence reports people from 96 px
+    msg = refused({"zones": [{"name": "robot", "role": "protective", "rect": [10, 10, 15, 15]}]},
+                  r"^zones\[0\]\.rect: protective zone 'robot' covers 25 px")
+    assert "smallest person" in msg
+    refused({"zones": [ROBOT, {"name": "w", "role": "warning", "rect": [0, 0, 5, 5]}]}, r"^zones\[1\]\.rect")
+    check_layout(profile_from_dict({"zones": [ROBOT, {"name": "m", "role": "monitor", "rect": [0, 0, 5, 5]}]}))
+
+
+def test_a_zone_smaller_than_its_own_min_blob_px_or_too_insensitive_is_refused() -> None:
+    refused({"zones": [{**ROBOT, "min_blob_px": 5000}]}, r"its own min_blob_px \(5000 px\)")
+    refused({"zones": [{**ROBOT, "min_blob_px": 200}]},
+            r"^zones\[0\]\.min_blob_px: 200 px is more than the smallest person")
+
+
+def test_masks_that_blank_a_whole_protective_zone_are_refused() -> None:
+    cover = [[50, 20], [130, 20], [130, 100], [50, 100]]
+    refused({"zones": [ROBOT], "masks": [cover]}, r"^masks: blanking covers all of protective zone 'robot'")
+    refused({"zones": [ROBOT], "zone_sets": [{"name": "b", "zones": [ROBOT], "masks": [cover]}]},
+            r"^zone_sets\[0\]\.masks: blanking covers all")
+    refused({"zones": [ROBOT], "detector": {"presence": {"mask": [cover]}}}, r"blanking covers all")
+    check_layout(profile_from_dict({"zones": [ROBOT], "masks": [[[60, 30], [90, 30], [90, 90], [60, 90]]]}))
+
+
+def test_the_cli_check_refuses_a_bad_layout_with_exit_2(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("zones:\n  - {name: robot, role: protective, rect: [10, 10, 15, 15]}\n")
+    res = subprocess.run([sys.executable, "-m", "gateway", "check", str(bad)], cwd=ROOT, capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 2 and "zones[0].rect: protective zone 'robot' covers 25 px" in res.stderr
