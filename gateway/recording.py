@@ -41,7 +41,19 @@ def _read_labels(path: Path, n: int) -> tuple[list[Truth | None], np.ndarray | N
     if not path.exists():
         return truths, None
     times = np.full(n, np.nan)
-    with path.open(newline="") as fh:
+    try:
+        return _parse_labels(path, n, truths, times)
+    except UnicodeDecodeError:
+        raise RecordingError(f"{path}: not a text CSV file (bytes that are not UTF-8)") from None
+    except csv.Error as err:
+        raise RecordingError(f"{path}: not a valid CSV file: {err}") from None
+    except OSError as err:
+        raise RecordingError(f"{path}: cannot read: {err.strerror or err}") from None
+
+
+def _parse_labels(path: Path, n: int, truths: list[Truth | None],
+                  times: np.ndarray) -> tuple[list[Truth | None], np.ndarray | None]:
+    with path.open(newline="", encoding="utf-8") as fh:
         reader = csv.DictReader(fh)
         missing = {"frame", "human_present"} - set(reader.fieldnames or [])
         if missing:
@@ -61,14 +73,14 @@ def _read_labels(path: Path, n: int) -> tuple[list[Truth | None], np.ndarray | N
                 try:
                     people = tuple(PersonTruth(x=p["x"], y=p["y"], zones=tuple(p.get("zones", ())))
                                    for p in json.loads(row["people"]))
-                except (ValueError, KeyError, TypeError):
+                except (ValueError, KeyError, TypeError, AttributeError, RecursionError):
                     raise RecordingError(f"{path}: line {row_no}: people must be a JSON list of {{x, y, zones}}") from None
             truths[i] = Truth(human_present=present, count=count, people=people)
             t_s = row.get("t_s")
             if t_s not in (None, ""):
                 try:
                     times[i] = float(t_s)
-                except ValueError:
+                except (TypeError, ValueError):
                     pass
     if np.isnan(times).all():
         return truths, None
@@ -87,9 +99,14 @@ def load_recording(path: str | Path, units: str | None = None, kelvin_per_count:
     meta: dict = {}
     if meta_path.exists():
         try:
-            meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as err:
+            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
             raise RecordingError(f"{meta_path}: not valid JSON: {err}") from None
+        except OSError as err:
+            raise RecordingError(f"{meta_path}: cannot read: {err.strerror or err}") from None
+        if not isinstance(meta, dict):
+            raise RecordingError(f"{meta_path}: expected a JSON object like {{\"units\": \"celsius\", "
+                                 f"\"fps\": 8.7}}, got a {type(meta).__name__}")
     frames_path = p / "frames.npy"
     if frames_path.exists():
         try:
@@ -98,6 +115,8 @@ def load_recording(path: str | Path, units: str | None = None, kelvin_per_count:
             raise RecordingError(f"{frames_path}: cannot read: {err}") from None
         if raw.ndim != 3:
             raise RecordingError(f"{frames_path}: expected an N×H×W array, got shape {raw.shape}")
+        if raw.dtype.kind not in "uif":
+            raise RecordingError(f"{frames_path}: expected numbers (integer or float), got dtype {raw.dtype}")
     else:
         images = sorted([*p.glob("*.png"), *p.glob("*.tif"), *p.glob("*.tiff")])
         if not images:
@@ -105,10 +124,16 @@ def load_recording(path: str | Path, units: str | None = None, kelvin_per_count:
         raw = _read_images(images)
         meta.setdefault("units", "centikelvin")
     unit = units or meta.get("units")
-    if unit not in UNITS:
+    if not isinstance(unit, str) or unit not in UNITS:
         raise RecordingError(f"{meta_path}: units {unit!r} is not one of {', '.join(UNITS)}")
-    frames = to_celsius(np.asarray(raw), unit, kelvin_per_count)
-    rate = fps or float(meta.get("fps") or 8.7)
+    try:
+        frames = to_celsius(np.asarray(raw), unit, kelvin_per_count)
+    except (ValueError, OSError) as err:  # e.g. a frames.npy cut short after its header was read
+        raise RecordingError(f"{frames_path}: cannot read the frames: {err}") from None
+    rate = fps or meta.get("fps") or 8.7
+    if isinstance(rate, bool) or not isinstance(rate, int | float) or not 0 < rate < 1000:
+        raise RecordingError(f"{meta_path}: fps {rate!r} is not a number of frames per second in (0, 1000)")
+    rate = float(rate)
     truths, times = _read_labels(p / "labels.csv", frames.shape[0])
     return Recording(path=str(p), frames=frames, truths=truths, fps=rate, units=unit, meta=meta, times=times)
 

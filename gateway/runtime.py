@@ -13,6 +13,7 @@ import contextlib
 import importlib
 import logging
 import signal
+import sys
 import threading
 import time
 from collections import deque
@@ -474,6 +475,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     profile = resolve_profile(args)  # ProfileError → exit 2 in cli.main, before any port opens
     configure_logging(profile.logging.level)
     path = args.profile or default_profile_path()
-    gateway = Gateway(profile, max_frames=args.frames, max_seconds=args.seconds,
+    source = None
+    if profile.source.kind == "replay":  # a recording that cannot be read is a usage error, before any port
+        from gateway.recording import RecordingError, load_recording
+        from gateway.sources.replay import ReplaySource
+
+        c = profile.source.replay
+        try:
+            recording = load_recording(c.path, units=c.units, kelvin_per_count=c.kelvin_per_count, fps=c.fps,
+                                       width=c.width, height=c.height)
+        except RecordingError as err:
+            print(f"error: source.replay.path: {err}", file=sys.stderr)
+            return 2
+        source = ReplaySource(c, recording)
+    gateway = Gateway(profile, source=source, max_frames=args.frames, max_seconds=args.seconds,
                       profile_path=str(path) if path else None)
     return asyncio.run(gateway.run())

@@ -120,3 +120,73 @@ def test_replay_returns_none_when_the_next_frame_is_not_due_within_timeout(tmp_p
     src.open()
     assert src.read(1.0) is not None
     assert src.read(0.01) is None
+
+
+def _broken_recordings(tmp_path: Path) -> dict[str, tuple[Path, str]]:
+    """name -> (recording path, what the one-line error must mention)."""
+    good = write_recording(tmp_path / "good", np.full((4, 12, 16), 22.0, np.float32), [None] * 4, 8.7)
+    cases: dict[str, tuple[Path, str]] = {"missing": (tmp_path / "nowhere", "no such recording")}
+    truncated = write_recording(tmp_path / "truncated", np.full((40, 12, 16), 22.0, np.float32), [None] * 40, 8.7)
+    data = (truncated / "frames.npy").read_bytes()
+    (truncated / "frames.npy").write_bytes(data[:len(data) // 2])
+    cases["truncated npy"] = (truncated, "frames.npy")
+    garbage = tmp_path / "garbage-labels"
+    garbage.mkdir()
+    for name in ("frames.npy", "meta.json"):
+        (garbage / name).write_bytes((good / name).read_bytes())
+    (garbage / "labels.csv").write_bytes(b"\xff\xfe\x00garbage\x81\x00,\n\x00\x00")
+    cases["garbage labels"] = (garbage, "labels.csv")
+    text_labels = tmp_path / "text-labels"
+    text_labels.mkdir()
+    for name in ("frames.npy", "meta.json"):
+        (text_labels / name).write_bytes((good / name).read_bytes())
+    (text_labels / "labels.csv").write_text("frame,human_present\nzero,yes\n")
+    cases["non-numeric labels"] = (text_labels, "labels.csv")
+    meta_list = tmp_path / "meta-list"
+    meta_list.mkdir()
+    (meta_list / "frames.npy").write_bytes((good / "frames.npy").read_bytes())
+    (meta_list / "meta.json").write_text("[1, 2]")
+    cases["meta is a list"] = (meta_list, "meta.json")
+    fps_text = tmp_path / "fps-text"
+    fps_text.mkdir()
+    (fps_text / "frames.npy").write_bytes((good / "frames.npy").read_bytes())
+    (fps_text / "meta.json").write_text('{"units": "celsius", "fps": "fast"}')
+    cases["fps is a string"] = (fps_text, "fps")
+    strings = tmp_path / "strings"
+    strings.mkdir()
+    np.save(strings / "frames.npy", np.full((2, 3, 4), "x"))
+    (strings / "meta.json").write_text('{"units": "celsius"}')
+    cases["string dtype"] = (strings, "dtype")
+    return cases
+
+
+def test_broken_recordings_are_recording_errors_naming_the_file(tmp_path: Path) -> None:
+    for name, (path, mention) in _broken_recordings(tmp_path).items():
+        with pytest.raises(RecordingError, match=mention):
+            load_recording(path)
+        assert name
+
+
+def test_run_replay_of_a_broken_recording_is_one_line_and_exit_2_before_any_port(tmp_path: Path) -> None:
+    import socket
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT, free_port
+
+    for name, (path, mention) in _broken_recordings(tmp_path).items():
+        if name in ("non-numeric labels", "string dtype"):
+            continue  # covered above; keep the subprocess count small
+        port = free_port()
+        done = subprocess.run([sys.executable, "-m", "gateway", "run", "--replay", str(path), "--speed", "0",
+                               "--profile", str(ROOT / "profiles" / "demo.yaml"), f"--set=modbus.port={port}",
+                               "--set=web.enabled=false", "--set=logging.event_log=",
+                               "--set=zones=[{name: cell, role: protective, rect: [0, 0, 16, 12]}]",
+                               "--set=zone_sets=[]", "--set=fences=[]"],
+                              capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert done.returncode == 2, (name, done.stderr[-1500:])
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: ") and mention in lines[0], (name, lines)
+        assert "Traceback" not in done.stderr
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", port))  # the port was never taken
