@@ -1291,11 +1291,80 @@ def health_url(profile: Profile) -> str:
     return f"http://{host}:{profile.web.port}/healthz"
 
 
+def _add_recorded_run_args(args: argparse.Namespace) -> None:
+    """Adds the --profile/--set the container entry point started `run` with ($THERMAL_GATEWAY_RUN_ARGS,
+    NUL-separated) to `args`, so the HEALTHCHECK probes the ports the gateway really uses; health's own
+    --profile wins and its own --set come last."""
+    path = os.environ.get("THERMAL_GATEWAY_RUN_ARGS")
+    if not path:
+        return
+    try:
+        recorded = [a for a in Path(path).read_text().split("\0") if a]
+    except OSError:
+        return  # not started by the entry point: the profile alone
+    from gateway.cli import build_parser
+
+    try:
+        run_args, _ = build_parser().parse_known_args(["run", *recorded])
+    except SystemExit:
+        return
+    if not getattr(args, "profile", None):
+        args.profile = run_args.profile
+    args.set = [*run_args.set, *(getattr(args, "set", None) or [])]
+
+
+def _modbus_health(profile: Profile, timeout: float) -> int:
+    """Health when the web server is disabled: the Modbus status block answers with a valid telegram and
+    its counter moves within min(timeout, 2 x safety.frame_timeout_s)."""
+    from pymodbus.client import ModbusTcpClient
+    from pymodbus.exceptions import ModbusException
+
+    from gateway.cli import EXIT_FAIL, EXIT_OK
+    from gateway.telegram import REGISTER_COUNT, TelegramError, decode
+
+    m = profile.modbus
+    if not m.enabled:
+        print("unhealthy: web and modbus are both disabled, nothing to probe", file=sys.stderr)
+        return EXIT_FAIL
+    host = "127.0.0.1" if m.host in ("0.0.0.0", "", "::") else m.host
+    where = f"modbus://{host}:{m.port} unit {m.unit_id}"
+    deadline = time.monotonic() + min(timeout, 2.0 * profile.safety.frame_timeout_s)
+    client = ModbusTcpClient(host, port=m.port, timeout=timeout, retries=0)
+    first = None
+    try:
+        if not client.connect():
+            print(f"unhealthy: {where} unreachable", file=sys.stderr)
+            return EXIT_FAIL
+        while True:
+            rr = client.read_input_registers(0, count=REGISTER_COUNT, device_id=m.unit_id)
+            if rr.isError():
+                print(f"unhealthy: {where} answered {rr}", file=sys.stderr)
+                return EXIT_FAIL
+            t = decode(rr.registers)
+            if first is None:
+                first = t.counter
+            elif t.counter != first:
+                print(f"healthy: {where} counter {first} -> {t.counter}, state {SafetyState(t.state).name}")
+                return EXIT_OK
+            if time.monotonic() >= deadline:
+                print(f"unhealthy: {where} counter stuck at {t.counter}", file=sys.stderr)
+                return EXIT_FAIL
+            time.sleep(0.05)
+    except (ModbusException, TelegramError, OSError) as err:
+        print(f"unhealthy: {where} {err}", file=sys.stderr)
+        return EXIT_FAIL
+    finally:
+        client.close()
+
+
 def cmd_health(args: argparse.Namespace) -> int:
     """Exit 0 when /healthz answers 200, 1 otherwise (the Docker HEALTHCHECK)."""
     from gateway.cli import EXIT_FAIL, EXIT_OK, resolve_profile
 
+    _add_recorded_run_args(args)
     profile = resolve_profile(args)
+    if not args.url and not profile.web.enabled:
+        return _modbus_health(profile, args.timeout)
     url = args.url or health_url(profile)
     request = urllib.request.Request(url)
     token = token_secret(profile.web)
