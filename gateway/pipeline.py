@@ -2,6 +2,11 @@
 
 Time is a parameter (`now`, the runtime's clock, the same clock as Frame.t). The only wall-clock read is
 `time.perf_counter_ns()` around `process`, and it is only reported (register 7), never decided on.
+
+The pipeline also runs the teach-in of the cell (STOP with Flag.TEACHING while the detector learns, the
+model stored under <data_dir>/teach/, part of the configuration identity in registers 8-9), hands the
+detector the blanking and guarded area of the active zone set (`configure_zones`), and applies profile
+edits (`apply_profile`: only protective changes stop the cell and arm the interlock). docs/safety.md.
 """
 
 from __future__ import annotations

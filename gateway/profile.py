@@ -427,6 +427,7 @@ class Profile(Section):
                              "none; give them as zone_sets[0].masks")
         _check_unique([z.name for z in self.zones], "zones")
         _check_unique([s.name for s in self.zone_sets], "zone_sets")
+        _check_unique([f.name for f in self.fences], "fences")
         for i, s in enumerate(self.zone_sets):
             _check_unique([z.name for z in s.zones], f"zone_sets[{i}].zones")
         return self

@@ -12,7 +12,7 @@ from typing import Any, get_args, get_origin
 
 from pydantic import BaseModel
 
-from gateway.profile import Profile
+from gateway.profile import PresenceConfig, Profile, SafetyConfig
 
 HEADER = """# Profile reference
 
@@ -108,6 +108,25 @@ def _walk(model: type[BaseModel], prefix: str, out: list[str]) -> None:
         out.append((sub.__doc__ or "").strip().splitlines()[0])
         out.append("")
         _walk(sub, sub_prefix, out)
+
+
+# Safety-relevant settings whose ranges docs/safety.md ("Bounds") lists; tests/test_profile_docs.py checks it.
+BOUNDED_SETTINGS = (
+    ("safety", SafetyConfig, ("clear_time_s", "frame_timeout_s", "fault_clear_s", "plc_watchdog_s",
+                              "switch_time_s", "shutdown_grace_s", "frozen_frames", "min_valid_c", "max_valid_c",
+                              "tamper_uniform_k", "tamper_shift_k")),
+    ("detector.presence", PresenceConfig, ("teach_duration_s",)),
+)
+
+
+def bounds_markdown() -> str:
+    """The table of safety settings with their default and allowed range (docs/safety.md, "Bounds")."""
+    rows = ["| key | default | allowed |", "|---|---|---|"]
+    for prefix, model, names in BOUNDED_SETTINGS:
+        for name in names:
+            field = model.model_fields[name]
+            rows.append(f"| `{prefix}.{name}` | {_default(field)} | {_constraints(field)} |")
+    return "\n".join(rows) + "\n"
 
 
 def markdown() -> str:

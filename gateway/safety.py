@@ -13,6 +13,8 @@ Rules (docs/safety.md explains them):
 - Zone sets: selecting another set applies the more restrictive of the old and new set for
   `switch_time_s` (flag ZONE_SET_SWITCHING). Selecting a set that does not exist is a CONFIG_ERROR fault
   (STOP) until an existing set is selected: the PLC believes a layout protects that we do not have.
+- A hold (a teach-in runs) is STOP with the zones unknown; a protective change of the profile
+  (`protective_change`) is STOP for clear_time_s with the interlock armed.
 - The sequence counter is owned here: +1 per telegram, 65535 wraps to 1.
 """
 

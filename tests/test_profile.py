@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import socket
 import subprocess
 import sys
@@ -146,3 +147,34 @@ def test_bad_profile_exits_2_and_opens_no_port(tmp_path: Path, yaml_text: str, o
     assert expected in res.stderr
     with socket.socket() as s:  # nothing is listening: the web port was never opened
         assert s.connect_ex(("127.0.0.1", web_port)) != 0
+
+
+def test_the_new_keys_have_their_defaults_and_bounds() -> None:
+    p = profile_from_dict({})
+    assert p.data_dir == "." and p.mounting is None and p.masks == [] and p.allow_no_protective is False
+    assert p.safety.shutdown_grace_s == 0.3
+    m = profile_from_dict({"mounting": {"height_m": 3.0}}).mounting
+    assert m.tilt_deg == 0 and m.hfov_deg == 57.0 and m.vfov_deg is None
+    for bad, path in (({"mounting": {"height_m": 0.1}}, "mounting.height_m"),
+                      ({"mounting": {"height_m": 3, "tilt_deg": 85}}, "mounting.tilt_deg"),
+                      ({"mounting": {"height_m": 3, "hfov_deg": 180}}, "mounting.hfov_deg"),
+                      ({"mounting": {}}, "mounting.height_m"),
+                      ({"safety": {"shutdown_grace_s": 0.1}}, "safety.shutdown_grace_s"),
+                      ({"masks": [[[0, 0], [1, 1]]]}, "masks"),
+                      ({"zone_sets": [{"name": "a", "masks": [[[0, 0], [1, 1]]]}]}, "zone_sets[0].masks")):
+        with pytest.raises(ProfileError, match=rf"^{re.escape(path)}"):
+            profile_from_dict(bad)
+
+
+def test_top_level_masks_belong_to_set_0_and_need_top_level_zones() -> None:
+    poly = [[0, 0], [10, 0], [10, 10]]
+    p = profile_from_dict({"zones": [{"name": "r", "role": "protective", "rect": [0, 0, 50, 50]}], "masks": [poly]})
+    assert p.zone_set_list()[0].masks == [[(0, 0), (10, 0), (10, 10)]]
+    with pytest.raises(ProfileError, match="^masks: the top-level masks belong to the top-level zones"):
+        profile_from_dict({"zone_sets": [{"name": "a"}], "masks": [poly]})
+
+
+def test_fence_names_are_unique() -> None:
+    f = {"name": "door", "line": [[0, 0], [0, 10]]}
+    with pytest.raises(ProfileError, match=r"fences\[1\].name: 'door' is used twice"):
+        profile_from_dict({"fences": [f, f]})
