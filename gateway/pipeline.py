@@ -27,7 +27,7 @@ from gateway.detection import Detection, Detector, make_detector
 from gateway.events import EventLog
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
-from gateway.layout import check_layout
+from gateway.layout import DEFAULT_SHAPE, check_layout, layout_shape  # noqa: F401 (DEFAULT_SHAPE re-exported)
 from gateway.profile import Profile, ProfileError
 from gateway.protection import ProtectionDiff, protection_changes
 from gateway.safety import SafetyLogic
@@ -39,7 +39,6 @@ log = logging.getLogger(__name__)
 
 LEPTON_FFC_IMMINENT = 1
 LEPTON_FFC_IN_PROGRESS = 2
-DEFAULT_SHAPE = (120, 160)  # Lepton 3.5, for showing zones before the first frame
 
 
 def _merge(older: Commands | None, newer: Commands) -> Commands:
@@ -308,15 +307,10 @@ class Pipeline:
 
     @property
     def shape(self) -> tuple[int, int]:
-        """The frame size zones are placed on: the last frame's, else expected_shape, else the source's."""
+        """The frame size zones are placed on: the last frame's, else `gateway.layout.layout_shape`."""
         if self.last_frame is not None and self.last_frame.pixels.ndim == 2:
             return self.last_frame.shape
-        if self.profile.safety.expected_shape:
-            return tuple(self.profile.safety.expected_shape)  # type: ignore[return-value]
-        src = self.profile.source
-        if src.kind == "synthetic":
-            return (src.synthetic.height, src.synthetic.width)
-        return DEFAULT_SHAPE
+        return layout_shape(self.profile)
 
     @property
     def zone_sets(self) -> tuple[ResolvedZoneSet, ...]:

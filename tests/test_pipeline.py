@@ -685,3 +685,40 @@ def test_configure_zones_gets_the_masks_of_the_active_set_and_its_guarded_zones(
     rig.frames(12)
     blank, guarded = det.zones[-1]
     assert blank[45, 45] and not blank[5, 5]
+
+
+def test_a_teach_in_through_the_real_presence_detector_is_stored_and_loaded_again(shared_data, tmp_path):
+    """The pipeline's teach-in with the `presence` detector's own teach methods, on a real Lepton scene."""
+    pytest.importorskip("gateway.detection.presence")
+    rec = load_recording(shared_data / "lepton-background")
+    data = load_profile("profiles/demo.yaml").model_dump()
+    data["data_dir"] = str(tmp_path)
+    data["detector"]["presence"]["teach_duration_s"] = 5.0
+    data["safety"]["restart"] = "auto"
+    profile = profile_from_dict(data)
+    events = EventLog(None)
+    pipe = Pipeline(profile, events)
+    frames = rec.frames
+    i = 0
+
+    def step(commands=None):
+        nonlocal i
+        t = i / 8.7
+        tel = pipe.process(Frame(pixels=frames[i % len(frames)], seq=i, t=t), commands or Commands(), t)
+        i += 1
+        return tel
+
+    while not pipe.ready and i < 200:
+        step()
+    step()
+    assert pipe.teach_refusal() == ""
+    assert step(Commands(teach="start", teach_source="test")).flags & Flag.TEACHING
+    for _ in range(60):
+        tel = step()
+    taught = [e for e in events.recent if e["kind"] == "teach_in"]
+    assert taught, [e for e in events.recent if e["kind"].startswith("teach")]
+    assert not tel.flags & Flag.TEACHING and tel.teach_crc != 0
+    path = tmp_path / "teach" / f"{profile.name}.npz"
+    assert path.exists() and taught[0]["sha256"] == pipe.teach_info()["sha256"]
+    again = Pipeline(profile, EventLog(None))
+    assert again.teach_info()["sha256"] == taught[0]["sha256"] and again.identity == pipe.identity
