@@ -299,6 +299,7 @@ def test_minimum_distance_uses_the_measured_response_and_the_entered_stopping_ti
 def test_zone_editor_validates_with_key_paths_then_applies_logs_and_saves(shared_data, tmp_path):
     profile_file = tmp_path / "cell.yaml"
     profile_file.write_text((ROOT / "profiles/demo.yaml").read_text())
+    profile_file.chmod(0o640)
     profile = replay_profile(shared_data, tmp_path, path=str(profile_file))
     with GatewayThread(profile, profile_path=str(profile_file)) as gt:
         bad = {"zones": [{"name": "robot", "role": "protective", "polygon": [[1, 1], [5, 5]]}]}
@@ -313,28 +314,41 @@ def test_zone_editor_validates_with_key_paths_then_applies_logs_and_saves(shared
         assert gt.on_loop(lambda: [z.name for z in gt.gateway.pipeline.active_zones]) == [
             "robot", "approach", "workbench"]  # validation alone changes nothing
 
+        lost = proposal["lost"]  # robot, approach and workbench go: robot's protection is lost
+        assert proposal["needs_confirmation"] and any("robot" in line for line in lost), lost
+        for confirmation in (None, lost[:-1] + ["something else"]):
+            status, body, _ = http("POST", gt.url("/api/zones/apply"), {
+                "proposal": proposal["proposal"], "crc32": proposal["crc32"], "confirm_lost": confirmation})
+            assert status == 409 and json.loads(body)["lost"] == lost  # only the exact list applies it
         status, body, _ = http("POST", gt.url("/api/zones/apply"), {"proposal": proposal["proposal"],
-                                                                     "crc32": proposal["crc32"]})
+                                                                     "crc32": proposal["crc32"],
+                                                                     "confirm_lost": lost})
         applied = json.loads(body)
         assert status == 200 and applied["saved_to"] == str(profile_file)
         assert gt.on_loop(lambda: [z.name for z in gt.gateway.pipeline.active_zones]) == ["cell"]
         assert gt.on_loop(lambda: f"{gt.gateway.profile.crc32():#010x}") == proposal["crc32"]
         changed = [e for e in gt.gateway.events.recent if e["kind"] == "profile_changed"]
-        assert changed and changed[-1]["crc32"] == proposal["crc32"]
-        saved = yaml.safe_load(profile_file.read_text())
+        assert changed and changed[-1]["crc32"] == proposal["crc32"] and changed[-1]["lost"] == lost
+        robot = next(c for c in changed[-1]["changes"] if c.get("zone") == "robot")
+        assert robot["before"]["polygon"][0] == [95.0, 35.0] and robot["after"] is None  # before/after geometry
+        text = profile_file.read_text()
+        assert "# Demo: a simulated Lepton 3.5 over a cobot cell" in text  # comments are kept
+        saved = yaml.safe_load(text)
         assert saved["zones"] == [{"name": "cell", "role": "protective",
                                    "polygon": [[10, 10], [150, 10], [150, 110], [10, 110]]}]
         assert saved["fences"] and saved["modbus"]["port"] == 5020  # the rest of the file is kept as written
 
+        assert profile_file.stat().st_mode & 0o777 == 0o640  # the file's mode is kept
         status, body, _ = http("POST", gt.url("/api/zones/apply"), {"proposal": proposal["proposal"]})
         assert status == 409  # a proposal applies once
 
 
 def test_zone_editor_without_profile_file_applies_in_memory_and_says_so(running):
-    zones = [{"name": "cell", "role": "warning", "polygon": [[10, 10], [150, 10], [80, 110]]}]
+    zones = [{"name": "cell", "role": "protective", "polygon": [[10, 10], [150, 10], [80, 110]]}]
     _, body, _ = http("POST", running.url("/api/zones/validate"), {"zones": zones})
     proposal = json.loads(body)
-    status, body, _ = http("POST", running.url("/api/zones/apply"), {"proposal": proposal["proposal"]})
+    status, body, _ = http("POST", running.url("/api/zones/apply"), {"proposal": proposal["proposal"],
+                                                                     "confirm_lost": proposal["lost"]})
     applied = json.loads(body)
     assert status == 200 and applied["saved_to"] is None and "in memory only" in applied["message"]
 
@@ -358,7 +372,7 @@ def test_malformed_requests_get_clear_errors_and_the_server_stays_up(running):
 
 def test_a_token_makes_writes_need_it_and_reads_stay_open_on_loopback(shared_data, tmp_path):
     profile = replay_profile(shared_data, tmp_path, "web.token=s3cret")
-    zones = {"zones": [{"name": "a", "role": "protective", "polygon": [[0, 0], [10, 0], [10, 10]]}]}
+    zones = {"zones": [{"name": "a", "role": "protective", "polygon": [[0, 0], [60, 0], [60, 60]]}]}
     with GatewayThread(profile) as gt:
         assert http("GET", gt.url("/status"))[0] == 200
         _, body, _ = http("GET", gt.url("/api/config"))
@@ -595,3 +609,41 @@ def _listening(port: int) -> bool:
     import socket
     with socket.socket() as s:
         return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def test_every_zone_set_and_the_fences_are_editable_and_validation_runs_the_layout_check(shared_data, tmp_path):
+    profile_file = tmp_path / "cell.yaml"
+    text = (ROOT / "profiles/demo.yaml").read_text() + """
+zone_sets:
+  - name: loading  # the robot loads at the left
+    zones:
+      - {name: left, role: protective, polygon: [[5, 10], [60, 10], [60, 110], [5, 110]]}
+      - {name: near, role: warning, polygon: [[0, 0], [80, 0], [80, 120], [0, 120]]}
+"""
+    profile_file.write_text(text)
+    profile = replay_profile(shared_data, tmp_path, path=str(profile_file))
+    with GatewayThread(profile, profile_path=str(profile_file)) as gt:
+        config = json.loads(http("GET", gt.url("/api/config"))[1])
+        assert [s["name"] for s in config["zone_sets"]] == ["default", "loading"] and config["zone_set"] == 0
+        assert config["fences"] == [{"name": "cell-entry", "line": [[60.0, 0.0], [60.0, 120.0]]}]
+        off_frame = [{"name": "left", "role": "protective", "polygon": [[300, 300], [400, 300], [400, 400]]}]
+        status, body, _ = http("POST", gt.url("/api/zones/validate"), {"zone_set": 1, "zones": off_frame})
+        errors = json.loads(body)["errors"]
+        assert status == 422 and "zone_sets[0].zones[0]" in errors[0]["path"], errors  # the key path of set 1
+        assert http("POST", gt.url("/api/zones/validate"), {"zone_set": 5, "zones": []})[0] == 422
+        # only the warning zone of the inactive set moves, and the fence: no protection lost
+        zones = [{"name": "left", "role": "protective", "polygon": [[5, 10], [60, 10], [60, 110], [5, 110]]},
+                 {"name": "near", "role": "warning", "polygon": [[0, 0], [90, 0], [90, 120], [0, 120]]}]
+        fences = [{"name": "cell-entry", "line": [[70, 0], [70, 120]]}]
+        status, body, _ = http("POST", gt.url("/api/zones/validate"), {"zone_set": 1, "zones": zones,
+                                                                        "fences": fences})
+        proposal = json.loads(body)
+        assert status == 200 and proposal["lost"] == [] and not proposal["needs_confirmation"], proposal
+        assert proposal["protective_changed"] is False
+        assert http("POST", gt.url("/api/zones/apply"), {"proposal": proposal["proposal"]})[0] == 200
+        saved = yaml.safe_load(profile_file.read_text())
+        assert saved["zone_sets"][0]["zones"][1]["polygon"][1] == [90, 0]
+        assert saved["fences"] == [{"name": "cell-entry", "line": [[70, 0], [70, 120]]}]
+        assert saved["zones"][0]["name"] == "robot"  # set 0 untouched
+        assert "# the robot loads at the left" in profile_file.read_text()
+        assert gt.on_loop(lambda: gt.gateway.profile.fences[0].line[0]) == (70.0, 0.0)

@@ -1,10 +1,12 @@
-// Commissioning page of the thermal gateway: live view, zone editor, event log, integrator view, ISO 13855.
-// Plain JavaScript, no libraries, no network beyond the gateway that served this page.
+// Commissioning page of the thermal gateway: live view, reset, teach-in, zone editor, event log,
+// integrator view, ISO 13855. Plain JavaScript, no libraries, no network beyond the gateway that served it.
 "use strict";
 
 const $ = (id) => document.getElementById(id);
 const STATE_COLOURS = { RUN: "#1e8e3e", SLOW: "#e8a200", STOP: "#c62828" };
 const ROLE_COLOURS = { protective: "#ff5252", warning: "#ffc107", monitor: "#40c4ff" };
+const FENCE_COLOUR = "#e040fb";
+const EVENTS_PAGE = 50;
 
 const page = {
   config: null,
@@ -12,11 +14,21 @@ const page = {
   samples: null,     // Uint16Array of the last frame
   token: sessionStorage.getItem("gateway_token") || new URLSearchParams(location.search).get("token") || "",
   frames: 0,         // live messages drawn (tests read this)
-  editing: null,     // list of zones being edited: {name, role, points: [[x,y],...]}
-  selected: -1,
-  drawingNew: false,
-  drag: null,        // {zone, point}
+  editing: null,     // zones being edited: [{name, role, points: [[x,y],...]}], null = not editing
+  fences: null,      // fences being edited: [{name, line: [[x,y],[x,y]]}]
+  editSet: 0,        // the zone set being edited
+  selected: -1,      // selected zone index (or fence index when selKind === "fence")
+  selKind: "zone",
+  drawingNew: false, // "zone" | "fence" | false
+  mode: null,        // null | "add" | "remove": point tools that work with touch as with a mouse
+  drag: null,        // {kind, item, point}
+  undo: [], redo: [],
+  dirty: false,
   proposal: null,
+  picking: false,    // the ISO tab waits for a click on the hazard
+  hazard: null,      // [x_m, y_m]
+  hm: null, hmInv: null,  // pixel <-> floor homography from the server (gateway.geometry), null = no mounting
+  evOffset: 0,
 };
 window.gatewayPage = page;
 
@@ -39,15 +51,34 @@ const LUT = (() => {
 function drawColorbar() {
   const cb = $("colorbar"), ctx = cb.getContext("2d");
   const img = ctx.createImageData(256, 1);
-  for (let i = 0; i < 256; i++) {
-    img.data.set([LUT[i * 3], LUT[i * 3 + 1], LUT[i * 3 + 2], 255], i * 4);
-  }
+  for (let i = 0; i < 256; i++) img.data.set([LUT[i * 3], LUT[i * 3 + 1], LUT[i * 3 + 2], 255], i * 4);
   const tmp = document.createElement("canvas");
   tmp.width = 256; tmp.height = 1;
   tmp.getContext("2d").putImageData(img, 0, 0);
   ctx.imageSmoothingEnabled = false;
   ctx.drawImage(tmp, 0, 0, cb.width, cb.height);
 }
+
+// --- floor geometry: the server's homography (fitted to gateway.geometry), applied here ------------------
+function applyH(m, x, y) {
+  const u = m[0][0] * x + m[0][1] * y + m[0][2], v = m[1][0] * x + m[1][1] * y + m[1][2];
+  const w = m[2][0] * x + m[2][1] * y + m[2][2];
+  return [u / w, v / w];
+}
+
+function invert3(m) {
+  const [[a, b, c], [d, e, f], [g, h, i]] = m;
+  const A = e * i - f * h, B = -(d * i - f * g), C = d * h - e * g;
+  const det = a * A + b * B + c * C;
+  if (!det) return null;
+  return [[A / det, -(b * i - c * h) / det, (b * f - c * e) / det],
+          [B / det, (a * i - c * g) / det, -(a * f - c * d) / det],
+          [C / det, -(a * h - b * g) / det, (a * e - b * d) / det]];
+}
+const toFloor = (x, y) => applyH(page.hm, x, y);
+const toPixel = (xm, ym) => applyH(page.hmInv, xm, ym);
+const r1 = (v) => Math.round(v * 10) / 10;
+const r2 = (v) => Math.round(v * 100) / 100;
 
 // --- requests -----------------------------------------------------------------------------------------
 function authHeaders(extra = {}) {
@@ -56,11 +87,16 @@ function authHeaders(extra = {}) {
 
 async function getJSON(url) {
   const r = await fetch(url, { headers: authHeaders(), cache: "no-store" });
-  if (!r.ok) throw new Error(`${url}: HTTP ${r.status}`);
+  if (!r.ok) {
+    let msg = `HTTP ${r.status}`;
+    try { msg += ": " + (await r.json()).error; } catch (e) { /* not JSON */ }
+    throw new Error(`${url.split("?")[0]}: ${msg}`);
+  }
   return r.json();
 }
 
 async function postJSON(url, body) {
+  // JSON + a custom header: a non-simple request, which no other site's page can send to the gateway
   const r = await fetch(url, { method: "POST",
                                headers: authHeaders({ "Content-Type": "application/json", "X-Gateway-Client": "page" }),
                                body: JSON.stringify(body) });
@@ -72,16 +108,29 @@ async function postJSON(url, body) {
 
 async function loadConfig() {
   page.config = await getJSON("/api/config");
+  const c = page.config;
   const acc = $("access");
-  acc.textContent = page.config.can_write ? "editing allowed" : "read-only";
-  acc.className = "pill" + (page.config.can_write ? " write" : "");
-  $("edit-start").disabled = !page.config.can_write;
+  acc.textContent = c.can_write ? "editing allowed" : "read-only";
+  acc.className = "pill" + (c.can_write ? " write" : "");
+  $("edit-start").disabled = !c.can_write;
+  page.hm = c.floor_homography;
+  page.hmInv = page.hm ? invert3(page.hm) : null;
+  $("vx-head").textContent = page.hm ? "x (m)" : "x (px)";
+  $("vy-head").textContent = page.hm ? "y (m)" : "y (px)";
+  $("iso-hazard-row").querySelectorAll("input, #iso-pick").forEach((el) => { el.disabled = !page.hm; });
+  $("teach-confirm-text").textContent = c.teach_confirmation;
   const role = $("zone-role");
   role.innerHTML = "";
-  for (const r of page.config.roles) role.append(new Option(r, r));
-  $("iso-k").value ||= page.config.iso13855.k_mm_s;
-  $("iso-c").value ||= page.config.iso13855.c_mm;
+  for (const r of c.roles) role.append(new Option(r, r));
+  const sets = $("set-select");
+  sets.innerHTML = "";
+  for (const s of c.zone_sets) {
+    sets.append(new Option(`${s.index}: ${s.name}${s.index === c.zone_set ? " (active)" : ""}${s.editable ? "" : " (preset)"}`,
+                           String(s.index)));
+  }
+  sets.value = String(page.editing ? page.editSet : c.zone_set);
   renderIntegrator();
+  showTeach();
 }
 
 // --- live view ----------------------------------------------------------------------------------------
@@ -93,7 +142,7 @@ function connect() {
   ws.onopen = () => { $("conn").textContent = "live"; $("conn").className = "pill ok"; };
   ws.onclose = () => {
     $("conn").textContent = "disconnected"; $("conn").className = "pill bad";
-    showState({ state: "STOP", reason: "no connection to the gateway" });
+    showState({ state: "STOP", reason: "no connection to the gateway", flags: [] });
     setTimeout(connect, 1000);
   };
   ws.onmessage = (ev) => onLive(ev.data);
@@ -108,14 +157,22 @@ function onLive(buf) {
   page.frames++;
   showState(header);
   showFigures(header);
+  showTeach();
   draw();
 }
 
 function showState(h) {
   const b = $("banner");
-  b.className = "banner " + (STATE_COLOURS[h.state] ? h.state : "STOP");
-  $("state").textContent = STATE_COLOURS[h.state] ? h.state : "STOP";
+  const state = STATE_COLOURS[h.state] ? h.state : "STOP";
+  b.className = "banner " + state;
+  $("state").textContent = state;
   $("reason").textContent = h.reason || "";
+  const waiting = (h.flags || []).includes("waiting_for_reset");
+  const reset = $("reset");
+  reset.hidden = !waiting;
+  reset.disabled = !(page.config && page.config.can_write);
+  reset.title = reset.disabled ? "the reset needs the token" : "Reset the restart interlock (like Modbus coil 0)";
+  if (!waiting && $("reset-result").className.includes("ok")) $("reset-result").textContent = "";
 }
 
 function showFigures(h) {
@@ -128,6 +185,7 @@ function showFigures(h) {
   $("seq").textContent = h.seq === null ? "–" : h.seq;
   $("counter").textContent = h.counter;
   $("crc").textContent = h.profile_crc || "–";
+  $("active-set").textContent = h.zone_set;
   $("tmin").textContent = h.w ? `${h.tmin.toFixed(1)} °C` : "–";
   $("tmax").textContent = h.w ? `${h.tmax.toFixed(1)} °C` : "–";
   const body = $("zone-table").tBodies[0];
@@ -142,21 +200,76 @@ function showFigures(h) {
     st.className = z.clear ? "zone-clear" : "zone-occupied";
     tr.insertCell().textContent = z.people;
   }
+  const fb = $("fence-table").tBodies[0];
+  fb.innerHTML = "";
+  for (const f of h.fences || []) {
+    const tr = fb.insertRow();
+    tr.dataset.fence = f.name;
+    for (const v of [f.name, f.counts[0], f.counts[1]]) tr.insertCell().textContent = v;
+  }
+  $("fence-table").hidden = !(h.fences || []).length;
   if (h.registers.length) updateRegisterValues(h.registers);
 }
 
+// --- reset and teach-in ---------------------------------------------------------------------------------
+async function reset() {
+  const res = await postJSON("/api/reset", {});
+  const el = $("reset-result");
+  el.textContent = res.ok ? "reset requested" : `reset refused: ${res.error}`;
+  el.className = "result " + (res.ok ? "ok" : "error");
+}
+
+function showTeach() {
+  const t = (page.live && page.live.teach) || (page.config && page.config.teach);
+  $("teach").hidden = !t;
+  if (!t) return;
+  const can = page.config && page.config.can_write;
+  const bar = $("teach-progress");
+  let text;
+  if (t.teaching) {
+    const pct = t.progress === null || t.progress === undefined ? null : Math.round(t.progress * 100);
+    text = `teaching… the state is STOP${pct === null ? "" : `, ${pct} % (${t.elapsed_s} of ${t.total_s} s)`}`;
+    bar.hidden = false; bar.value = t.progress || 0;
+  } else {
+    bar.hidden = true;
+    text = t.sha256 ? `taught cell model sha256 ${t.sha256.slice(0, 16)}… (${t.frames} frames, ${r1(t.duration_s)} s` +
+      `${t.taught_at ? `, ${t.taught_at}` : ""})` : `no taught cell model (teach-in ${t.mode})`;
+  }
+  if (t.problem) text += `\n${t.problem}`;
+  $("teach-state").textContent = text;
+  $("teach-start").disabled = !can || t.teaching || !$("teach-confirm").checked;
+  $("teach-cancel").disabled = !can || !t.teaching;
+  $("teach-confirm").disabled = !can || t.teaching;
+}
+
+async function teach(action) {
+  const body = { action };
+  if (action === "start") body.confirm_empty = $("teach-confirm").checked;
+  const res = await postJSON("/api/teach", body);
+  const el = $("teach-result");
+  el.textContent = res.ok ? res.message : `refused: ${res.error}`;
+  el.className = "result " + (res.ok ? "ok" : "error");
+  if (res.ok) $("teach-confirm").checked = false;
+  showTeach();
+}
+
+// --- drawing ------------------------------------------------------------------------------------------
 const frameCanvas = document.createElement("canvas");
+
+function frameSize() {
+  const w = (page.live && page.live.w) || (page.config && page.config.width) || 160;
+  const h = (page.live && page.live.h) || (page.config && page.config.height) || 120;
+  return [w, h];
+}
 
 function draw() {
   const cv = $("thermal"), ctx = cv.getContext("2d");
   const h = page.live;
   ctx.fillStyle = "#000";
   ctx.fillRect(0, 0, cv.width, cv.height);
-  if (!h) return;
-  const w = h.w || (page.config && page.config.width) || 160;
-  const hh = h.h || (page.config && page.config.height) || 120;
+  const [w, hh] = frameSize();
   const sx = cv.width / w, sy = cv.height / hh;
-  if (page.samples) {
+  if (h && page.samples) {
     if (frameCanvas.width !== w || frameCanvas.height !== hh) { frameCanvas.width = w; frameCanvas.height = hh; }
     const fctx = frameCanvas.getContext("2d");
     const img = fctx.createImageData(w, hh);
@@ -169,9 +282,11 @@ function draw() {
     ctx.imageSmoothingEnabled = false;
     ctx.drawImage(frameCanvas, 0, 0, cv.width, cv.height);
   }
-  const zones = page.editing || h.zones;
+  const zones = page.editing || (h ? h.zones : []);
   zones.forEach((z, i) => drawZone(ctx, z, sx, sy, i));
-  for (const b of h.blobs) {
+  const fences = page.fences || (h ? h.fences || [] : (page.config ? page.config.fences : []));
+  fences.forEach((f, i) => drawFence(ctx, f, sx, sy, i));
+  for (const b of h ? h.blobs : []) {
     const [x0, y0, x1, y1] = b.bbox;
     ctx.strokeStyle = "#ffffff"; ctx.lineWidth = 1.5; ctx.setLineDash([4, 3]);
     ctx.strokeRect(x0 * sx, y0 * sy, (x1 - x0) * sx, (y1 - y0) * sy);
@@ -179,101 +294,198 @@ function draw() {
     ctx.fillStyle = "#ffffff"; ctx.font = "bold 13px system-ui, sans-serif";
     ctx.fillText(`#${b.id} ${b.peak_c.toFixed(1)} °C${b.people > 1 ? ` ×${b.people}` : ""}`, x0 * sx, y0 * sy - 4);
   }
+  if (page.hazard && page.hmInv) {
+    const [px, py] = toPixel(page.hazard[0], page.hazard[1]);
+    ctx.strokeStyle = "#ffffff"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.arc(px * sx, py * sy, 7, 0, 2 * Math.PI); ctx.moveTo(px * sx - 10, py * sy);
+    ctx.lineTo(px * sx + 10, py * sy); ctx.moveTo(px * sx, py * sy - 10); ctx.lineTo(px * sx, py * sy + 10); ctx.stroke();
+    ctx.fillStyle = "#fff"; ctx.fillText("hazard", px * sx + 9, py * sy - 9);
+  }
+  drawScaleBar(ctx, w, hh, sx, sy);
+}
+
+function drawScaleBar(ctx, w, hh, sx, sy) {
+  if (!page.hm || !page.hmInv) return;
+  const x0 = w * 0.06, y0 = hh * 0.94;
+  const [fx, fy] = toFloor(x0, y0);
+  let metres = 1, len = 0;
+  for (const m of [0.25, 0.5, 1, 2, 5, 10]) {
+    const [x1, y1] = toPixel(fx + m, fy);
+    len = Math.hypot((x1 - x0) * sx, (y1 - y0) * sy);
+    metres = m;
+    if (len >= 50) break;
+  }
+  if (!isFinite(len) || len <= 0 || len > 400) return;
+  ctx.fillStyle = "#000000aa"; ctx.fillRect(x0 * sx - 6, y0 * sy - 20, len + 12, 28);
+  ctx.strokeStyle = "#fff"; ctx.lineWidth = 3;
+  ctx.beginPath(); ctx.moveTo(x0 * sx, y0 * sy); ctx.lineTo(x0 * sx + len, y0 * sy); ctx.stroke();
+  ctx.fillStyle = "#fff"; ctx.font = "12px system-ui, sans-serif";
+  ctx.fillText(`${metres} m (on the floor here)`, x0 * sx, y0 * sy - 6);
 }
 
 function drawZone(ctx, z, sx, sy, i) {
   if (!z.points.length) return;
   const editing = page.editing !== null;
+  const selected = editing && page.selKind === "zone" && i === page.selected;
   let colour = ROLE_COLOURS[z.role] || "#ffffff";
   if (!editing) colour = z.clear ? "#69f0ae" : (z.role === "protective" ? "#ff1744" : z.role === "warning" ? "#ffc400" : "#40c4ff");
   ctx.strokeStyle = colour;
-  ctx.lineWidth = editing && i === page.selected ? 3 : 2;
+  ctx.lineWidth = selected ? 3 : 2;
   ctx.beginPath();
   z.points.forEach(([x, y], k) => (k ? ctx.lineTo(x * sx, y * sy) : ctx.moveTo(x * sx, y * sy)));
-  if (!(editing && page.drawingNew && i === page.selected)) ctx.closePath();
+  if (!(editing && page.drawingNew === "zone" && selected)) ctx.closePath();
   ctx.stroke();
-  if (!editing && !z.clear) {
-    ctx.fillStyle = colour + "33";
-    ctx.fill();
-  }
+  if (!editing && !z.clear) { ctx.fillStyle = colour + "33"; ctx.fill(); }
   ctx.fillStyle = colour; ctx.font = "12px system-ui, sans-serif";
   const [lx, ly] = z.points[0];
   ctx.fillText(`${z.name} (${z.role})${editing ? "" : z.clear ? " clear" : ` occupied ${z.people}`}`, lx * sx + 3, ly * sy + 13);
   if (editing) {
     for (const [x, y] of z.points) {
-      ctx.fillStyle = i === page.selected ? "#ffffff" : colour;
+      ctx.fillStyle = selected ? "#ffffff" : colour;
       ctx.fillRect(x * sx - 4, y * sy - 4, 8, 8);
     }
   }
 }
 
-// image coordinates of a pointer event on the canvas
+function drawFence(ctx, f, sx, sy, i) {
+  if (!f.line || !f.line.length) return;
+  const editing = page.fences !== null;
+  const selected = editing && page.selKind === "fence" && i === page.selected;
+  ctx.strokeStyle = FENCE_COLOUR; ctx.lineWidth = selected ? 3 : 2; ctx.setLineDash([8, 4]);
+  ctx.beginPath();
+  f.line.forEach(([x, y], k) => (k ? ctx.lineTo(x * sx, y * sy) : ctx.moveTo(x * sx, y * sy)));
+  ctx.stroke(); ctx.setLineDash([]);
+  ctx.fillStyle = FENCE_COLOUR; ctx.font = "12px system-ui, sans-serif";
+  const [lx, ly] = f.line[0];
+  ctx.fillText(`${f.name}${f.counts ? ` in ${f.counts[0]} out ${f.counts[1]}` : ""}`, lx * sx + 3, ly * sy - 5);
+  if (editing) for (const [x, y] of f.line) { ctx.fillStyle = selected ? "#fff" : FENCE_COLOUR; ctx.fillRect(x * sx - 4, y * sy - 4, 8, 8); }
+}
+
+// --- pointer: mouse, pen and touch alike (pointer events) --------------------------------------------------
 function imagePoint(ev) {
   const cv = $("thermal"), r = cv.getBoundingClientRect();
-  const w = (page.live && page.live.w) || (page.config && page.config.width) || 160;
-  const h = (page.live && page.live.h) || (page.config && page.config.height) || 120;
+  const [w, h] = frameSize();
   const x = Math.max(0, Math.min(w, ((ev.clientX - r.left) / r.width) * w));
   const y = Math.max(0, Math.min(h, ((ev.clientY - r.top) / r.height) * h));
   return [Math.round(x * 10) / 10, Math.round(y * 10) / 10, w, h];
 }
 
+function snapped(x, y) {
+  if (!$("snap").checked) return [x, y];
+  const [w] = frameSize(), scale = $("thermal").getBoundingClientRect().width / w;
+  for (const z of page.editing || []) {  // to a corner of another zone first (shared edges line up)
+    for (const p of z.points) if (Math.hypot(p[0] - x, p[1] - y) * scale < 8 && !(page.drag && p === dragged())) return [p[0], p[1]];
+  }
+  if (page.hm && page.hmInv) {  // to a 0.1 m grid on the floor
+    const [xm, ym] = toFloor(x, y);
+    const [px, py] = toPixel(Math.round(xm * 10) / 10, Math.round(ym * 10) / 10);
+    return [r1(px), r1(py)];
+  }
+  return [Math.round(x), Math.round(y)];
+}
+
+function dragged() {
+  const d = page.drag;
+  if (!d) return null;
+  return d.kind === "zone" ? page.editing[d.item].points[d.point] : page.fences[d.item].line[d.point];
+}
+
 function onPointerMove(ev) {
   const [x, y, w, h] = imagePoint(ev);
   const lv = page.live;
+  let text = "";
   if (lv && page.samples) {
     const ix = Math.min(w - 1, Math.floor(x)), iy = Math.min(h - 1, Math.floor(y));
     const v = page.samples[iy * w + ix];
     const t = lv.tmin + (v / 65535) * (lv.tmax - lv.tmin);
-    $("pointer").textContent = `${t.toFixed(1)} °C at (${ix}, ${iy})`;
+    text = `${t.toFixed(1)} °C at (${ix}, ${iy})`;
   }
+  if (page.hm) {
+    const [xm, ym] = toFloor(x, y);
+    if (isFinite(xm) && isFinite(ym)) text += ` · floor x ${xm.toFixed(2)} m, y ${ym.toFixed(2)} m`;
+  }
+  if (text) $("pointer").textContent = text;
   if (page.drag) {
-    page.editing[page.drag.zone].points[page.drag.point] = [x, y];
-    invalidateProposal();
+    if (page.longPress && Math.hypot(ev.clientX - page.longPress.x, ev.clientY - page.longPress.y) > 6) cancelLongPress();
+    const [px, py] = snapped(x, y);
+    const d = page.drag;
+    if (d.kind === "zone") page.editing[d.item].points[d.point] = [px, py];
+    else page.fences[d.item].line[d.point] = [px, py];
+    changed(false);
     draw();
   }
 }
 
-function nearestPoint(x, y, onlyZone = -1) {
+function nearestPoint(x, y, onlyKind = null, onlyItem = -1) {
   let best = null, bestD = Infinity;
-  const cv = $("thermal");
-  const w = (page.live && page.live.w) || 160;
-  const scale = cv.width / w;
-  page.editing.forEach((z, zi) => {
-    if (onlyZone >= 0 && zi !== onlyZone) return;
-    z.points.forEach(([px, py], pi) => {
+  const [w] = frameSize();
+  const scale = $("thermal").getBoundingClientRect().width / w;
+  const visit = (kind, list, key) => list.forEach((it, i) => {
+    if ((onlyKind && kind !== onlyKind) || (onlyItem >= 0 && i !== onlyItem)) return;
+    it[key].forEach(([px, py], pi) => {
       const d = Math.hypot(px - x, py - y) * scale;
-      if (d < bestD) { bestD = d; best = { zone: zi, point: pi }; }
+      if (d < bestD) { bestD = d; best = { kind, item: i, point: pi }; }
     });
   });
-  return bestD <= 10 ? best : (onlyZone >= 0 ? best : null);
+  visit("zone", page.editing || [], "points");
+  visit("fence", page.fences || [], "line");
+  return bestD <= 14 ? best : (onlyItem >= 0 ? best : null);
 }
 
+function cancelLongPress() { if (page.longPress) clearTimeout(page.longPress.timer); page.longPress = null; }
+
 function onPointerDown(ev) {
+  const [x0, y0] = imagePoint(ev);
+  if (page.picking) { pickHazard(x0, y0); return; }
   if (page.editing === null) return;
-  const [x, y] = imagePoint(ev);
-  if (page.drawingNew) {
+  const [x, y] = snapped(x0, y0);
+  if (page.drawingNew === "zone") {
+    pushUndo();
     page.editing[page.selected].points.push([x, y]);
-    invalidateProposal();
-    draw();
+    changed(); draw(); renderVertices();
     return;
   }
-  if (ev.altKey && page.selected >= 0) {
-    const hit = nearestPoint(x, y, page.selected);
-    const z = page.editing[page.selected];
-    if (hit && z.points.length > 3) z.points.splice(hit.point, 1);
-    invalidateProposal(); draw();
+  if (page.drawingNew === "fence") {
+    pushUndo();
+    const f = page.fences[page.selected];
+    f.line.push([x, y]);
+    if (f.line.length === 2) finishZone();
+    changed(); draw(); renderVertices();
     return;
   }
-  if (ev.shiftKey && page.selected >= 0) {
+  const remove = page.mode === "remove" || ev.altKey;
+  const add = page.mode === "add" || ev.shiftKey;
+  if (remove && page.selKind === "zone" && page.selected >= 0) {
+    const hit = nearestPoint(x, y, "zone", page.selected);
+    removePoint(hit);
+    return;
+  }
+  if (add && page.selKind === "zone" && page.selected >= 0) {
+    pushUndo();
     insertPoint(page.editing[page.selected], [x, y]);
-    invalidateProposal(); draw();
+    changed(); draw(); renderVertices();
     return;
   }
-  const hit = nearestPoint(x, y);
+  const hit = nearestPoint(x0, y0);
   if (hit) {
+    pushUndo();
     page.drag = hit;
-    selectZone(hit.zone);
+    select(hit.kind, hit.item);
+    $("thermal").setPointerCapture && ev.pointerId !== undefined && $("thermal").setPointerCapture(ev.pointerId);
+    if (ev.pointerType === "touch" && hit.kind === "zone") {  // long-press on a point removes it
+      page.longPress = { x: ev.clientX, y: ev.clientY, timer: setTimeout(() => {
+        page.drag = null; page.longPress = null; page.undo.pop(); removePoint(hit);
+      }, 650) };
+    }
   }
+}
+
+function removePoint(hit) {
+  const z = hit && page.editing[hit.item];
+  if (!z || z.points.length <= 3) { editorMessage("A zone keeps at least 3 points.", ""); return; }
+  pushUndo();
+  z.points.splice(hit.point, 1);
+  changed(); draw(); renderVertices();
 }
 
 // insert a point into the polygon edge it is closest to
@@ -288,61 +500,208 @@ function insertPoint(z, p) {
 }
 
 // --- zone editor --------------------------------------------------------------------------------------
+const HINTS = {
+  view: "Live view. \"Edit zones\" copies a zone set into the editor; nothing changes in the gateway until you validate and confirm.",
+  editing: "Drag a point to move it. \"+ point\" then tap an edge adds a point, \"− point\" then tap a point removes it " +
+    "(with a mouse: shift-click / alt-click; on a touch screen a long press on a point removes it). " +
+    "\"New zone\" / \"New fence\" to draw. Undo and redo: the buttons or Ctrl+Z / Ctrl+Y.",
+  zone: "Click (tap) the corners of the new zone on the image, then \"Finish\".",
+  fence: "Click (tap) the two ends of the new fence on the image.",
+  validated: "Valid. Check the new CRC (and any protection lost below), then \"Confirm and apply\".",
+  lost: "This edit removes protection: tick the confirmation of exactly the listed losses, then \"Confirm and apply\".",
+  pick: "Click (tap) the hazard (the robot's reach) on the image.",
+};
+
+function setHint(step) { page.step = step; $("hint").textContent = HINTS[step] || ""; }
+
+function snapshot() { return JSON.stringify({ zones: page.editing, fences: page.fences }); }
+
+function pushUndo() { page.undo.push(snapshot()); if (page.undo.length > 100) page.undo.shift(); page.redo = []; updateUndo(); }
+
+function restore(s) {
+  const d = JSON.parse(s);
+  page.editing = d.zones; page.fences = d.fences;
+  const list = page.selKind === "zone" ? page.editing : page.fences;
+  page.selected = Math.min(page.selected, list.length - 1);
+  page.drawingNew = false; $("zone-finish").disabled = true;
+  changed(); refreshZoneSelect(); draw();
+}
+
+function undo() { if (!page.undo.length) return; page.redo.push(snapshot()); restore(page.undo.pop()); updateUndo(); }
+function redo() { if (!page.redo.length) return; page.undo.push(snapshot()); restore(page.redo.pop()); updateUndo(); }
+function updateUndo() {
+  $("undo").disabled = page.editing === null || !page.undo.length;
+  $("redo").disabled = page.editing === null || !page.redo.length;
+}
+
+function changed(render = true) {
+  page.dirty = true;
+  invalidateProposal();
+  if (render) renderVertices();
+}
+
+function setTools(editing) {
+  for (const id of ["zone-new", "fence-new", "edit-cancel", "validate", "zone-delete", "mode-add", "mode-remove"]) $(id).disabled = !editing;
+  if (!editing) for (const id of ["zone-finish", "apply"]) $(id).disabled = true;
+  setMode(null);
+  updateUndo();
+}
+
 function startEditing() {
-  const zones = (page.live && page.live.zones) || page.config.zones;
-  page.editing = zones.map((z) => ({ name: z.name, role: z.role, points: z.points.map((p) => [p[0], p[1]]) }));
+  if (page.editing !== null && page.dirty && !confirm("Discard the edits in progress and start again?")) return;
+  const c = page.config;
+  const index = Number($("set-select").value || c.zone_set);
+  const set = c.zone_sets.find((s) => s.index === index);
+  if (!set || !set.editable) {
+    editorMessage(`Zone set ${index} uses a preset: edit it in the profile file.`, "error");
+    return;
+  }
+  page.editSet = index;
+  page.editing = set.zones.map((z) => ({ name: z.name, role: z.role, points: z.points.map((p) => [p[0], p[1]]) }));
+  page.fences = c.fences.map((f) => ({ name: f.name, line: f.line.map((p) => [p[0], p[1]]) }));
+  page.selKind = "zone";
   page.selected = page.editing.length ? 0 : -1;
-  for (const id of ["zone-new", "edit-cancel", "validate", "zone-delete"]) $(id).disabled = false;
+  page.undo = []; page.redo = []; page.dirty = false; page.proposal = null;
+  setTools(true);
   refreshZoneSelect();
-  editorMessage("Editing. Nothing changes in the gateway until you validate and confirm.", "");
+  showLost(null);
+  editorMessage(`Editing zone set ${index} (${set.name})${index === c.zone_set ? ", the active one" : ""}. ` +
+    "Nothing changes in the gateway until you validate and confirm.", "");
+  setHint("editing");
   draw();
 }
 
 function stopEditing() {
-  page.editing = null; page.selected = -1; page.drawingNew = false; page.proposal = null;
+  page.editing = null; page.fences = null; page.selected = -1; page.drawingNew = false; page.proposal = null;
+  page.dirty = false; page.undo = []; page.redo = [];
   $("apply").textContent = "Confirm and apply";
-  for (const id of ["zone-new", "zone-finish", "edit-cancel", "validate", "apply", "zone-delete"]) $(id).disabled = true;
+  setTools(false);
   refreshZoneSelect();
+  showLost(null);
+  setHint("view");
   draw();
 }
 
 function refreshZoneSelect() {
   const sel = $("zone-select");
   sel.innerHTML = "";
-  (page.editing || []).forEach((z, i) => sel.append(new Option(z.name || `(zone ${i})`, String(i))));
-  sel.value = String(page.selected);
-  const z = page.editing && page.editing[page.selected];
-  $("zone-name").value = z ? z.name : "";
-  $("zone-role").value = z ? z.role : "protective";
+  (page.editing || []).forEach((z, i) => sel.append(new Option(z.name || `(zone ${i})`, `zone:${i}`)));
+  (page.fences || []).forEach((f, i) => sel.append(new Option(`fence ${f.name}`, `fence:${i}`)));
+  sel.value = `${page.selKind}:${page.selected}`;
+  const item = selectedItem();
+  $("zone-name").value = item ? item.name : "";
+  $("zone-role").value = item && page.selKind === "zone" ? item.role : "protective";
+  $("zone-role").disabled = page.selKind !== "zone";
+  renderVertices();
 }
 
-function selectZone(i) { page.selected = i; refreshZoneSelect(); draw(); }
+function selectedItem() {
+  const list = page.selKind === "zone" ? page.editing : page.fences;
+  return list && page.selected >= 0 ? list[page.selected] : null;
+}
+
+function select(kind, i) { page.selKind = kind; page.selected = i; refreshZoneSelect(); draw(); }
+
+function renderVertices() {
+  const body = $("vertex-table").tBodies[0];
+  body.innerHTML = "";
+  const item = selectedItem();
+  $("vertex-table").hidden = !item;
+  if (!item) return;
+  const pts = page.selKind === "zone" ? item.points : item.line;
+  pts.forEach((p, k) => {
+    const tr = body.insertRow();
+    tr.insertCell().textContent = k;
+    const [vx, vy] = page.hm ? toFloor(p[0], p[1]).map(r2) : p;
+    for (const [axis, value] of [[0, vx], [1, vy]]) {
+      const input = document.createElement("input");
+      input.type = "number"; input.step = page.hm ? "0.05" : "1"; input.value = value;
+      input.dataset.vertex = k; input.dataset.axis = axis;
+      input.onchange = () => setVertex(k, axis, Number(input.value));
+      tr.insertCell().append(input);
+    }
+    const del = document.createElement("button");
+    del.type = "button"; del.textContent = "×"; del.title = "remove this point";
+    del.disabled = page.selKind !== "zone" || pts.length <= 3;
+    del.onclick = () => removePoint({ kind: "zone", item: page.selected, point: k });
+    tr.insertCell().append(del);
+  });
+}
+
+function setVertex(k, axis, value) {
+  const item = selectedItem();
+  if (!item || !isFinite(value)) return;
+  pushUndo();
+  const pts = page.selKind === "zone" ? item.points : item.line;
+  if (page.hm) {
+    const f = toFloor(pts[k][0], pts[k][1]);
+    f[axis] = value;
+    pts[k] = toPixel(f[0], f[1]).map(r1);
+  } else {
+    pts[k][axis] = value;
+  }
+  changed(); draw();
+}
 
 function newZone() {
   let n = 1;
   const names = new Set(page.editing.map((z) => z.name));
   while (names.has(`zone${n}`)) n++;
+  pushUndo();
   page.editing.push({ name: `zone${n}`, role: "protective", points: [] });
-  page.selected = page.editing.length - 1;
-  page.drawingNew = true;
-  $("zone-finish").disabled = false;
-  $("zone-new").disabled = true;
-  refreshZoneSelect();
-  invalidateProposal();
+  page.selKind = "zone"; page.selected = page.editing.length - 1;
+  page.drawingNew = "zone";
+  $("zone-finish").disabled = false; $("zone-new").disabled = true; $("fence-new").disabled = true;
+  refreshZoneSelect(); changed();
+  setHint("zone");
   editorMessage("Click the corners of the new zone on the image, then Finish.", "");
+}
+
+function newFence() {
+  let n = 1;
+  const names = new Set(page.fences.map((f) => f.name));
+  while (names.has(`fence${n}`)) n++;
+  pushUndo();
+  page.fences.push({ name: `fence${n}`, line: [] });
+  page.selKind = "fence"; page.selected = page.fences.length - 1;
+  page.drawingNew = "fence";
+  $("zone-finish").disabled = false; $("zone-new").disabled = true; $("fence-new").disabled = true;
+  refreshZoneSelect(); changed();
+  setHint("fence");
 }
 
 function finishZone() {
   page.drawingNew = false;
-  $("zone-finish").disabled = true;
-  $("zone-new").disabled = false;
+  $("zone-finish").disabled = true; $("zone-new").disabled = false; $("fence-new").disabled = false;
+  setHint("editing");
   draw();
+}
+
+function deleteSelected() {
+  if (page.selected < 0) return;
+  pushUndo();
+  const list = page.selKind === "zone" ? page.editing : page.fences;
+  list.splice(page.selected, 1);
+  if (!list.length && page.selKind === "fence") page.selKind = "zone";
+  const now = page.selKind === "zone" ? page.editing : page.fences;
+  page.selected = Math.min(page.selected, now.length - 1);
+  finishZone();
+  refreshZoneSelect(); changed(); draw();
+}
+
+function setMode(mode) {
+  page.mode = page.mode === mode ? null : mode;
+  $("mode-add").setAttribute("aria-pressed", String(page.mode === "add"));
+  $("mode-remove").setAttribute("aria-pressed", String(page.mode === "remove"));
 }
 
 function invalidateProposal() {
   if (page.proposal) editorMessage("Changed since validation: validate again.", "");
   page.proposal = null;
   $("apply").disabled = true;
+  $("apply").textContent = "Confirm and apply";
+  showLost(null);
+  if (page.step === "validated" || page.step === "lost") setHint("editing");
 }
 
 function editorMessage(text, kind) {
@@ -351,51 +710,115 @@ function editorMessage(text, kind) {
   el.className = "result " + kind;
 }
 
+function showLost(lost) {
+  $("lost").hidden = !lost || !lost.length;
+  $("lost-confirm").checked = false;
+  const ul = $("lost-list");
+  ul.innerHTML = "";
+  for (const line of lost || []) { const li = document.createElement("li"); li.textContent = line; ul.append(li); }
+}
+
+function updateApply() {
+  const p = page.proposal;
+  $("apply").disabled = !p || (p.lost && p.lost.length > 0 && !$("lost-confirm").checked);
+}
+
 async function validate() {
   if (page.drawingNew) finishZone();
   const zones = page.editing.map((z) => ({ name: z.name, role: z.role, polygon: z.points }));
-  const res = await postJSON("/api/zones/validate", { zones });
+  const fences = page.fences.map((f) => ({ name: f.name, line: f.line }));
+  const res = await postJSON("/api/zones/validate", { zone_set: page.editSet, zones, fences });
   if (res.ok) {
     page.proposal = res;
-    $("apply").disabled = false;
     $("apply").textContent = `Confirm and apply (CRC ${res.crc32})`;
+    showLost(res.lost);
+    setHint(res.lost && res.lost.length ? "lost" : "validated");
     editorMessage(`Valid. New profile CRC-32 ${res.crc32} (now ${res.current_crc32}).\n` +
       (res.saves_to ? `Applying saves the zones to ${res.saves_to}.` :
         "The gateway has no profile file: applying changes it in memory only.") +
+      (res.protective_changed ? "\nA protective zone changes: the cell goes through STOP (and needs a reset in manual restart)." : "") +
       "\nConfirm to apply: the safety logic uses the new zones from the next frame.", "ok");
   } else if (res.errors) {
     editorMessage("Not valid:\n" + res.errors.map((e) => `${e.path || "profile"}: ${e.message}`).join("\n"), "error");
   } else {
     editorMessage(`Refused (HTTP ${res.httpStatus}): ${res.error}`, "error");
   }
+  updateApply();
 }
 
 async function apply() {
-  if (!page.proposal) return;
-  const res = await postJSON("/api/zones/apply", { proposal: page.proposal.proposal, crc32: page.proposal.crc32 });
+  const p = page.proposal;
+  if (!p) return;
+  const body = { proposal: p.proposal, crc32: p.crc32 };
+  if (p.lost && p.lost.length) body.confirm_lost = p.lost;
+  const res = await postJSON("/api/zones/apply", body);
   if (res.ok) {
     stopEditing();
     editorMessage(`Applied: profile CRC-32 ${res.crc32}. ${res.message}`, "ok");
     await loadConfig();
   } else {
-    page.proposal = null; $("apply").disabled = true;
+    page.proposal = null; $("apply").disabled = true; showLost(null);
     editorMessage(`Not applied (HTTP ${res.httpStatus}): ${res.error}`, "error");
   }
 }
 
 // --- event log ----------------------------------------------------------------------------------------
-function eventQuery() {
+function eventQuery(extra = {}) {
   const p = new URLSearchParams();
   if ($("ev-kind").value) p.set("kind", $("ev-kind").value);
   if ($("ev-text").value) p.set("q", $("ev-text").value);
+  for (const [k, v] of Object.entries(extra)) p.set(k, v);
   if (page.token) p.set("token", page.token);
   return p.toString();
+}
+
+function localTime(ts) {
+  const d = new Date(ts * 1000);
+  const pad = (n, k = 2) => String(n).padStart(k, "0");
+  return `${d.getFullYear()}-${pad(d.getMonth() + 1)}-${pad(d.getDate())} ${pad(d.getHours())}:${pad(d.getMinutes())}:` +
+    `${pad(d.getSeconds())}.${pad(d.getMilliseconds(), 3)}`;
+}
+
+function eventZone(e) {
+  if (e.zone) return String(e.zone);
+  if (e.fence) return `fence ${e.fence}`;
+  if (Array.isArray(e.zones)) return e.zones.join(", ");
+  return "";
+}
+
+function geometryText(changes) {
+  return (changes || []).map((c) => {
+    const name = c.zone || c.name || (c.zone_set !== undefined ? `zone set ${c.zone_set}` : "zone");
+    const fmt = (g) => (g === null || g === undefined ? "none" : JSON.stringify(g));
+    return `${name}: before ${fmt(c.before)}\n  after ${fmt(c.after)}`;
+  }).join("\n");
+}
+
+function eventDetails(cell, e) {
+  const skip = new Set(["ts", "kind", "zone", "changes", "t"]);
+  const parts = [];
+  for (const [k, v] of Object.entries(e)) {
+    if (skip.has(k) || v === null || v === "" || (Array.isArray(v) && !v.length)) continue;
+    parts.push(`${k.replace(/_/g, " ")}: ${typeof v === "object" ? JSON.stringify(v) : v}`);
+  }
+  const p = document.createElement("span");
+  p.textContent = parts.join(" · ");
+  cell.append(p);
+  if (e.changes && e.changes.length) {
+    const d = document.createElement("details");
+    const s = document.createElement("summary");
+    s.textContent = "geometry before / after";
+    const pre = document.createElement("pre");
+    pre.textContent = geometryText(e.changes);
+    d.append(s, pre);
+    cell.append(d);
+  }
 }
 
 async function loadEvents() {
   const q = eventQuery();
   $("ev-csv").href = "/events.csv" + (q ? `?${q}` : "");
-  const data = await getJSON("/api/events" + (q ? `?${q}` : ""));
+  const data = await getJSON("/api/events?" + eventQuery({ page_size: EVENTS_PAGE, offset: page.evOffset }));
   const sel = $("ev-kind"), current = sel.value;
   sel.innerHTML = "";
   sel.append(new Option("all", ""));
@@ -405,11 +828,16 @@ async function loadEvents() {
   body.innerHTML = "";
   for (const e of data.events.slice().reverse()) {
     const tr = body.insertRow();
-    tr.insertCell().textContent = new Date(e.ts * 1000).toISOString().replace("T", " ").slice(0, 23);
+    tr.dataset.kind = e.kind;
+    tr.insertCell().textContent = localTime(e.ts);
     tr.insertCell().textContent = e.kind;
-    const rest = Object.assign({}, e); delete rest.ts; delete rest.kind;
-    tr.insertCell().textContent = JSON.stringify(rest);
+    tr.insertCell().textContent = eventZone(e);
+    eventDetails(tr.insertCell(), e);
   }
+  const first = data.total ? page.evOffset + 1 : 0, last = Math.min(data.total, page.evOffset + EVENTS_PAGE);
+  $("ev-page").textContent = `${first}–${last} of ${data.total} (newest first)`;
+  $("ev-newer").disabled = page.evOffset === 0;
+  $("ev-older").disabled = last >= data.total;
 }
 
 // --- integrator view ----------------------------------------------------------------------------------
@@ -486,18 +914,41 @@ function updateRegisterValues(regs) {
 }
 
 // --- ISO 13855 ----------------------------------------------------------------------------------------
+function pickHazard(x, y) {
+  page.picking = false;
+  const [xm, ym] = toFloor(x, y);
+  page.hazard = [r2(xm), r2(ym)];
+  $("iso-hx").value = page.hazard[0]; $("iso-hy").value = page.hazard[1];
+  setHint(page.editing ? "editing" : "view");
+  draw();
+  isoCalc();
+}
+
 async function isoCalc() {
-  const p = new URLSearchParams({ stopping_time_ms: $("iso-stop").value || "0", k_mm_s: $("iso-k").value,
-                                  c_mm: $("iso-c").value });
+  const p = new URLSearchParams({ stopping_time_ms: $("iso-stop").value, plc_poll_ms: $("iso-poll").value || "0",
+                                  plc_cycle_ms: $("iso-cycle").value || "0", height_mm: $("iso-h").value || "0" });
+  if (page.hm && $("iso-hx").value !== "" && $("iso-hy").value !== "") {
+    p.set("hazard_x_m", $("iso-hx").value); p.set("hazard_y_m", $("iso-hy").value);
+    page.hazard = [Number($("iso-hx").value), Number($("iso-hy").value)];
+  }
   const el = $("iso-result");
+  const body = $("iso-zones").tBodies[0];
+  body.innerHTML = "";
   try {
     const r = await getJSON(`/api/min_distance?${p}`);
     el.className = "result ok";
-    el.textContent = `${r.formula}\nS ≈ ${Math.round(r.s_mm)} mm (sensor response ${(r.sensor_response_s * 1000).toFixed(1)} ms, ` +
-      `measured: frame period ${(r.frame_period_s * 1000).toFixed(1)} ms, processing p99 ${(r.processing_p99_s * 1000).toFixed(2)} ms).\n${r.note}`;
+    el.textContent = `${r.formula}\nS ≈ ${Math.round(r.s_mm)} mm (t1 ${(r.t1_s * 1000).toFixed(1)} ms from the measured frame period ` +
+      `${(r.frame_period_s * 1000).toFixed(1)} ms and processing p99 ${(r.processing_p99_s * 1000).toFixed(2)} ms).\n${r.note}` +
+      (page.hm ? "" : "\nSet `mounting` in the profile to check the zones' distances to the hazard in metres.");
+    for (const z of r.zones || []) {
+      const tr = body.insertRow();
+      tr.className = z.ok ? "zone-clear" : "zone-occupied";
+      for (const v of [z.zone, `${Math.round(z.distance_mm)} mm`, `${Math.round(z.s_mm)} mm`, z.message]) tr.insertCell().textContent = v;
+    }
   } catch (e) {
-    el.className = "result error"; el.textContent = String(e);
+    el.className = "result error"; el.textContent = String(e.message || e);
   }
+  draw();
 }
 
 // --- wiring -------------------------------------------------------------------------------------------
@@ -505,36 +956,59 @@ function wire() {
   const cv = $("thermal");
   cv.addEventListener("pointermove", onPointerMove);
   cv.addEventListener("pointerdown", onPointerDown);
-  window.addEventListener("pointerup", () => { page.drag = null; });
+  window.addEventListener("pointerup", () => { page.drag = null; cancelLongPress(); renderVertices(); });
+  window.addEventListener("pointercancel", () => { page.drag = null; cancelLongPress(); });
+  window.addEventListener("keydown", (e) => {
+    if (page.editing === null || !(e.ctrlKey || e.metaKey) || e.target.tagName === "INPUT") return;
+    if (e.key === "z" && !e.shiftKey) { e.preventDefault(); undo(); }
+    if (e.key === "y" || (e.key === "z" && e.shiftKey)) { e.preventDefault(); redo(); }
+  });
   $("edit-start").onclick = startEditing;
   $("edit-cancel").onclick = () => { stopEditing(); editorMessage("Edits discarded.", ""); };
   $("zone-new").onclick = newZone;
+  $("fence-new").onclick = newFence;
   $("zone-finish").onclick = finishZone;
-  $("zone-delete").onclick = () => {
-    if (page.selected < 0) return;
-    page.editing.splice(page.selected, 1);
-    page.selected = Math.min(page.selected, page.editing.length - 1);
-    page.drawingNew = false; $("zone-finish").disabled = true; $("zone-new").disabled = false;
-    refreshZoneSelect(); invalidateProposal(); draw();
+  $("zone-delete").onclick = deleteSelected;
+  $("mode-add").onclick = () => setMode("add");
+  $("mode-remove").onclick = () => setMode("remove");
+  $("undo").onclick = undo;
+  $("redo").onclick = redo;
+  $("set-select").onchange = () => {
+    if (page.editing === null) return;
+    if (Number($("set-select").value) === page.editSet) return;
+    if (page.dirty && !confirm("Discard the edits of this zone set?")) { $("set-select").value = String(page.editSet); return; }
+    page.dirty = false;
+    startEditing();
   };
-  $("zone-select").onchange = (e) => selectZone(Number(e.target.value));
+  $("zone-select").onchange = (e) => { const [k, i] = e.target.value.split(":"); select(k, Number(i)); };
+  $("zone-name").onfocus = () => pushUndo();
   $("zone-name").oninput = (e) => {
-    if (page.selected < 0) return;
-    page.editing[page.selected].name = e.target.value;
-    const opt = $("zone-select").options[page.selected];
-    if (opt) opt.text = e.target.value;
-    invalidateProposal(); draw();
+    const item = selectedItem();
+    if (!item) return;
+    item.name = e.target.value;
+    const opt = $("zone-select").selectedOptions[0];
+    if (opt) opt.text = page.selKind === "zone" ? e.target.value : `fence ${e.target.value}`;
+    changed(false); draw();
   };
   $("zone-role").onchange = (e) => {
-    if (page.selected < 0) return;
-    page.editing[page.selected].role = e.target.value; invalidateProposal(); draw();
+    const item = selectedItem();
+    if (!item || page.selKind !== "zone") return;
+    pushUndo(); item.role = e.target.value; changed(); draw();
   };
+  $("lost-confirm").onchange = updateApply;
   $("validate").onclick = validate;
   $("apply").onclick = apply;
-  $("ev-refresh").onclick = loadEvents;
-  $("ev-kind").onchange = loadEvents;
-  $("ev-text").oninput = loadEvents;
+  $("reset").onclick = reset;
+  $("teach-confirm").onchange = showTeach;
+  $("teach-start").onclick = () => teach("start");
+  $("teach-cancel").onclick = () => teach("cancel");
+  $("ev-refresh").onclick = () => { page.evOffset = 0; loadEvents(); };
+  $("ev-kind").onchange = () => { page.evOffset = 0; loadEvents(); };
+  $("ev-text").oninput = () => { page.evOffset = 0; loadEvents(); };
+  $("ev-newer").onclick = () => { page.evOffset = Math.max(0, page.evOffset - EVENTS_PAGE); loadEvents(); };
+  $("ev-older").onclick = () => { page.evOffset += EVENTS_PAGE; loadEvents(); };
   $("iso-calc").onclick = isoCalc;
+  $("iso-pick").onclick = () => { page.picking = true; setHint("pick"); };
   $("token").value = page.token;
   $("token-apply").onclick = async () => {
     page.token = $("token").value;
@@ -554,9 +1028,13 @@ function wire() {
 async function main() {
   drawColorbar();
   wire();
+  setTools(false);
+  setHint("view");
   try { await loadConfig(); } catch (e) { $("reason").textContent = String(e); }
   connect();
-  setInterval(() => { if ($("tab-events").classList.contains("active")) loadEvents().catch(() => {}); }, 3000);
+  setInterval(() => {
+    if ($("tab-events").classList.contains("active") && page.evOffset === 0) loadEvents().catch(() => {});
+  }, 3000);
   setInterval(() => { pollCanopen().catch(() => {}); }, 1000);
 }
 
