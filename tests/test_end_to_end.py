@@ -432,3 +432,56 @@ def test_every_poller_reads_the_shutdown_stop_before_its_connection_closes(tmp_p
         blocks = mbpoll_blocks(mb_out)
         assert blocks and is_shutdown_stop(blocks[-1]), (attempt, mb_out[-1500:])
         assert "serving the final STOP telegram" in out
+
+
+def test_demo_manual_profile_validates_and_shows_the_interlock_and_the_lifesign_watchdog(tmp_path: Path) -> None:
+    """profiles/demo-manual.yaml: STOP with plc_lifesign_lost until the life-sign changes, then waiting for a
+    reset, and a rising edge on coil 0 releases it (retried while the simulated person is in the zone)."""
+    from gateway.faults import Fault as F
+
+    done = subprocess.run([sys.executable, "-m", "gateway", "check", "-q", str(ROOT / "profiles" / "demo-manual.yaml")],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    profile = load_profile(ROOT / "profiles" / "demo-manual.yaml", overrides=[
+        f"modbus.port={free_port()}", "web.enabled=false", f"logging.event_log={tmp_path / 'e.jsonl'}",
+        "source.synthetic.speed=4"])
+    assert profile.safety.restart == "manual" and profile.safety.plc_watchdog_s > 0
+
+    async def scenario() -> None:
+        gw = Gateway(profile, max_seconds=60)
+        run = asyncio.create_task(gw.run())
+        client = AsyncModbusTcpClient("127.0.0.1", port=profile.modbus.port, timeout=2)
+        for _ in range(200):
+            if await client.connect():
+                break
+            await asyncio.sleep(0.05)
+        try:
+            async def block():
+                return decode((await client.read_input_registers(0, count=28, device_id=1)).registers)
+
+            deadline = time.monotonic() + profile.safety.plc_watchdog_s + 5
+            while not (await block()).fault_bits & F.PLC_LIFESIGN_LOST:
+                assert time.monotonic() < deadline, "no plc_lifesign_lost without a life-sign"
+                await asyncio.sleep(0.1)
+            assert (await block()).state == SafetyState.STOP
+            lifesign, released = 0, False
+            deadline = time.monotonic() + 40
+            while time.monotonic() < deadline and not released:
+                lifesign += 1
+                await client.write_register(0, lifesign, device_id=1)
+                t = await block()
+                if t.state != SafetyState.STOP:
+                    released = True
+                elif t.flags & 1 and not t.fault_bits:  # waiting for reset: the rising edge on coil 0
+                    await client.write_coil(0, False, device_id=1)
+                    await client.write_coil(0, True, device_id=1)
+                await asyncio.sleep(0.3)
+            assert released, "the reset never released the interlock"
+            kinds = [e["kind"] for e in gw.events.recent]
+            assert "reset_accepted" in kinds
+        finally:
+            client.close()
+            gw.request_stop()
+            await run
+
+    asyncio.run(scenario())
