@@ -190,7 +190,13 @@ class Pipeline:
             if refusal:
                 self._emit("teach_refused", now, source=cmds.teach_source, reason=refusal)
                 return
-            self.detector.teach_start(now)  # type: ignore[union-attr]
+            try:
+                self.detector.teach_start(now)  # type: ignore[union-attr]
+            except Exception as err:  # the detector refused to start: logged, the cell stays as it was
+                log.exception("the detector failed to start a teach-in")
+                self._emit("teach_failed", now, source=cmds.teach_source, reason=f"{type(err).__name__}: {err}",
+                           frames=0)
+                return
             self.teaching = _Teaching(start_t=now, source=cmds.teach_source)
             self._emit("teach_started", now, source=cmds.teach_source,
                        duration_s=self.profile.detector.presence.teach_duration_s)

@@ -722,3 +722,14 @@ def test_a_teach_in_through_the_real_presence_detector_is_stored_and_loaded_agai
     assert path.exists() and taught[0]["sha256"] == pipe.teach_info()["sha256"]
     again = Pipeline(profile, EventLog(None))
     assert again.teach_info()["sha256"] == taught[0]["sha256"] and again.identity == pipe.identity
+
+
+def test_a_detector_that_fails_to_start_a_teach_in_is_logged_not_a_crash(tmp_path):
+    class Refuses(TeachableHotSpots):
+        def teach_start(self, now: float) -> None:
+            raise RuntimeError("no memory for a model")
+
+    r = Rig(teach_profile(tmp_path), detector=Refuses())
+    r.frames(5)
+    t = r.frame(commands=teach())
+    assert not t.flags & Flag.TEACHING and "no memory" in r.last("teach_failed")["reason"]
