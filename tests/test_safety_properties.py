@@ -150,3 +150,45 @@ def test_while_switching_zone_sets_the_stricter_set_applies(switch_time_s, steps
             assert t.fault_bits & Fault.CONFIG_ERROR and t.state == SafetyState.STOP
         # bits only for zones of the active set
         assert t.zone_clear_bits >> len(LAYOUTS[logic.active_set]) == 0
+
+
+MOVED_WARNING = ZoneSpec("approach", "warning", ((0.0, 0.0), (0.9, 0.0), (0.9, 1.0), (0.0, 1.0)), True)
+
+
+@settings(max_examples=150, deadline=None)
+@given(config_strategy, st.lists(step_strategy, min_size=1, max_size=40), st.sampled_from(["warning", "protective"]))
+def test_a_warning_edit_never_changes_protective_bits_and_a_protective_change_always_stops(config, steps, edit):
+    """Same history, then a layout edit: moving the warning zone keeps the protective zone bits and adds no
+    STOP or interlock of its own; a protective change gives STOP at once and arms the interlock."""
+    logic = SafetyLogic(SafetyConfig(**config), [ZONES])
+    twin = SafetyLogic(SafetyConfig(**config), [ZONES])  # the same history, never edited
+    now = 0.0
+    for s in steps:
+        now += s["dt"]
+        occ = None if s["unknown"] else occupancy(s["occupied"])
+        kw = {"occupancy": occ, "ready": s["ready"], "conditions": s["fault"],
+              "commands": Commands(reset=s["reset"], reset_source="p")}
+        logic.step(now, **kw)
+        twin.step(now, **kw)
+    now += 0.1
+    if edit == "warning":
+        layout = (ZONES[0], ZONES[1], MOVED_WARNING, ZONES[3])
+        logic.set_layouts([layout], now=now, keep={(0, "robot"), (0, "fixture"), (0, "bench")})
+    else:
+        logic.set_layouts([ZONES], now=now)
+        logic.protective_change(now, "profile changed")
+    occ = occupancy(frozenset())
+    t = logic.step(now, occupancy=occ, ready=True)
+    ref = twin.step(now, occupancy=occ, ready=True)
+    if edit == "warning":
+        protective_bits = (1 << 0) | (1 << 1)
+        assert t.zone_clear_bits & protective_bits == ref.zone_clear_bits & protective_bits
+        assert logic.interlocked == twin.interlocked
+        if ref.state == SafetyState.STOP:
+            assert t.state == SafetyState.STOP
+        else:
+            assert t.state in (SafetyState.SLOW, ref.state)  # at most the moved warning zone's SLOW
+    else:
+        assert t.state == SafetyState.STOP
+        assert t.zone_clear_bits == 0 or config["clear_time_s"] == 0  # unknown until seen clear that long
+        assert logic.interlocked or config["restart"] == "auto"
