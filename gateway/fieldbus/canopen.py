@@ -524,7 +524,8 @@ class CanopenPublisher:
     def _change_node_id(self, node_id: int) -> None:
         log.info("canopen: node-ID %d -> %d (LSS)", self.node_id, node_id)
         if self.events is not None:
-            self.events.emit("canopen_node_id", source=SOURCE, node_id=node_id, previous=self.node_id)
+            self.events.emit("parameter", source=SOURCE, key="canopen.node_id", value=node_id,
+                             previous=self.node_id, object="LSS")
         self.node_id = node_id
         self.lss.node_id = node_id
         self._load_od()
@@ -698,9 +699,9 @@ class CanopenPublisher:
         if response is not None:
             self._send(lss.SLAVE_COB_ID, response)
         after = (self.lss.state, self.lss.pending_node_id, self.lss.bit_timing)
-        if after != before and self.events is not None:
-            self.events.emit("canopen_lss", source=SOURCE, state=after[0], pending_node_id=after[1],
-                             bit_timing_kbit=lss.BIT_TIMINGS_KBIT.get(after[2]))
+        if after[1:] != before[1:] and self.events is not None:  # what LSS configured (not mere state switches)
+            self.events.emit("parameter", source=SOURCE, key="canopen.lss", object="LSS", value=after[1],
+                             pending_node_id=after[1], bit_timing_kbit=lss.BIT_TIMINGS_KBIT.get(after[2]))
 
     def _store_lss(self, node_id: int, bit_timing: int) -> bool:
         return self.stored.save_lss(node_id, bit_timing)
@@ -738,9 +739,7 @@ class CanopenPublisher:
         timeout_ms = self._param(RPDO1_COMM, 5)
         self._rpdo_deadline = self.clock() + timeout_ms / 1000.0 if timeout_ms else None
         if self._external & RPDO_TIMEOUT:
-            self._set_external(RPDO_TIMEOUT, False)
-            if self.events is not None:
-                self.events.emit("canopen_rpdo", source=SOURCE, status="restored")
+            self._set_external(RPDO_TIMEOUT, False)  # the safety logic logs fault_cleared after its clear time
         self._wake_watch.set()
         if sync.is_synchronous(self._param(RPDO1_COMM, 2)):
             self._rpdo_pending = data  # CiA 301: a synchronous RPDO takes effect at the next SYNC
@@ -1080,9 +1079,6 @@ class CanopenPublisher:
                 if not self._external & RPDO_TIMEOUT:
                     self._set_external(RPDO_TIMEOUT, True)
                     log.warning("canopen: RPDO1 not received within %d ms", self._param(RPDO1_COMM, 5))
-                    if self.events is not None:
-                        self.events.emit("canopen_rpdo", source=SOURCE, status="timeout",
-                                         timeout_ms=self._param(RPDO1_COMM, 5))
                     self._communication_error("RPDO1 timeout")
             wakes = [w for w in (consumer.deadline() + 0.001 if consumer.enabled and not consumer.lost else None,
                                  self._rpdo_deadline + 0.001 if self._rpdo_deadline is not None else None)

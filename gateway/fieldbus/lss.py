@@ -145,7 +145,7 @@ class LssSlave:
         if (id_number ^ self.address[lss_sub]) & mask:
             return None
         if bit_checked == 0:
-            if lss_next <= lss_sub and lss_sub == 3:
+            if lss_next < lss_sub:  # wrapped around: all 128 bits matched
                 self.state = CONFIGURATION
             self._fastscan_pos = lss_next
         return _frame(IDENTIFY_SLAVE)

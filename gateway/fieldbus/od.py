@@ -356,7 +356,9 @@ def od_variable(od: objectdictionary.ObjectDictionary, index: int, subindex: int
         if subindex != 0:
             raise KeyError(subindex)
         return entry
-    return entry[subindex]
+    if subindex not in entry.subindices:  # canopen's ODArray would make one up from its sub 1
+        raise KeyError(subindex)
+    return entry.subindices[subindex]
 
 
 def main(argv: list[str] | None = None) -> int:
