@@ -485,3 +485,55 @@ def test_demo_manual_profile_validates_and_shows_the_interlock_and_the_lifesign_
             await run
 
     asyncio.run(scenario())
+
+
+def test_a_teach_in_started_by_coil_2_is_stop_with_the_teaching_flag_then_changes_the_crcs(tmp_path: Path) -> None:
+    """Issue 13 over Modbus: coil 2's rising edge (the PLC confirms the cell is empty) starts the teach-in;
+    STOP with flag bit 5 while it learns; afterwards input registers 28-29 carry the model's CRC-32 and
+    registers 8-9 (the configuration identity) change, so a PLC comparing them sees the re-teach."""
+    from gateway.telegram import Flag
+
+    scenario = write_scenario(tmp_path, people=[], duration_s=600)
+    profile = gateway_profile(tmp_path, scenario, speed=1.0, extra=[
+        f"data_dir={tmp_path}", "detector.kind=presence", "detector.presence.teach=optional",
+        "detector.presence.teach_duration_s=5"])
+
+    async def scenario_run() -> None:
+        gw = Gateway(profile, max_seconds=90)
+        run = asyncio.create_task(gw.run())
+        client = AsyncModbusTcpClient("127.0.0.1", port=profile.modbus.port, timeout=2)
+        for _ in range(200):
+            if await client.connect():
+                break
+            await asyncio.sleep(0.05)
+        try:
+            async def regs(address: int, count: int) -> list[int]:
+                return (await client.read_input_registers(address, count=count, device_id=1)).registers
+
+            async def until(predicate, timeout: float) -> list[int]:
+                deadline = time.monotonic() + timeout
+                while True:
+                    block = await regs(0, 30)
+                    if predicate(block):
+                        return block
+                    assert time.monotonic() < deadline, f"timed out: {block}"
+                    await asyncio.sleep(0.05)
+
+            before = await until(lambda b: b[0] == SafetyState.RUN, 30)
+            assert before[28:30] == [0, 0]  # no taught model yet
+            await client.write_coil(2, False, device_id=1)
+            assert not (await client.write_coil(2, True, device_id=1)).isError()
+            teaching = await until(lambda b: b[5] & Flag.TEACHING, 10)
+            assert teaching[0] == SafetyState.STOP
+            after = await until(lambda b: not b[5] & Flag.TEACHING, 30)
+            crc = (after[28] << 16) | after[29]
+            assert crc != 0 and crc == gw.pipeline.taught.crc32
+            assert after[8:10] != before[8:10]  # registers 8-9: the configuration identity changed
+            done = [e for e in gw.events.recent if e["kind"] == "teach_in"]
+            assert done and done[-1]["source"].startswith("modbus 127.0.0.1:")
+        finally:
+            client.close()
+            gw.request_stop()
+            await run
+
+    asyncio.run(scenario_run())
