@@ -166,6 +166,7 @@ def check_layout(profile: Profile, shape: tuple[int, int] | None = None) -> None
     zone_map = ZoneMap(profile.zone_set_list(), profile.fences)
     resolved = zone_map.resolve(shape)
     set_configs = profile.zone_set_list()
+    crossings: dict[tuple, tuple[int, int] | None] = {}  # the same outline in several sets is checked once
     for si, rset in enumerate(resolved):
         cfg = set_configs[si]
         where = set_paths(profile)[si] or ""
@@ -181,7 +182,10 @@ def check_layout(profile: Profile, shape: tuple[int, int] | None = None) -> None
             path = zone_path(profile, si, zone.index)
             pts = [tuple(pt) for pt in zone.polygon]
             shape_key = _shape_key(profile, si, zone.index, path)
-            crossing = self_intersection(pts)
+            key = tuple(pts)
+            if key not in crossings:
+                crossings[key] = self_intersection(pts)
+            crossing = crossings[key]
             if crossing is not None:
                 e0, e1 = crossing
                 raise ProfileError(f"{shape_key}: zone {zone.name!r} crosses itself (edge {e0} meets edge {e1}): "
