@@ -57,7 +57,7 @@ class SyntheticConfig(Section):
     loop: bool = True
     hfov_deg: float = Field(57.0, gt=5, lt=170)  # Lepton 3.5: 57 degrees horizontal
     noise_k: float = Field(0.018, ge=0, le=5)  # temporal noise per pixel and frame (see docs/synthetic.md)
-    ffc_interval_s: float = Field(180.0, ge=0)  # automatic FFC period; 0 = only the scenario's FFCs
+    ffc_interval_s: float = Field(180.0, ge=0, le=3600)  # automatic FFC period; 0 = only the scenario's FFCs
 
     @field_validator("scenario")
     @classmethod
@@ -76,7 +76,7 @@ class ReplayConfig(Section):
     loop: bool = False
     fps: float | None = Field(None, gt=0, le=1000)  # overrides meta.json
     units: Literal["celsius", "kelvin", "centikelvin", "raw14"] | None = None  # overrides meta.json
-    kelvin_per_count: float = Field(0.04, gt=0)  # for raw14
+    kelvin_per_count: float = Field(0.04, gt=0, le=1)  # for raw14
     width: int | None = Field(None, ge=1)  # for raw .y16 files
     height: int | None = Field(None, ge=1)
 
@@ -112,7 +112,7 @@ class SourceConfig(Section):
 class MotionConfig(Section):
     """Paper Method A: difference to a reference frame."""
 
-    pixel_delta_k: float = Field(0.5, gt=0)  # measured choice: docs/detection.md, Method A
+    pixel_delta_k: float = Field(0.5, gt=0, le=50)  # measured choice: docs/detection.md, Method A
     active_fraction: float = Field(0.05, gt=0, le=1)
 
 
@@ -121,7 +121,7 @@ class RegionsConfig(Section):
 
     rows: int = Field(2, ge=1, le=64)
     cols: int = Field(2, ge=1, le=64)
-    ratio: float = Field(0.20, gt=0)
+    ratio: float = Field(0.20, gt=0, le=10)
 
 
 class PresenceConfig(Section):
@@ -162,8 +162,8 @@ class PresenceConfig(Section):
 class Mog2Config(Section):
     """OpenCV MOG2 + contour-area threshold baseline (needs the `opencv` extra)."""
 
-    history: int = Field(500, ge=1)
-    var_threshold: float = Field(16.0, gt=0)
+    history: int = Field(500, ge=1, le=100_000)
+    var_threshold: float = Field(16.0, gt=0, le=10_000)
     min_area_fraction: float = Field(0.002, gt=0, lt=1)
 
 
