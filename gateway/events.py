@@ -52,10 +52,15 @@ EVENT_KINDS: dict[str, str] = {
     "zone_set_switched": "the active zone set changed (from, to, name, source)",
     "zone_set_refused": "a zone set that does not exist was selected: CONFIG_ERROR (requested, source, reason)",
     "ffc_requested": "a flat-field correction was requested (source)",
+    "teach_started": "a teach-in of the cell started: STOP with the teaching flag (source, duration_s)",
+    "teach_in": "a teach-in finished: the cell model is stored and in use (source, duration_s, frames, sha256, path, identity)",
+    "teach_refused": "a teach-in request was refused (source, reason)",
+    "teach_cancelled": "a running teach-in was cancelled; the previous model stays (source, reason, frames)",
+    "teach_failed": "a teach-in could not finish; the previous model stays (source, reason, frames)",
     "client_connected": "a fieldbus or web client connected (protocol, peer)",
     "client_disconnected": "a fieldbus or web client went away (protocol, peer)",
-    "client_dropped": "the Modbus server closed a connection (peer, reason)",
-    "write_refused": "a Modbus write was refused (peer, table, address, reason)",
+    "client_dropped": "the Modbus server closed or refused a connection (peer, reason, count; one per host, reason and 10 s)",
+    "write_refused": "a Modbus write was refused (peer, table, address, reason, count; one per host, reason and 10 s)",
     "web_client": "a live-view client connected or disconnected (action, peer)",
     "profile_changed": "the zone editor saved a new profile (source, previous_crc32, ...)",
     "command": "a command arrived over CANopen (command, value, via)",
@@ -63,7 +68,9 @@ EVENT_KINDS: dict[str, str] = {
     "nmt_state": "the CANopen NMT state changed (state, previous, reason)",
     "emcy": "a CANopen EMCY message was sent (code, register, ...)",
     "canopen_heartbeat": "the watched controller heartbeat changed (node_id, status)",
+    "source_opened": "the frame source opened after being absent at start-up (source)",
     "camera_found": "a PureThermal board was found (serial, firmware, bus_path)",
+    "camera_info": "the Lepton's serial number, part number and software version (or the error reading them)",
     "camera_firmware_warning": "the board's firmware is not the tested one (serial, firmware)",
     "camera_stream": "the camera stream started (node, format)",
     "camera_telemetry_unavailable": "the camera gives no telemetry rows (node, format)",
@@ -89,7 +96,8 @@ SAFETY_KINDS = frozenset({
 # kinds written to disk at once, not at the next flush: what an investigation after a crash needs
 FLUSH_NOW = frozenset({"startup", "profile_loaded", "state_change", "fault_raised", "fault_cleared",
                        "reset_accepted", "reset_refused", "zone_set_switched", "zone_set_refused",
-                       "detector_error", "shutdown", "event_log_recovered"})
+                       "detector_error", "shutdown", "event_log_recovered", "teach_started", "teach_in",
+                       "teach_refused", "teach_cancelled", "teach_failed"})
 MAX_PENDING = 200  # a burst of events is written without waiting for the next flush
 RECENT = 1000  # events kept in memory for the web page (per ring)
 FSYNC_INTERVAL_S = 1.0  # written lines reach the disk (fsync, in a background thread) at most this late
