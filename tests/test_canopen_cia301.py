@@ -579,3 +579,52 @@ def test_lss_slave_pure_fast_scan_finds_an_unconfigured_node():
                 ident[sub] |= 1 << bit
         assert slave.on_request(frame(ident[sub], 0, sub, (sub + 1) & 3)) is not None
     assert ident == [0, 0x3501, 0x20000, SERIAL] and slave.state == lss.CONFIGURATION
+
+
+# --- shutdown: the final STOP reaches the controller (issue 19 point 1) ----------------------------------------
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_the_final_stop_with_shutdown_is_sent_and_repeated_while_the_heartbeat_goes_on(url, sig):
+    """`thermal-gateway run` in a child process; after the signal the controller keeps getting TPDO1 = STOP +
+    SHUTDOWN and heartbeats for the shutdown grace, then a last STOPPED heartbeat."""
+    import signal
+
+    from gateway.fieldbus import pdo
+    network = canopen.Network(can.Bus(interface="remote", channel=url))
+    network.NOTIFIER_CYCLE = 0.1
+    recorder = Recorder()
+    network.listeners.append(recorder)
+    network.connect()
+    node = network.add_node(NODE_ID, str(eds_path()))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gateway", "run", "--seconds", "60",
+         "--set", "canopen.enabled=true", "--set", "canopen.interface=remote", "--set", f"canopen.channel={url}",
+         "--set", f"canopen.node_id={NODE_ID}", "--set", "canopen.store_parameters=false",
+         "--set", "modbus.enabled=false", "--set", "web.enabled=false", "--set", "logging.event_log="],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        recorder.wait(0x700 + NODE_ID, lambda m: m.data[0] == 0x7F, timeout=30)
+        since = time.time()
+        node.nmt.state = "OPERATIONAL"
+        recorder.wait(0x180 + NODE_ID, since=since, timeout=10)
+        time.sleep(0.5)
+        signalled = time.time()
+        proc.send_signal(getattr(signal, sig))
+        assert proc.wait(20) == 0, proc.stderr.read()
+        layout = pdo.read_map(canopen.import_od(str(eds_path()), NODE_ID), "TPDO1", 0x1800, 0x1A00)
+        tpdos = [m for m in recorder.of(0x180 + NODE_ID, signalled) if pdo.check_ok(layout, m.data, NODE_ID)]
+        final = [m for m in tpdos if int.from_bytes(m.data[3:5], "little") & Fault.SHUTDOWN]
+        assert final, "no TPDO1 with the SHUTDOWN fault bit"
+        assert all(m.data[0] == 0 for m in final)  # STOP
+        assert tpdos[-1] is final[-1]  # nothing after it but STOP + SHUTDOWN
+        last_beat = recorder.wait(0x700 + NODE_ID, lambda m: m.data[0] == 0x04, since=signalled)
+        grace = last_beat.timestamp - final[0].timestamp
+        beats = [m for m in recorder.of(0x700 + NODE_ID, final[0].timestamp) if m.data[0] == 0x05
+                 and m.timestamp < last_beat.timestamp]
+        assert grace >= 0.2, f"the node left {grace * 1000:.0f} ms after the final STOP"
+        assert len(beats) >= 2 and len(final) >= 2  # heartbeat and the STOP TPDO (event timer) went on
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+        network.disconnect()
