@@ -217,3 +217,13 @@ def test_csv_cells_that_a_spreadsheet_would_run_are_quoted(tmp_path, capsys):
     assert main(["events", "--file", str(path), "--csv"]) == 0
     (row,) = list(csv.DictReader(io.StringIO(capsys.readouterr().out)))
     assert row["peer"] == "'=HYPERLINK(1)" and row["n"] == "-3"
+
+
+def test_every_kind_the_code_emits_is_in_the_table():
+    import re
+
+    emitted = set()
+    for path in (ROOT / "gateway").rglob("*.py"):
+        emitted |= set(re.findall(r'\b_?emit\(\s*"([a-z_]+)"', path.read_text(encoding="utf-8")))
+    emitted |= {"teach_cancelled"}  # chosen at run time (pipeline._teach_stop)
+    assert emitted - set(EVENT_KINDS) == set()
