@@ -39,8 +39,9 @@ def browser():
 class OfflinePage:
     """A browser page that records every URL it asks for and aborts any that is not on 127.0.0.1."""
 
-    def __init__(self, browser, base: str) -> None:
-        self.context = browser.new_context(viewport={"width": 1280, "height": 1100})
+    def __init__(self, browser, base: str, viewport: tuple[int, int] = (1024, 768), touch: bool = False) -> None:
+        self.context = browser.new_context(viewport={"width": viewport[0], "height": viewport[1]},
+                                           has_touch=touch, is_mobile=touch)
         self.page = self.context.new_page()
         self.base = base
         self.urls: list[str] = []
@@ -110,10 +111,20 @@ def test_page_loads_offline_shows_the_live_image_and_is_read_only_without_token(
             from gateway.telegram import STATUS_BLOCK
             assert names == [f.name for f in STATUS_BLOCK]
             page.click("button[data-tab=iso]")
+            page.wait_for_function("document.getElementById('iso-result').textContent.includes('stopping_time_s: required')")
+            page.fill("#iso-stop", "300")
+            page.click("#iso-calc")
             page.wait_for_function("document.getElementById('iso-result').textContent.includes('S = K')")
+            assert "1200 mm" in page.text_content("#iso-result")  # the parallel approach's C for H = 0
             assert "not certified" in page.text_content("#tab-iso")
             page.click("button[data-tab=events]")
             page.wait_for_function("document.querySelectorAll('#ev-table tbody tr').length > 0", timeout=5000)
+            first_time = page.text_content("#ev-table tbody tr td")
+            assert "T" not in first_time and len(first_time) == 23  # local time, not ISO UTC
+            assert page.is_hidden("#reset")  # restart auto: never waiting for a reset
+            assert page.get_attribute("link[rel=icon]", "href") == "/favicon.ico"
+            status, _, headers = http("GET", gt.url("/favicon.ico"))  # (Playwright does not route favicon requests)
+            assert status == 200 and headers["Content-Type"] == "image/svg+xml"
             op.screenshot("web-live-readonly.png")
             page.fill("#token", "s3cret")
             page.click("#token-apply")
@@ -217,6 +228,11 @@ def test_a_zone_drawn_and_saved_in_the_page_drives_the_modbus_zone_clear_bits(br
             page.fill("#zone-name", "right")
             page.select_option("#zone-role", "protective")
             page.click("#validate")
+            page.wait_for_function("!document.getElementById('lost').hidden", timeout=5000)
+            lost = page.eval_on_selector_all("#lost-list li", "lis => lis.map(l => l.textContent)")
+            assert any("robot" in line for line in lost), lost  # the page lists the protection removed
+            assert page.is_disabled("#apply") and "removes protection" in page.text_content("#hint")
+            page.check("#lost-confirm")
             page.wait_for_function("!document.getElementById('apply').disabled", timeout=5000)
             crc = page.text_content("#apply").split("CRC ")[1].rstrip(")")
             op.screenshot("web-editor-validated.png")
@@ -242,10 +258,207 @@ def test_a_zone_drawn_and_saved_in_the_page_drives_the_modbus_zone_clear_bits(br
                                    "document.querySelector('#zone-table tbody tr').dataset.zone === 'right'")
             op.screenshot("web-live-new-zone.png")
             changed = [e for e in gt.gateway.events.recent if e["kind"] == "profile_changed"]
-            assert changed and changed[-1]["zones"] == ["right"]
+            assert changed and changed[-1]["zones"] == ["right"] and changed[-1]["lost"] == lost
             assert "right" in profile_file.read_text()
             assert http("GET", gt.url("/healthz"))[0] == 200
             assert op.errors == [] and op.offsite() == []
         finally:
             client.close()
+            op.close()
+
+
+# --- layout, touch, reset, teach-in, editing comfort, metres ------------------------------------------
+
+def open_page(op, gt, frames: int = 1):
+    op.page.goto(gt.url("/"))
+    op.page.wait_for_function(f"window.gatewayPage && window.gatewayPage.frames >= {frames}", timeout=15000)
+    return op.page
+
+
+def no_sideways_scroll(page) -> bool:
+    return page.evaluate("document.documentElement.scrollWidth <= window.innerWidth")
+
+
+TOOLBAR = ["#edit-start", "#zone-new", "#fence-new", "#zone-finish", "#mode-add", "#mode-remove", "#undo",
+           "#redo", "#validate", "#apply", "#edit-cancel"]
+
+
+def test_at_1024x768_the_editor_buttons_and_the_image_fit_on_the_screen(browser, shared_data, tmp_path):
+    with GatewayThread(replay_profile(shared_data, tmp_path)) as gt:
+        op = OfflinePage(browser, gt.url(""), viewport=(1024, 768))
+        try:
+            page = open_page(op, gt)
+            page.click("#edit-start")
+            for sel in [*TOOLBAR, "#thermal"]:
+                box = page.locator(sel).bounding_box()
+                assert box and box["y"] >= 0 and box["y"] + box["height"] <= 768 and box["x"] + box["width"] <= 1024, sel
+            assert no_sideways_scroll(page)
+            assert "Drag a point" in page.text_content("#hint")  # the hint follows the step
+            page.click("#zone-new")
+            assert "corners of the new zone" in page.text_content("#hint")
+            ARTIFACTS.mkdir(exist_ok=True)
+            page.screenshot(path=str(ARTIFACTS / "web-1024x768-editing.png"))  # the screen as the user sees it
+            assert op.errors == [] and op.offsite() == []
+        finally:
+            op.close()
+
+
+def test_on_a_400px_tablet_the_canvas_scales_and_touch_edits_points(browser, shared_data, tmp_path):
+    with GatewayThread(replay_profile(shared_data, tmp_path)) as gt:
+        op = OfflinePage(browser, gt.url(""), viewport=(400, 800), touch=True)
+        try:
+            page = open_page(op, gt)
+            box = page.locator("#thermal").bounding_box()
+            assert 300 <= box["width"] <= 400 and abs(box["height"] - box["width"] * 0.75) < 2
+            assert no_sideways_scroll(page)
+            for tab in ("events", "integrator", "iso", "editor"):
+                page.click(f"button[data-tab={tab}]")
+                page.wait_for_timeout(200)
+                assert no_sideways_scroll(page), tab
+            page.tap("#edit-start")
+            assert page.evaluate("window.gatewayPage.editing[0].points.length") == 4  # robot, a rectangle
+            to_screen = lambda x, y: (box["x"] + x / 160 * box["width"], box["y"] + y / 120 * box["height"])  # noqa: E731
+            page.tap("#mode-add")
+            page.touchscreen.tap(*to_screen(120, 35))  # on robot's top edge
+            assert page.evaluate("window.gatewayPage.editing[0].points.length") == 5
+            page.tap("#mode-remove")
+            page.touchscreen.tap(*to_screen(120, 35))
+            assert page.evaluate("window.gatewayPage.editing[0].points.length") == 4
+            page.tap("#mode-remove")  # off again
+            # a long press on a point removes it (no shift/alt on a tablet)
+            page.tap("#mode-add")
+            page.touchscreen.tap(*to_screen(120, 95))
+            page.tap("#mode-add")
+            x, y = to_screen(120, 95)
+            page.dispatch_event("#thermal", "pointerdown", {"pointerType": "touch", "clientX": x, "clientY": y,
+                                                            "isPrimary": True, "pointerId": 7})
+            page.wait_for_timeout(900)
+            page.dispatch_event("#thermal", "pointerup", {"pointerType": "touch", "clientX": x, "clientY": y})
+            assert page.evaluate("window.gatewayPage.editing[0].points.length") == 4
+            page.tap("#undo")
+            assert page.evaluate("window.gatewayPage.editing[0].points.length") == 5
+            assert no_sideways_scroll(page)
+            op.screenshot("web-400px-tablet-editing.png")
+            assert op.errors == [] and op.offsite() == []
+        finally:
+            op.close()
+
+
+def test_the_reset_button_shows_while_waiting_for_reset_and_resets(browser, shared_data, tmp_path):
+    with GatewayThread(replay_profile(shared_data, tmp_path, "safety.restart=manual")) as gt:
+        op = OfflinePage(browser, gt.url(""))
+        try:
+            page = open_page(op, gt)
+            page.wait_for_selector("#reset:not([hidden])", timeout=20000)
+            assert page.text_content("#state") == "STOP" and "waiting_for_reset" in page.text_content("#flags")
+            op.screenshot("web-waiting-for-reset.png")
+            page.click("#reset")
+            page.wait_for_function("document.getElementById('state').textContent !== 'STOP'", timeout=10000)
+            assert page.is_hidden("#reset")
+            accepted = [e for e in gt.gateway.events.recent if e["kind"] == "reset_accepted"]
+            assert accepted and accepted[-1]["source"] == "web"
+            assert op.errors == [] and op.offsite() == []
+        finally:
+            op.close()
+
+
+def test_teach_in_from_the_page_needs_the_confirmation_and_shows_its_progress(browser, shared_data, tmp_path):
+    profile = replay_profile(shared_data, tmp_path, f"data_dir={tmp_path}", "detector.presence.teach_duration_s=60")
+    with GatewayThread(profile) as gt:
+        op = OfflinePage(browser, gt.url(""))
+        try:
+            page = open_page(op, gt)
+            assert page.is_disabled("#teach-start")  # not before the confirmation
+            wait_for(lambda: gt.on_loop(gt.gateway.pipeline.teach_refusal) == "", 20, "the detector to be ready")
+            page.check("#teach-confirm")
+            page.click("#teach-start")
+            page.wait_for_function("document.getElementById('teach-state').textContent.includes('teaching')",
+                                   timeout=10000)
+            page.wait_for_function("document.getElementById('flags').textContent.includes('teaching')")
+            assert page.text_content("#state") == "STOP" and page.is_visible("#teach-progress")
+            op.screenshot("web-teach-in.png")
+            page.click("#teach-cancel")
+            page.wait_for_function("!document.getElementById('teach-state').textContent.includes('teaching')",
+                                   timeout=10000)
+            kinds = [e["kind"] for e in gt.gateway.events.recent]
+            assert "teach_started" in kinds and op.errors == [] and op.offsite() == []
+        finally:
+            op.close()
+
+
+def test_edit_zones_during_an_edit_asks_before_discarding_and_undo_redo_work(browser, shared_data, tmp_path):
+    profile_file = tmp_path / "cell.yaml"
+    profile_file.write_text((ROOT / "profiles/demo.yaml").read_text() + """
+zone_sets:
+  - name: loading
+    zones:
+      - {name: left, role: protective, polygon: [[5, 10], [60, 10], [60, 110], [5, 110]]}
+""")
+    with GatewayThread(replay_profile(shared_data, tmp_path, path=str(profile_file))) as gt:
+        op = OfflinePage(browser, gt.url(""))
+        try:
+            page = open_page(op, gt)
+            page.click("#edit-start")
+            box = page.locator("#thermal").bounding_box()
+            to_screen = lambda x, y: (box["x"] + x / 160 * box["width"], box["y"] + y / 120 * box["height"])  # noqa: E731
+            page.mouse.move(*to_screen(95, 35))
+            page.mouse.down()
+            page.mouse.move(*to_screen(90, 30), steps=3)
+            page.mouse.up()
+            moved = page.evaluate("window.gatewayPage.editing[0].points[0]")
+            assert moved == [90, 30]
+            page.click("#undo")
+            assert page.evaluate("window.gatewayPage.editing[0].points[0]") == [95, 35]
+            page.click("#redo")
+            assert page.evaluate("window.gatewayPage.editing[0].points[0]") == [90, 30]
+            page.keyboard.press("Control+z")
+            assert page.evaluate("window.gatewayPage.editing[0].points[0]") == [95, 35]
+            page.keyboard.press("Control+y")
+            dialogs = []
+            page.once("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
+            page.click("#edit-start")
+            assert dialogs and "Discard" in dialogs[0]
+            assert page.evaluate("window.gatewayPage.editing[0].points[0]") == [90, 30]  # kept
+            page.once("dialog", lambda d: d.accept())
+            page.select_option("#set-select", "1")  # another zone set: asks, then loads it
+            page.wait_for_function("window.gatewayPage.editSet === 1")
+            assert page.evaluate("window.gatewayPage.editing.map(z => z.name)") == ["left"]
+            assert page.eval_on_selector_all("#zone-select option", "os => os.map(o => o.textContent)") == [
+                "left", "fence cell-entry"]
+            op.screenshot("web-editor-zone-set-1.png")
+            assert op.errors == [] and op.offsite() == []
+        finally:
+            op.close()
+
+
+def test_with_mounting_zones_are_in_metres_and_the_iso_tab_checks_the_distance(browser, shared_data, tmp_path):
+    profile = replay_profile(shared_data, tmp_path, "mounting.height_m=3.0", "mounting.tilt_deg=0")
+    with GatewayThread(profile) as gt:
+        op = OfflinePage(browser, gt.url(""))
+        try:
+            page = open_page(op, gt)
+            assert page.evaluate("window.gatewayPage.hm !== null")
+            page.mouse.move(*centre_of(page, "#thermal"))
+            assert "floor x" in page.text_content("#pointer") and " m" in page.text_content("#pointer")
+            page.click("#edit-start")
+            assert page.text_content("#vx-head") == "x (m)"
+            # numeric entry in metres moves the point in pixels through the inverse mapping
+            first = page.locator("#vertex-table input[data-vertex='0'][data-axis='0']")
+            value = float(first.input_value())
+            first.fill(f"{value - 0.5:.2f}")
+            first.dispatch_event("change")
+            x_px = page.evaluate("window.gatewayPage.editing[0].points[0][0]")
+            assert x_px < 95
+            page.click("#edit-cancel")
+            page.click("button[data-tab=iso]")
+            page.fill("#iso-stop", "200")
+            page.fill("#iso-hx", "0.9")  # the robot's centre is right of the image centre
+            page.fill("#iso-hy", "0.1")
+            page.click("#iso-calc")
+            page.wait_for_function("document.querySelectorAll('#iso-zones tbody tr').length > 0", timeout=5000)
+            row = page.text_content("#iso-zones tbody tr")
+            assert "robot" in row and ("too close" in row or "outside" in row or "at least" in row)
+            op.screenshot("web-iso13855-metres.png")
+            assert op.errors == [] and op.offsite() == []
+        finally:
             op.close()

@@ -1092,7 +1092,7 @@ class WebServer:
             self.live_refused += 1
             return self._refuse(503, f"the live view serves at most {self.max_clients} clients "
                                      "(web.live_max_clients)")
-        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096)
+        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096, compress=False)  # deflate costs loop time
         await ws.prepare(request)
         client = _LiveClient(ws, self.can_write(request), request.transport)
         self._clients.add(client)

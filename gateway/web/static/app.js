@@ -471,7 +471,7 @@ function onPointerDown(ev) {
     pushUndo();
     page.drag = hit;
     select(hit.kind, hit.item);
-    $("thermal").setPointerCapture && ev.pointerId !== undefined && $("thermal").setPointerCapture(ev.pointerId);
+    try { $("thermal").setPointerCapture(ev.pointerId); } catch (e) { /* a pointer that is already gone */ }
     if (ev.pointerType === "touch" && hit.kind === "zone") {  // long-press on a point removes it
       page.longPress = { x: ev.clientX, y: ev.clientY, timer: setTimeout(() => {
         page.drag = null; page.longPress = null; page.undo.pop(); removePoint(hit);
