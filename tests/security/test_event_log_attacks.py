@@ -10,10 +10,8 @@ import json
 import os
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
-
-import pytest
 
 from gateway.events import EventLog, read_events, safety_path
 from tests.conftest import ROOT, free_port, missing
@@ -48,11 +46,16 @@ def fill(directory: Path) -> Path:
 
 def test_dev_full_neither_hangs_nor_raises_and_counts_the_errors():
     log = EventLog("/dev/full")
-    started = time.monotonic()
-    log.emit("startup", profile="x", version="1")  # flushed at once: this hung at 93 % CPU before
-    log.emit("client_connected", protocol="modbus", peer="a")
-    log.flush()
-    assert time.monotonic() - started < 5
+
+    def write() -> None:
+        log.emit("startup", profile="x", version="1")  # flushed at once: this hung at 93 % CPU before
+        log.emit("client_connected", protocol="modbus", peer="a")
+        log.flush()
+
+    worker = threading.Thread(target=write, daemon=True)  # a hang fails the test instead of stalling it
+    worker.start()
+    worker.join(30)
+    assert not worker.is_alive(), "writing to /dev/full hangs"
     assert log.write_errors >= 2 and not log.persist_ok
     assert "space" in log.last_write_error.lower()
     assert [e["kind"] for e in log.recent][:2] == ["startup", "event_log_write_failed"]
