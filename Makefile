@@ -2,10 +2,11 @@
 VENV    ?= .venv
 PY      := $(VENV)/bin/python
 PROFILE ?= profiles/demo.yaml
+ARGS    ?=
 RUN_STAMP  := $(VENV)/.run-installed
 TEST_STAMP := $(VENV)/.test-installed
 
-.PHONY: run test bench lint tools check clean
+.PHONY: run test bench lint tools check clean image-test
 
 # uv (from PyPI, into the venv) installs in a few seconds what pip needs ~25 s for, so a fresh
 # `make run` is up in well under 30 s; pip is the fallback when uv cannot be had.
@@ -27,7 +28,7 @@ $(TEST_STAMP): pyproject.toml | $(PY)
 	touch $@ $(RUN_STAMP)
 
 run: $(RUN_STAMP)
-	$(VENV)/bin/thermal-gateway run --profile $(PROFILE)
+	$(VENV)/bin/thermal-gateway run --profile $(PROFILE) $(ARGS)
 
 # Debian tools the tests talk to (mbpoll, chromium); installed when missing and we are root.
 tools:
@@ -41,6 +42,11 @@ bench: $(TEST_STAMP)
 
 lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check gateway tests benchmarks
+
+# Builds docker/Dockerfile with podman and runs docker/compose.demo.yaml's configuration for real (root;
+# installs podman, buildah, runc, debootstrap when missing; the base image is cached, see scripts/image-test).
+image-test: $(RUN_STAMP)
+	$(PY) scripts/image-test
 
 check: $(RUN_STAMP)
 	$(VENV)/bin/thermal-gateway check profiles/*.yaml

@@ -1,40 +1,65 @@
 # Thermal safety gateway: supplementary, non-certified human-presence sensor for cobot cells.
 # Build from the repository root:  docker build -f docker/Dockerfile -t thermal-gateway .
-FROM python:3.11-slim-bookworm
+# BASE_IMAGE: a Debian bookworm image whose `python3` is Python 3.11 with its venv module. For production,
+# pin it by digest (python:3.11-slim-bookworm@sha256:..., see docs/deployment.md): the packages below then
+# come from that release with its security updates, and are not pinned to a revision that the mirror drops
+# with the next update. scripts/image-test builds it on a locally bootstrapped Debian base.
+ARG BASE_IMAGE=python:3.11-slim-bookworm
 
+# --- builder: wheels of the project and of its pinned dependencies, installed into a venv without pip ---
+FROM ${BASE_IMAGE} AS builder
+WORKDIR /src
+COPY docker/requirements.txt docker/requirements.txt
+COPY pyproject.toml README.md ./
+COPY gateway gateway
+# pip uses the build host's own configuration and CA bundle when they are given as build secrets
+# (`--secret id=pip.conf,src=...`, `--secret id=ca.crt,src=...`: plants that intercept TLS); secrets are
+# mounted for this step only and are in no layer.
+RUN --mount=type=secret,id=pip.conf --mount=type=secret,id=ca.crt \
+    if [ -s /run/secrets/pip.conf ]; then export PIP_CONFIG_FILE=/run/secrets/pip.conf; fi \
+    && if [ -s /run/secrets/ca.crt ]; then export PIP_CERT=/run/secrets/ca.crt; fi \
+    && python3 -m venv /opt/build \
+    && /opt/build/bin/pip wheel --no-cache-dir --disable-pip-version-check --wheel-dir /wheels \
+       -r docker/requirements.txt . \
+    && python3 -m venv --without-pip /opt/thermal-gateway \
+    && /opt/build/bin/pip --python /opt/thermal-gateway/bin/python install --no-cache-dir \
+       --disable-pip-version-check --no-index --find-links /wheels -r docker/requirements.txt thermal-gateway \
+    && find /opt/thermal-gateway/lib -depth -type d -path "*/site-packages/*" -name tests -exec rm -rf {} +
+# (the dependencies' own test suites, about 50 MB, are of no use in the image)
+
+# --- runtime: the base, libusb, the venv (no source tree, no build files, no pip or setuptools) ---
+FROM ${BASE_IMAGE}
 ARG APP_UID=10001
 
-# libusb for pyusb (camera discovery and control); no compilers in the image.
+# libusb for pyusb (camera discovery and control); no compilers in the image. Not pinned to a Debian
+# revision on purpose (see BASE_IMAGE above).
+# hadolint ignore=DL3008
 RUN apt-get update \
-    && apt-get install -y --no-install-recommends libusb-1.0-0=2:1.0.26-1 \
-    && rm -rf /var/lib/apt/lists/*
+    && apt-get install -y --no-install-recommends libusb-1.0-0 \
+    && rm -rf /var/lib/apt/lists/* \
+    && if python3 -m pip --version >/dev/null 2>&1; then \
+         python3 -m pip uninstall -y -q pip setuptools wheel; fi \
+    && useradd --system --uid "${APP_UID}" --home-dir /var/lib/thermal-gateway --create-home gateway
 
-WORKDIR /opt/thermal-gateway
-COPY docker/requirements.txt /opt/thermal-gateway/requirements.txt
-RUN pip install --no-cache-dir -r requirements.txt
-
-COPY pyproject.toml README.md /opt/thermal-gateway/
-COPY gateway /opt/thermal-gateway/gateway
+COPY --from=builder /opt/thermal-gateway /opt/thermal-gateway
 COPY profiles /etc/thermal-gateway/profiles
+COPY profiles/demo.yaml /etc/thermal-gateway/profile.yaml
 COPY docker/entrypoint.sh /usr/local/bin/thermal-gateway-entrypoint
-# Modbus TCP's port 502 is privileged: let the interpreter (only) bind it as the non-root user.
-RUN apt-get update \
-    && apt-get install -y --no-install-recommends libcap2-bin=1:2.66-4+deb12u3+b1 \
-    && setcap cap_net_bind_service=+ep "$(readlink -f /usr/local/bin/python3)" \
-    && apt-get purge -y libcap2-bin && apt-get autoremove -y && rm -rf /var/lib/apt/lists/*
-RUN pip install --no-cache-dir --no-deps . \
-    && cp /etc/thermal-gateway/profiles/demo.yaml /etc/thermal-gateway/profile.yaml \
-    && useradd --system --uid "${APP_UID}" --home-dir /var/lib/thermal-gateway --create-home \
-       --groups plugdev,video gateway
 
 # Event log and state live in a volume; the profile is mounted at /etc/thermal-gateway/profile.yaml.
+# Port 502 (Modbus TCP) is privileged and the image carries no capability (it runs with --cap-drop ALL):
+# publish it with a port mapping (502:5020) or lower net.ipv4.ip_unprivileged_port_start (docs/deployment.md).
 WORKDIR /var/lib/thermal-gateway
 VOLUME ["/var/lib/thermal-gateway"]
 USER ${APP_UID}
-ENV THERMAL_GATEWAY_PROFILE=/etc/thermal-gateway/profile.yaml \
+# THERMAL_GATEWAY_RUN_ARGS: where the entry point records the arguments of `run`, so that the
+# HEALTHCHECK's `thermal-gateway health` probes what the gateway was started with (--set overrides).
+ENV PATH=/opt/thermal-gateway/bin:$PATH \
+    THERMAL_GATEWAY_PROFILE=/etc/thermal-gateway/profile.yaml \
+    THERMAL_GATEWAY_RUN_ARGS=/tmp/thermal-gateway-run.args \
     PYTHONUNBUFFERED=1
 
-EXPOSE 502 8080
+EXPOSE 502 5020 8080
 HEALTHCHECK --interval=10s --timeout=3s --start-period=20s --retries=3 \
     CMD ["thermal-gateway", "health"]
 ENTRYPOINT ["thermal-gateway-entrypoint"]
