@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -326,8 +327,15 @@ def _build_detectors(kinds: Sequence[str], profile: Profile) -> list[Detector]:
 
 def evaluate(inputs: Sequence[str | Path | EvalInput], detector_kinds: Sequence[str],
              profile: Profile | None = None, kelvin_per_count: float | None = None,
-             progress: Progress | None = None) -> list[DetectorScore]:
+             progress: Progress | None = None, teach_frames: int = 0,
+             notes: list[str] | None = None) -> list[DetectorScore]:
     """Run every detector on every input (fresh detectors per input, the same frames for all).
+
+    `teach_frames` N > 0: detectors with a teach-in learn the cell on frames [0, N) of each input through
+    the live path (teach_start, the frames through detect(), teach_finish, save and load of the model,
+    load_taught); those frames are not scored. An input of at most N frames is scored without a teach-in.
+    Detectors without a teach-in see the same frames and are not scored on them either. One-time remarks
+    (a detector without teach-in, a refused teach-in) are appended to `notes`.
 
     `profile` gives the detector settings (and the synthetic source's settings); default: built-in
     defaults. `kelvin_per_count` scales raw14 recordings (default: profile.source.replay.kelvin_per_count).
@@ -345,9 +353,18 @@ def evaluate(inputs: Sequence[str | Path | EvalInput], detector_kinds: Sequence[
         raise EvaluationError(f"kelvin per count must be positive, got {kelvin_per_count}")
     _build_detectors(kinds, profile)  # fail on an unknown or unavailable detector before any work
     kpc = kelvin_per_count if kelvin_per_count is not None else profile.source.replay.kelvin_per_count
+    if teach_frames < 0:
+        raise EvaluationError(f"--teach-frames must be 0 or more, got {teach_frames}")
+    notes = notes if notes is not None else []
+    if teach_frames:
+        for det in _build_detectors(kinds, profile):
+            if not hasattr(det, "teach_start"):
+                notes.append(f"{det.name}: has no teach-in; it ignores --teach-frames (the first "
+                             f"{teach_frames} frames of each input are not scored for it either)")
     scores = [DetectorScore(detector=k, settings=_settings(profile, k)) for k in kinds]
     for inp in resolved:
-        for score, result in zip(scores, _evaluate_input(inp, kinds, profile, kpc, progress), strict=True):
+        results = _evaluate_input(inp, kinds, profile, kpc, progress, teach_frames, notes)
+        for score, result in zip(scores, results, strict=True):
             score.recordings.append(result)
     return scores
 
@@ -358,9 +375,30 @@ def _settings(profile: Profile, kind: str) -> dict:
     return {p: getattr(det, p).model_dump(mode="json") for p in parts if hasattr(det, p)}
 
 
+def _teach_path(det: Detector, t0: float) -> None:
+    det.teach_start(t0)  # type: ignore[attr-defined]
+
+
+def _finish_teach(det: Detector, now: float, name: str, notes: list[str]) -> str:
+    """teach_finish, then the model through a file and back (as the gateway stores and loads it)."""
+    from gateway.detection.teach import TaughtModel, TeachError
+
+    try:
+        model = det.teach_finish(now)  # type: ignore[attr-defined]
+        with tempfile.TemporaryDirectory() as tmp:
+            path = model.save(Path(tmp) / f"{det.name}.npz")
+            det.load_taught(TaughtModel.load(path))  # type: ignore[attr-defined]
+    except TeachError as err:
+        notes.append(f"{name}: {det.name}: teach-in refused: {err}")
+        return f"teach-in refused ({det.name})"
+    return f"taught on {model.frames} frames ({model.duration_s:.1f} s, {det.name})"
+
+
 def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: float,
-                    progress: Progress | None) -> list[InputScore]:
+                    progress: Progress | None, teach_frames: int = 0,
+                    notes: list[str] | None = None) -> list[InputScore]:
     note = ""
+    notes = notes if notes is not None else []
     total: int | None = None
     if inp.kind == "recording":
         try:
@@ -374,6 +412,17 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
     else:
         frames = _synthetic_frames(inp.target, profile)
     detectors = _build_detectors(kinds, profile)
+    mounting = getattr(profile, "mounting", None)
+    for det in detectors:
+        if mounting is not None and hasattr(det, "configure_mounting"):
+            det.configure_mounting(mounting)  # type: ignore[attr-defined]
+    teach = teach_frames
+    if teach and total is not None and total <= teach:
+        teach = 0
+        note = "; ".join(x for x in (note, f"{total} frames, not more than --teach-frames: scored without "
+                                     "teach-in") if x)
+    teaching = [teach > 0 and hasattr(det, "teach_start") for det in detectors]
+    teach_notes = [""] * len(kinds)
     confusions = [Confusion() for _ in kinds]
     latencies: list[list[int]] = [[] for _ in kinds]
     not_ready = [0] * len(kinds)
@@ -381,9 +430,19 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
     truth_row: list[int] = []
     unscored: dict[str, int] = {}
     shape: tuple[int, ...] | None = None
+    last_t = 0.0
     for n, frame in enumerate(frames):
         if progress is not None and n % 16 == 0:
             progress(inp.name, n, total)
+        if teach and n == 0:
+            for i, det in enumerate(detectors):
+                if teaching[i]:
+                    _teach_path(det, frame.t)
+        if teach and n == teach:
+            for i, det in enumerate(detectors):
+                if teaching[i]:
+                    teach_notes[i] = _finish_teach(det, last_t, inp.name, notes)
+        last_t = frame.t
         pixels = np.asarray(frame.pixels)
         reason = _invalid_reason(pixels, shape)
         if reason is None and shape is None:
@@ -393,6 +452,10 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
         elif reason is not None:
             unscored[reason] = unscored.get(reason, 0) + 1
         scored = reason is None and frame.truth is not None
+        if teach and n < teach:
+            if scored:
+                unscored["teach-in"] = unscored.get("teach-in", 0) + 1
+            scored = False
         actual = bool(frame.truth.human_present) if scored else False
         truth_row.append(int(actual) if scored else -1)
         for i, det in enumerate(detectors):
@@ -417,7 +480,8 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
     return [InputScore(path=inp.name, detector=kinds[i], confusion=confusions[i],
                        latency_ns=np.asarray(latencies[i], dtype=np.int64),
                        decisions=np.asarray(decisions[i], dtype=np.int8), truth=truth,
-                       unscored=dict(unscored), not_ready=not_ready[i], note=note)
+                       unscored=dict(unscored), not_ready=not_ready[i],
+                       note="; ".join(x for x in (note, teach_notes[i]) if x))
             for i in range(len(kinds))]
 
 
@@ -593,13 +657,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
     progress = _ProgressBar() if sys.stderr.isatty() else None
     try:
         inputs = resolve_inputs(args.inputs)
-        scores = evaluate(inputs, kinds, profile, kelvin_per_count=args.kelvin_per_count, progress=progress)
+        notes: list[str] = []
+        scores = evaluate(inputs, kinds, profile, kelvin_per_count=args.kelvin_per_count, progress=progress,
+                          teach_frames=getattr(args, "teach_frames", 0) or 0, notes=notes)
     except EvaluationError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_USAGE
     where = args.profile if args.profile else "built-in defaults"
     print(f"# thermal-gateway eval: detector settings from {where}"
           + (f" with --set {' '.join(args.set)}" if args.set else ""))
+    for line in notes:
+        print(f"# note: {line}")
     print(format_report(scores))
     if args.json:
         args.json.write_text(json.dumps(scores_to_json(scores), indent=2) + "\n")

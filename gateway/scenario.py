@@ -8,6 +8,7 @@ Coordinates are pixels of `scene_size` (default 160×120) and are scaled to the 
 
 from __future__ import annotations
 
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Literal
@@ -18,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from gateway.profile import ProfileError, key_path
 
 Pose = Literal["stand", "sit"]
-EventKind = Literal["stall", "frozen", "resolution", "nan", "saturated", "disconnect", "ffc"]
+EventKind = Literal["stall", "frozen", "resolution", "nan", "saturated", "disconnect", "ffc", "camera_move"]
 
 # 65535 centikelvin, the ceiling of a 16-bit TLinear pixel, in °C
 TLINEAR_CEILING_C = 655.35 - 273.15
@@ -119,6 +120,57 @@ class WindowSpec(_Spec):
         return self
 
 
+class LinkSpec(_Spec):
+    """One robot link: a warm bar from its joint (the base or the previous link's end), swinging about it."""
+
+    length: float = Field(gt=0)  # scene pixels, joint to the next joint
+    width: float = Field(6.0, gt=0)  # scene pixels
+    angle_deg: float = 0.0  # centre of the swing, image coordinates (0 = +x, 90 = +y), relative to the parent
+    swing_deg: float = Field(0.0, ge=0, le=180)  # amplitude of the swing about angle_deg
+    phase_deg: float = 0.0  # of this link's swing in the robot's cycle
+    delta_k: float = Field(6.0, ge=-20, le=60)  # surface above ambient (motor and gearbox heat)
+
+
+class RobotSpec(_Spec):
+    """A robot arm seen from above: a warm base, links that swing periodically, a warm wrist motor at the tip.
+
+    The arm is drawn over the people (it is between them and the camera), so it can hide part of a person;
+    the ground truth counts only the body pixels it leaves visible.
+    """
+
+    name: str = ""
+    base: tuple[float, float]  # x, y of the first joint, scene pixels
+    base_radius: float = Field(7.0, ge=0)
+    base_delta_k: float = Field(3.0, ge=-20, le=60)
+    links: list[LinkSpec] = Field(min_length=1, max_length=4)
+    wrist_radius: float = Field(4.0, ge=0)
+    wrist_delta_k: float = Field(12.0, ge=-20, le=80)
+    period_s: float = Field(6.0, gt=0)  # one cycle of the robot program
+    motion: Literal["sine", "dwell"] = "sine"  # dwell: moves in 40 % of each half-cycle, holds the rest
+    on_s: float = Field(0.0, ge=0)  # starts moving at this time (before: parked at the start of its cycle)
+    jitter_s: float = Field(0.0, ge=0, le=2)  # cycle-to-cycle timing jitter (a real program is not exact)
+
+
+class ConveyorSpec(_Spec):
+    """A belt along x or y with parts on it at a fixed spacing (hot workpieces, cold castings)."""
+
+    name: str = ""
+    rect: tuple[float, float, float, float]  # the belt, scene pixels
+    belt_delta_k: float = Field(0.5, ge=-20, le=40)
+    direction: Literal["+x", "-x", "+y", "-y"] = "+x"
+    speed_px_s: float = Field(8.0, gt=0)
+    spacing: float = Field(30.0, gt=0)  # scene pixels between part centres
+    part_size: tuple[float, float] = (8.0, 8.0)  # along, across the belt
+    part_delta_k: float = Field(45.0, ge=-40, le=300)
+
+    @model_validator(mode="after")
+    def _check(self) -> ConveyorSpec:
+        x0, y0, x1, y1 = self.rect
+        if x1 <= x0 or y1 <= y0:
+            raise ValueError("rect: needs x0 < x1 and y0 < y1")
+        return self
+
+
 class DriftSpec(_Spec):
     """Slow ambient drift: a sine of this amplitude and period (camera time, continues across loops)."""
 
@@ -136,6 +188,8 @@ class EventSpec(_Spec):
     shape: tuple[int, int] | None = None  # resolution: (height, width); default 60×80
     fraction: float = Field(1.0, gt=0, le=1)  # nan, saturated: share of the pixels hit
     value_c: float = TLINEAR_CEILING_C  # saturated pixel value
+    dx: float = 0.0  # camera_move: the image moves by this many scene pixels from t on
+    dy: float = 0.0
 
     @model_validator(mode="after")
     def _check(self) -> EventSpec:
@@ -158,11 +212,14 @@ class Scenario(_Spec):
     duration_s: float = Field(gt=0, le=24 * 3600)
     scene_size: tuple[int, int] = (160, 120)  # width, height that the coordinates below refer to
     ambient_c: float = Field(22.0, ge=-20, le=60)
+    mounting_height_m: float | None = Field(None, gt=0.5, le=20)  # overrides source.synthetic's (high mounts)
     drift: DriftSpec = Field(default_factory=DriftSpec)
     windows: list[WindowSpec] = Field(default_factory=list)
     equipment: list[EquipmentSpec] = Field(default_factory=list)
     people: list[PersonSpec] = Field(default_factory=list)
     objects: list[MovingObjectSpec] = Field(default_factory=list)
+    robots: list[RobotSpec] = Field(default_factory=list)
+    conveyors: list[ConveyorSpec] = Field(default_factory=list)
     events: list[EventSpec] = Field(default_factory=list)
     ffc_interval_s: float | None = Field(None, ge=0)  # overrides source.synthetic.ffc_interval_s
 
@@ -174,19 +231,39 @@ class Scenario(_Spec):
         return v
 
 
+MAX_SCENARIO_BYTES = 1024 * 1024  # a scenario is a few kB; anything larger is not one
+MAX_ERRORS_SHOWN = 3
+_KEY_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,31}")
+
+
+def _safe_key(part: object) -> str | int:
+    """A key path element as shown in errors: list indices and short identifiers; anything else hidden.
+
+    Error messages must never echo a file's contents (a path pointed at /etc/shadow would print it), so
+    keys that do not look like scenario keys, and input values, are not shown.
+    """
+    if isinstance(part, int):
+        return part
+    text = str(part)
+    return text if _KEY_RE.fullmatch(text) else "<key>"
+
+
 def _format(err: ValidationError) -> str:
     parts = []
-    for e in err.errors():
-        path = key_path(tuple(e["loc"]))
+    errors = err.errors()
+    for e in errors[:MAX_ERRORS_SHOWN]:
+        path = key_path(tuple(_safe_key(p) for p in e["loc"]))
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
             msg = "unknown key (see the scenario format in docs/synthetic.md)"
-        elif e["type"] == "literal_error":
-            msg = f"{msg}; got {e.get('input')!r}"
+        elif e["type"].endswith("_parsing") or e["type"].endswith("_type"):
+            msg = msg.split(",")[0]  # "Input should be a valid number" without the echoed input
         if msg.startswith("[") and "]" in msg:  # a list validator named the index
             idx, _, msg = msg.partition(": ")
             path += idx
         parts.append(f"{path}: {msg}" if path else msg)
+    if len(errors) > MAX_ERRORS_SHOWN:
+        parts.append(f"and {len(errors) - MAX_ERRORS_SHOWN} more problems")
     return "; ".join(parts)
 
 
@@ -194,6 +271,9 @@ def scenario_from_dict(data: object, source: str = "<scenario>") -> Scenario:
     """Validate raw scenario data; raises ScenarioError naming the key."""
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: a scenario must be a mapping (name:, duration_s:, people:, ...)")
+    if data and not any(isinstance(k, str) and k in Scenario.model_fields for k in data):
+        raise ScenarioError(f"{source}: not a scenario file (none of its keys is a scenario key; "
+                            "see the scenario format in docs/synthetic.md)")
     try:
         return Scenario.model_validate(data)
     except ValidationError as err:
@@ -224,11 +304,34 @@ def load_scenario(name_or_path: str) -> Scenario:
     """Load a built-in scenario by name, or a scenario YAML file by path."""
     p = scenario_path(name_or_path)
     try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+        if p.stat().st_size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(f"{p}: too large for a scenario file (more than {MAX_SCENARIO_BYTES} bytes)")
+        data = yaml.load(p.read_text(encoding="utf-8"), Loader=_NoAliasLoader)  # noqa: S506 - safe loader
     except OSError as err:
         raise ScenarioError(f"{p}: cannot read: {err.strerror}") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{p}: not a text (UTF-8) file") from None
+    except _AliasError as err:
+        raise ScenarioError(f"{p}: {err} (line {err.line})") from None
     except yaml.YAMLError as err:
+        # the position only: YAML's own message may quote the file
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ScenarioError(f"{p}: not valid YAML{where}: {getattr(err, 'problem', err)}") from None
+        raise ScenarioError(f"{p}: not valid YAML{where}") from None
     return scenario_from_dict(data, str(p))
+
+
+class _AliasError(yaml.YAMLError):
+    def __init__(self, line: int) -> None:
+        super().__init__("YAML anchors and aliases are not allowed in a scenario")
+        self.line = line
+
+
+class _NoAliasLoader(yaml.SafeLoader):
+    """yaml.SafeLoader without anchors and aliases: a scenario never needs them, and they can expand a
+    small file into gigabytes ("billion laughs")."""
+
+    def compose_node(self, parent, index):  # type: ignore[no-untyped-def]
+        if self.check_event(yaml.AliasEvent):
+            raise _AliasError(self.peek_event().start_mark.line + 1)
+        return super().compose_node(parent, index)

@@ -77,7 +77,7 @@ def test_invalid_yaml_names_the_line(tmp_path):
     ({}, r"duration_s: Field required"),
     ({"duration_s": 10, "people": [{"path": [{"t": 5, "x": 0, "y": 0}, {"t": 2, "x": 0, "y": 0}]}]},
      r"people\[0\]\.path\[1\]\.t: waypoint times must not decrease"),
-    ({"duration_s": 10, "events": [{"t": 1, "kind": "explode"}]}, r"events\[0\]\.kind: .*'explode'"),
+    ({"duration_s": 10, "events": [{"t": 1, "kind": "explode"}]}, r"events\[0\]\.kind: Input should be 'stall'"),
     ({"duration_s": 10, "equipment": [{"rect": [5, 5, 1, 9], "temp_c": 40}]},
      r"equipment\[0\]: rect: needs x0 < x1"),
     ({"duration_s": 10, "people": [{"path": []}]}, r"people\[0\]\.path: List should have at least 1 item"),
@@ -118,21 +118,55 @@ def test_docs_table_of_built_in_scenarios_equals_the_files():
 def test_docs_describe_every_scenario_key_and_synthetic_profile_key():
     from gateway.profile import SyntheticConfig
     from gateway.scenario import (
+        ConveyorSpec,
         DriftSpec,
         EquipmentSpec,
         EventSpec,
+        LinkSpec,
         MovingObjectSpec,
         PersonSpec,
+        RobotSpec,
         Scenario,
         Waypoint,
         WindowSpec,
     )
 
     doc = _doc()
-    for model in (Scenario, DriftSpec, WindowSpec, EquipmentSpec, PersonSpec, MovingObjectSpec, Waypoint, EventSpec):
+    for model in (Scenario, DriftSpec, WindowSpec, EquipmentSpec, PersonSpec, MovingObjectSpec, Waypoint, EventSpec,
+                  RobotSpec, LinkSpec, ConveyorSpec):
         for name in model.model_fields:
             assert f"{name}:" in doc or f"`{name}`" in doc, f"{model.__name__}.{name} is not in docs/synthetic.md"
     for name in SyntheticConfig.model_fields:
         assert f"`{name}`" in doc or f"`source.synthetic.{name}" in doc, f"source.synthetic.{name} undocumented"
     for kind in ("stall", "frozen", "resolution", "nan", "saturated", "disconnect", "ffc"):
         assert f"kind: {kind}" in doc
+
+
+def test_the_loader_never_prints_file_contents(tmp_path):
+    """A scenario path pointed at another file names the file and the problem, never its contents."""
+    secret = tmp_path / "shadow"
+    secret.write_text("root:*:20228:0:99999:7:::\ndaemon:$6$secretsalt$hash:20228::::::\n")
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(str(secret))
+    shown = str(err.value).replace(str(tmp_path), "")
+    assert "root" not in shown and "secret" not in shown
+    assert str(secret) in str(err.value)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("duration_s: 10\npeople:\n  - {name: x, height_m: hunter2, path: [{t: 0, x: 1, y: 1}]}\n"
+                   "events: [{t: 1, kind: password123}]\n'weird key with spaces': 1\n")
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(str(bad))
+    text = str(err.value)
+    assert "hunter2" not in text and "password123" not in text and "weird" not in text
+    assert "people[0].height_m" in text and "events[0].kind" in text
+
+
+def test_yaml_aliases_and_huge_files_are_refused(tmp_path):
+    laughs = tmp_path / "laughs.yaml"
+    laughs.write_text('a: &a ["x","x"]\nb: &b [*a,*a]\nc: [*b,*b]\nduration_s: 1\n')
+    with pytest.raises(ScenarioError, match="aliases are not allowed"):
+        load_scenario(str(laughs))
+    huge = tmp_path / "huge.yaml"
+    huge.write_text("duration_s: 1\n" + "#" * (2 * 1024 * 1024))
+    with pytest.raises(ScenarioError, match="too large"):
+        load_scenario(str(huge))

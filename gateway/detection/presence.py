@@ -48,9 +48,17 @@ from gateway.detection.blobs import (
     min_blob_px,
     polygon_mask,
 )
-from gateway.detection.teach import TaughtModel, TeachError
+from gateway.detection.teach import (
+    SHIFTS,
+    CellMatcher,
+    TaughtModel,
+    TeachError,
+    band_pass,
+    build_cell_model,
+)
 from gateway.detection.tracking import Tracker
 from gateway.frame import Frame
+from gateway.geometry import person_area_map
 from gateway.profile import DetectorConfig, PresenceConfig
 
 _MAD_TO_SIGMA = 1.4826
@@ -59,6 +67,7 @@ _SLIVER_FRAMES = 2  # frames an edge blob is reported on arrival, before its wid
 _ALIVE_SHARE = 0.02  # share of a blob's pixels that must change for it to count as alive (moving in place)
 _BLIND_SPREAD_K = 0.05  # a frame whose pixels all lie within this is uniform: not an image of a scene
 _SPLIT_SHARE = 0.25  # share of a new blob's pixels in a person blob last frame that makes it a split-off
+_STARTUP_SEED_K = 2.0  # first frame: a warm body is at least this much above the room (see _first_frame)
 _SAMPLE_TARGET = 1024  # pixels used for the robust medians (a strided view of the frame)
 
 
@@ -108,6 +117,12 @@ class PresenceDetector:
     def __init__(self, config: DetectorConfig | None = None) -> None:
         self.config: PresenceConfig = (config or DetectorConfig()).presence
         self._shape: tuple[int, int] | None = None
+        # survive reset(): set from outside (pipeline), not learned from frames
+        self._taught: TaughtModel | None = None
+        self._teach: _Teach | None = None
+        self._blanking: np.ndarray | None = None
+        self._guarded: np.ndarray | None = None
+        self._mounting = None
         self.reset()
 
     # --- state ------------------------------------------------------------------------------------------
@@ -129,6 +144,11 @@ class PresenceDetector:
         self._max_area: dict[int, int] = {}
         self._low = 0.0
         self._cum_offset = 0.0
+        self._matcher: CellMatcher | None = None
+        self._model_mismatch = ""  # why the taught model cannot be used on this stream ("" = it can)
+        self._seed_floor = False
+        self._robot_now = None
+        self._shift = _ShiftCheck()
         c = self.config
         self._tracker = Tracker(max_distance_px=1.0, max_missed=c.track_max_missed)
 
@@ -137,7 +157,13 @@ class PresenceDetector:
         h, w = shape
         self._shape = shape
         self._mask = polygon_mask(shape, c.mask)
+        if self._blanking is not None and self._blanking.shape == shape:
+            self._mask |= self._blanking
         self._keep = ~self._mask
+        self._guard = self._guarded if self._guarded is not None and self._guarded.shape == shape else None
+        self._person_map = None
+        if self._mounting is not None:
+            self._person_map = person_area_map(self._mounting, shape)
         self._min_px = min_blob_px(shape, c.min_blob_fraction, c.min_blob_floor_px)
         self._person_px = c.person_area_fraction * h * w
         self._person_min_px = max(self._min_px, c.person_min_fraction * self._person_px)
@@ -155,39 +181,94 @@ class PresenceDetector:
         self._tmp = np.zeros(shape, dtype=bool)
         self._tracker = Tracker(max_distance_px=c.track_max_distance_fraction * float(np.hypot(h, w)),
                                 max_missed=c.track_max_missed)
+        self._robot_now = np.zeros(shape, dtype=bool)
+        self._use_taught(shape)
+
+    def _use_taught(self, shape: tuple[int, int]) -> None:
+        """Build the run-time matcher of the taught model for frames of `shape` (or say why it cannot be)."""
+        self._matcher = None
+        self._model_mismatch = ""
+        self._seed_floor = False
+        self._shift = _ShiftCheck()
+        model = self._taught
+        if model is None or self.config.teach == "off":
+            return
+        if tuple(model.shape) != tuple(shape):
+            self._model_mismatch = f"taught on {model.shape[1]}x{model.shape[0]}, frames are {shape[1]}x{shape[0]}"
+            return
+        self._matcher = CellMatcher(model)
+        self._seed_floor = True  # the background under the machinery becomes the taught floor (next frame)
 
     # --- teach-in and zones (called by the pipeline; see gateway/detection/teach.py) -------------------
 
     def teach_start(self, now: float) -> None:
         """Start learning the empty cell's machinery from the next frame on (the requester confirmed it)."""
-        self._teach_frames: list[np.ndarray] | None = []
-        self._teach_t0 = now
+        self._teach = _Teach(now)
 
     def teach_cancel(self) -> None:
         """Drop a teach-in in progress; the model in use (if any) stays."""
-        self._teach_frames = None
+        self._teach = None
+
+    @property
+    def teaching(self) -> bool:
+        """Whether a teach-in is collecting frames."""
+        return self._teach is not None
 
     def teach_finish(self, now: float) -> TaughtModel:
-        """The taught model from the frames since teach_start (not yet in use: load_taught applies it)."""
-        frames = getattr(self, "_teach_frames", None)
-        self._teach_frames = None
-        if frames is None:
+        """The taught model from the frames since teach_start; TeachError when they cannot make one.
+
+        Not yet in use: the caller stores it and applies it with load_taught (the same path as at start-up).
+        """
+        teach, self._teach = self._teach, None
+        if teach is None:
             raise TeachError("no teach-in is running")
-        if len(frames) < 2:
-            raise TeachError(f"teach-in saw {len(frames)} usable frames; at least 2 are needed")
-        stack = np.stack(frames)
-        return TaughtModel(detector=self.name, shape=stack.shape[1:], frames=len(frames),
-                           duration_s=float(now - self._teach_t0),
-                           arrays={"base": np.median(stack, axis=0).astype(np.float32)})
+        if self._shape is None or not teach.frames:
+            raise TeachError("the teach-in saw no usable frames (is the camera delivering?)")
+        c = self.config
+        frames = np.stack(teach.frames).astype(np.float32) + np.float32(teach.level)
+        times = np.asarray(teach.times, dtype=np.float64)
+        sigma = self._sigma if self._sigma is not None else 0.05
+        high = max(c.min_margin_k, c.margin_sigma * sigma)
+        ambient = float(np.median(frames[:, ::4, ::4]))
+        return build_cell_model(frames, times, sigma, high, high * c.hysteresis_ratio, self._min_px,
+                                c.human_band_k[1], ambient, detector=self.name)
 
     def load_taught(self, model: TaughtModel | None) -> None:
-        """Use a taught cell model from the next frame on (None: none)."""
+        """Use a taught cell model from the next frame on (None: none); TeachError if it is not one of ours."""
+        if model is not None:
+            if model.detector != self.name:
+                raise TeachError(f"taught model is for detector {model.detector!r}, not {self.name!r}")
+            CellMatcher(model)  # validates the arrays (raises TeachError)
         self._taught = model
+        if self._shape is not None:
+            self._use_taught(self._shape)
+
+    @property
+    def taught(self) -> TaughtModel | None:
+        """The taught cell model in use (None: none)."""
+        return self._taught
 
     def configure_zones(self, blanking: np.ndarray | None, guarded: np.ndarray | None) -> None:
-        """The active zone set's blanking (never foreground) and guarded (protective | warning) masks."""
-        self._blanking = None if blanking is None else np.asarray(blanking, dtype=bool)
-        self._guarded = None if guarded is None else np.asarray(guarded, dtype=bool)
+        """The active zone set's blanking (never foreground) and guarded (protective | warning) masks.
+
+        Applied from the next frame on; the background and the tracks are kept.
+        """
+        self._blanking = None if blanking is None else np.asarray(blanking, dtype=bool).copy()
+        self._guarded = None if guarded is None else np.asarray(guarded, dtype=bool).copy()
+        if self._shape is not None:
+            c, shape = self.config, self._shape
+            self._mask = polygon_mask(shape, c.mask)
+            if self._blanking is not None and self._blanking.shape == shape:
+                self._mask |= self._blanking
+            self._keep = ~self._mask
+            self._keep_sample = self._keep[self._sample]
+            self._guard = self._guarded if self._guarded is not None and self._guarded.shape == shape else None
+
+    def configure_mounting(self, mounting: object | None) -> None:
+        """Optional camera mounting (profile `mounting`): the expected size of a person at each pixel."""
+        self._mounting = mounting
+        if self._shape is not None:
+            self._person_map = None if mounting is None else person_area_map(mounting, self._shape)
 
     @property
     def noise_sigma_k(self) -> float | None:
@@ -225,6 +306,14 @@ class PresenceDetector:
             det = self._first_frame(pixels, frame.t)
         else:
             det = self._next_frame(pixels, frame.t, learn=not frame.ffc_imminent)
+        if self._teach is not None and not frame.ffc_imminent:
+            self._teach.add(pixels, frame.t, self._cum_offset)
+        if self._matcher is not None:
+            det.scene_shift = self._shift.step(pixels, self._matcher, self._fg)
+            det.extra["teach"] = "in use"
+        elif self._model_mismatch:
+            det.scene_shift = True
+            det.extra["teach"] = self._model_mismatch
         self._last = det
         return det
 
@@ -232,6 +321,17 @@ class PresenceDetector:
         shape = pixels.shape if pixels.ndim == 2 else (0, 0)
         return Detection(present=False, mask=np.zeros(shape, dtype=bool), ready=False,
                          extra={"invalid": why})
+
+    def _apply_floor(self) -> None:
+        """Under the machinery's path the background becomes the taught floor, at today's offset."""
+        m = self._matcher
+        assert m is not None and self._bg is not None
+        self._seed_floor = False
+        s = self._sample
+        sel = m.static[s] & self._keep_sample
+        delta = _median((self._bg[s] - m.median[s])[sel]) if sel.any() else 0.0
+        flat = self._bg.ravel()
+        flat[m.dyn_index] = m.floor.ravel()[m.dyn_index] + np.float32(delta)
 
     def _ambient(self, pixels: np.ndarray) -> float:
         sample = pixels[self._sample][self._keep_sample]
@@ -244,8 +344,19 @@ class PresenceDetector:
         ambient = self._ambient(pixels)
         lo_k, hi_k = c.human_band_k
         excess = pixels - np.float32(ambient)
-        warm = (excess >= np.float32(lo_k * 0.5)) & (excess <= np.float32(hi_k)) & self._keep
-        seeds = warm & (excess >= np.float32(lo_k))
+        if self._matcher is not None:
+            # the machinery in view is what the taught model expects at this phase, not a warm body
+            self._apply_floor()
+            m = self._matcher
+            np.subtract(pixels, self._bg, out=self._diff)
+            expect = m.expected(self._diff, self._fg)
+            flat = excess.ravel()
+            flat[m.dyn_index] = np.minimum(flat[m.dyn_index], self._diff.ravel()[m.dyn_index] - expect)
+        # start-up contrast to the scene: seeded from 2 K (warm floor materials, a belt a kelvin above the
+        # room are not bodies), grown to half of that; the lower human band counts from the second frame on
+        start_k = max(lo_k, _STARTUP_SEED_K)
+        warm = (excess >= np.float32(start_k * 0.5)) & (excess <= np.float32(hi_k)) & self._keep
+        seeds = warm & (excess >= np.float32(start_k))
         labels, blobs = find_blobs(pixels, warm, seeds, self._min_px, self._person_px)
         if blobs:
             # contrast to the scene: a warm body present at start-up is foreground from frame one
@@ -268,6 +379,16 @@ class PresenceDetector:
         bg += np.float32(offset)
         diff -= np.float32(offset)
         self._cum_offset += offset
+        if self._matcher is not None:
+            if self._seed_floor:
+                self._apply_floor()
+                np.subtract(pixels, bg, out=diff)
+            m = self._matcher
+            expect = m.expected(diff, fg_prev)
+            flat = diff.ravel()
+            flat[m.dyn_index] -= expect
+            robot = self._robot_now.ravel()  # type: ignore[union-attr]
+            robot[m.dyn_index] = expect > np.float32(self._low or 0.4)
         if c.noise_sigma_k is None and learn and (self._frames <= c.warmup_frames + 1 or self._frames % 8 == 0):
             self._measure_noise(pixels, calm)
         sigma = self._sigma if self._sigma is not None else 0.1
@@ -304,6 +425,8 @@ class PresenceDetector:
                 blobs: list[Blob], learn: bool) -> Detection:
         c = self.config
         blobs = self._tracker.update(blobs)
+        self._pixels_now = pixels
+        self._hot_c = ambient + c.human_band_k[1]
         blobs, labels, gradual = self._resolve(pixels, t, labels, blobs)
         self._labels_now = labels
         self._ages = {tr.track_id: tr.age for tr in self._tracker.tracks}
@@ -347,7 +470,13 @@ class PresenceDetector:
         area for its whole track; a person entering through the frame edge is small only while it touches
         it, and shows at least 0.4 × a person's width along that edge (from its third frame on).
         """
-        big = max(b.area, self._max_area.get(b.track_id, 0)) >= self._person_min_px
+        area = max(b.area, self._max_area.get(b.track_id, 0))
+        person_min = self._person_min_px
+        if self._person_map is not None:  # mounting geometry: the expected size of a person right here
+            cx = min(self._shape[1] - 1, max(0, int(b.centroid[0])))  # type: ignore[index]
+            cy = min(self._shape[0] - 1, max(0, int(b.centroid[1])))  # type: ignore[index]
+            person_min = max(self._min_px, self.config.person_min_fraction * float(self._person_map[cy, cx]))
+        big = area >= person_min
         cut = self._edge_cut(self._labels_now, b)
         # the first frames of an entry show a sliver that nothing tells from a cat's nose: report it;
         # from the third frame on a person shows a person's width along the edge, a cat does not
@@ -357,7 +486,26 @@ class PresenceDetector:
             return b.area >= 0.5 * self._person_px  # held until resolved; small ones are not people
         if cand is not None and not cand.arrived:
             return False  # warming up in place (a machine switched on, sunlight): not a person
-        return big or at_edge
+        # no fixed person size where it matters: inside a protective or warning zone (everywhere when the
+        # zones are not known) anything human-warm that arrived or moves is a person from the minimum blob
+        # on (a far person, a child, a crouching person; a cat too: the safe side of the error)
+        return big or at_edge or (self._in_guard(b) and not self._hot_rim(b))
+
+    def _hot_rim(self, b: Blob) -> bool:
+        """Whether a blob borders pixels hotter than the human band: the rim of a hot part, not a person."""
+        h, w = self._labels_now.shape
+        x0, y0, x1, y1 = b.bbox
+        win = (slice(max(0, y0 - 1), min(h, y1 + 1)), slice(max(0, x0 - 1), min(w, x1 + 1)))
+        grown = dilate8(self._labels_now[win] == b.label)
+        return bool(np.any(grown & (self._pixels_now[win] > np.float32(self._hot_c))))
+
+    def _in_guard(self, b: Blob) -> bool:
+        guard = self._guard
+        if guard is None:
+            return True
+        x0, y0, x1, y1 = b.bbox
+        win = (slice(y0, y1), slice(x0, x1))
+        return bool(np.any(guard[win] & (self._labels_now[win] == b.label)))
 
     def _resolve(self, pixels: np.ndarray, t: float, labels: np.ndarray,
                  blobs: list[Blob]) -> tuple[list[Blob], np.ndarray, set[int]]:
@@ -521,4 +669,89 @@ class PresenceDetector:
             np.multiply(work, np.float32(alpha_cold / alpha_warm), out=work, where=cold)
         if boxes:
             np.copyto(work, np.float32(0.0), where=held)
+        if self._matcher is not None:  # under the machinery the background is its floor, not the machine
+            np.copyto(work, np.float32(0.0), where=self._robot_now)
         bg += work
+
+
+_TEACH_MAX_FRAMES = 1200  # a longer teach-in keeps every 2nd, 4th, ... frame (memory stays ~ 46 MB at 160×120)
+
+
+class _Teach:
+    """Frames collected during a teach-in (float16 relative to the first frame's level, offset-compensated)."""
+
+    def __init__(self, now: float) -> None:
+        self.t0 = now
+        self.frames: list[np.ndarray] = []
+        self.times: list[float] = []
+        self.level = 0.0
+        self.stride = 1
+        self._seen = 0
+
+    def add(self, pixels: np.ndarray, t: float, cum_offset: float) -> None:
+        self._seen += 1
+        if (self._seen - 1) % self.stride:
+            return
+        if not self.frames:
+            self.level = float(np.median(pixels[::4, ::4])) - cum_offset
+        self.frames.append((pixels - np.float32(cum_offset + self.level)).astype(np.float16))
+        self.times.append(t)
+        if len(self.frames) >= _TEACH_MAX_FRAMES:
+            self.frames, self.times = self.frames[::2], self.times[::2]
+            self.stride *= 2
+
+
+class _ShiftCheck:
+    """Whether the scene still lines up with the taught one: its structure (band-passed) is compared with the
+    taught structure at no shift and at small shifts, one comparison per frame (a cycle of len(SHIFTS)+1
+    frames). Shifted = a moved copy matches clearly better than the unmoved one, or the unmoved one has lost
+    most of the taught agreement; two bad cycles in a row raise it, two good ones clear it."""
+
+    CYCLE = len(SHIFTS) + 1
+
+    def __init__(self) -> None:
+        self.step_i = 0
+        self.live: np.ndarray | None = None
+        self.scores: list[float] = []
+        self.bad = 0
+        self.good = 0
+        self.shifted = False
+
+    def step(self, pixels: np.ndarray, m: CellMatcher, fg: np.ndarray) -> bool:
+        if self.step_i == 0:
+            valid = m.static & ~fg
+            self.live = band_pass(pixels) * valid
+            self.scores = [_corr(self.live, m.ref_band)]
+        else:
+            dx, dy = SHIFTS[self.step_i - 1]
+            self.scores.append(_corr(self.live, _shifted(m.ref_band, dx, dy)))  # type: ignore[arg-type]
+        self.step_i += 1
+        if self.step_i == self.CYCLE:
+            self.step_i = 0
+            s0, best = self.scores[0], max(self.scores[1:])
+            bad = (best > s0 + 0.15 and best > 0.2) or s0 < 0.35 * max(m.shift_score, 0.1)
+            if bad:
+                self.bad, self.good = self.bad + 1, 0
+            else:
+                self.good, self.bad = self.good + 1, 0
+            if self.bad >= 2:
+                self.shifted = True
+            elif self.good >= 2:
+                self.shifted = False
+        return self.shifted
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    na = float(np.sqrt(np.vdot(a, a)))
+    nb = float(np.sqrt(np.vdot(b, b)))
+    return 0.0 if na == 0 or nb == 0 else float(np.vdot(a, b)) / (na * nb)
+
+
+def _shifted(a: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """`a` moved by (dx, dy) pixels, zeros where nothing moved in (a moved camera sees the scene moved)."""
+    out = np.zeros_like(a)
+    h, w = a.shape
+    ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
+    xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
+    out[yd, xd] = a[ys, xs]
+    return out

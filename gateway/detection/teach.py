@@ -137,3 +137,253 @@ class TaughtModel:
                 raise TeachError(f"{path}: {err}") from None
             raise TeachError(f"{path}: corrupt taught model (metadata fields)") from None
         return model
+
+
+# --- the presence detector's cell model -------------------------------------------------------------------
+#
+# Taught: a per-pixel floor (a low percentile over the teach-in: the cell without its moving machinery), the
+# pixels where the machinery moves ("dynamic": somewhere above the floor by more than noise), and for every
+# taught frame its excess over the floor at those pixels (grown by one pixel, so a part one pixel off its
+# taught place is still explained) with a coarse signature (block means). Live, the frame's signature is
+# matched against the taught ones; the expected excess is the pixel-wise maximum of the K best matches
+# (an envelope over neighbouring phases of the cycle). What the detector then sees is the frame less the
+# background less that expectation: a person is what the taught cycle does not explain.
+
+MATCH_K = 3  # taught frames whose envelope is the expectation (neighbouring phases)
+SIGNATURE_CELLS = 300  # about this many blocks over the frame (8×8 px at 160×120)
+SIGNATURE_CLIP_K = 2.0  # a block's mismatch counts at most this much (a person in a block is not the robot)
+FLOOR_PERCENTILE = 0.10
+SHIFTS = ((1, 0), (-1, 0), (0, 1), (0, -1), (2, 0), (-2, 0), (0, 2), (0, -2), (3, 0), (-3, 0), (0, 3), (0, -3),
+          (2, 2), (-2, -2), (2, -2), (-2, 2))
+
+
+def signature_block(shape: tuple[int, int]) -> int:
+    """Side of the square blocks whose means make a frame's signature."""
+    return max(1, int(round(math.sqrt(shape[0] * shape[1] / SIGNATURE_CELLS))))
+
+
+def band_pass(img: np.ndarray) -> np.ndarray:
+    """Structure of a scene at 2-8 px (edges, texture) without the sensor's pixel pattern or slow gradients."""
+    from scipy.ndimage import uniform_filter
+
+    a = np.asarray(img, dtype=np.float32)
+    return uniform_filter(a, 3, mode="nearest") - uniform_filter(a, 9, mode="nearest")
+
+
+def _grow1(stack: np.ndarray) -> np.ndarray:
+    """Per frame, the 3×3 maximum (the excess grown by one pixel in every direction)."""
+    out = stack.copy()
+    out[:, 1:, :] = np.maximum(out[:, 1:, :], stack[:, :-1, :])
+    out[:, :-1, :] = np.maximum(out[:, :-1, :], stack[:, 1:, :])
+    rows = out.copy()
+    out[:, :, 1:] = np.maximum(out[:, :, 1:], rows[:, :, :-1])
+    out[:, :, :-1] = np.maximum(out[:, :, :-1], rows[:, :, 1:])
+    return out
+
+
+def cell_index(shape: tuple[int, int], block: int) -> np.ndarray:
+    """(cells, block²) flat pixel indices of every whole block of the frame, row-major."""
+    h, w = shape
+    hb, wb = h // block, w // block
+    ys = np.arange(hb * block).reshape(hb, block)
+    xs = np.arange(wb * block).reshape(wb, block)
+    idx = ys[:, None, :, None] * w + xs[None, :, None, :]  # (hb, wb, block, block)
+    return idx.reshape(hb * wb, block * block).astype(np.int32)
+
+
+def build_cell_model(frames: np.ndarray, times: np.ndarray, sigma_k: float, high_k: float, low_k: float,
+                     min_person_px: int, band_hi_k: float, ambient_c: float, detector: str = "presence",
+                     ) -> TaughtModel:
+    """Learn the cell from an empty cell's frames (N×H×W °C, offset-compensated); TeachError when unusable.
+
+    Refused: too few frames, and warm content (person-sized, in the human band) that the rest of the
+    teach-in does not explain: something that moved through the cell once (a person) rather than
+    machinery that repeats its cycle; or machinery that did not complete two cycles.
+    """
+    n, h, w = frames.shape
+    if n < 16:
+        raise TeachError(f"the teach-in saw {n} usable frames; at least 16 are needed")
+    stack = np.asarray(frames, dtype=np.float32)
+    k = max(0, min(n - 1, int(FLOOR_PERCENTILE * n)))
+    floor = np.partition(stack, k, axis=0)[k]
+    median = np.partition(stack, n // 2, axis=0)[n // 2]
+    dev = stack - floor  # (n, h, w) excess over the floor
+    # moving machinery: clearly above its floor in more than a few frames (noise alone rarely is, even on a
+    # noisy sensor: the 97th percentile of the excess, against 5 sigma)
+    dyn_k = max(0.5 * low_k, 5.0 * sigma_k)
+    q = min(n - 1, int(0.97 * n))
+    peak = np.partition(dev, q, axis=0)[q]
+    dynamic = peak > dyn_k
+    # grown by a pixel: the edges of the machinery's path are where a slightly different pose shows first
+    grown = _grow1(dynamic[None])[0]
+    dyn_index = np.flatnonzero(grown.ravel()).astype(np.int32)
+    block = signature_block((h, w))
+    cells_all = cell_index((h, w), block)
+    pix_cell = _pixel_cells((h, w), block)[dyn_index]
+    cells = np.unique(pix_cell).astype(np.int32)
+    flat = dev.reshape(n, h * w)
+    library = _grow1(dev).reshape(n, h * w)[:, dyn_index] if dyn_index.size else np.zeros((n, 0), np.float32)
+    signature = (flat[:, cells_all[cells]].mean(axis=2) if cells.size
+                 else np.zeros((n, 0), np.float32)).astype(np.float32)
+    tiles = _Tiles((h, w), block, cells, dyn_index)
+    _check_repeats(flat[:, dyn_index], library, signature, times, high_k, band_hi_k, min_person_px,
+                   dyn_index, (h, w), tiles)
+    ref = band_pass(median)
+    static = ~_grow1(grown[None])[0]
+    ref[~static] = 0.0
+    scores = [float(_corr(band_pass(stack[i]) * static, ref)) for i in np.linspace(0, n - 1, 8).astype(int)]
+    info = {"sigma_k": float(sigma_k), "block": block, "match_k": MATCH_K, "dynamic_px": int(dyn_index.size),
+            "shift_score": float(np.median(scores)), "ambient_c": float(ambient_c)}
+    return TaughtModel(detector=detector, shape=(h, w), frames=n, duration_s=float(times[-1] - times[0]),
+                       arrays={"floor": floor.astype(np.float32), "median": median.astype(np.float32),
+                               "dyn_index": dyn_index, "cells": cells, "library": library.astype(np.float32),
+                               "signature": signature, "ref_band": ref.astype(np.float32),
+                               "static": static},
+                       info=info)
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    na = float(np.sqrt(np.vdot(a, a)))
+    nb = float(np.sqrt(np.vdot(b, b)))
+    return 0.0 if na == 0 or nb == 0 else float(np.vdot(a, b)) / (na * nb)
+
+
+def _pixel_cells(shape: tuple[int, int], block: int) -> np.ndarray:
+    """H*W: the signature block of every pixel (the remainder rows/columns join the last block)."""
+    h, w = shape
+    hb, wb = max(1, h // block), max(1, w // block)
+    cy = np.minimum(np.arange(h) // block, hb - 1)
+    cx = np.minimum(np.arange(w) // block, wb - 1)
+    return (cy[:, None] * wb + cx[None, :]).ravel().astype(np.int32)
+
+
+class _Tiles:
+    """Dynamic signature blocks grouped into tiles of TILE×TILE blocks, each matched on its own.
+
+    Machines in different places have their own cycles (a robot and a conveyor): matching every tile
+    separately lets each follow its own phase, so their phases need not repeat together in the teach-in.
+    """
+
+    def __init__(self, shape: tuple[int, int], block: int, cells: np.ndarray, dyn_index: np.ndarray) -> None:
+        h, w = shape
+        wb = max(1, w // block)
+        tile_of_cell = (cells // wb) // TILE * 1000 + (cells % wb) // TILE
+        order = np.argsort(tile_of_cell, kind="stable")
+        self.order = order  # signature columns in tile order
+        sorted_tiles = tile_of_cell[order]
+        uniq, starts = np.unique(sorted_tiles, return_index=True)
+        self.starts = starts.astype(np.intp)
+        pix_cell = _pixel_cells(shape, block)[dyn_index]
+        pix_tile_code = (pix_cell // wb) // TILE * 1000 + (pix_cell % wb) // TILE
+        self.pix_tile = np.searchsorted(uniq, pix_tile_code).astype(np.intp)  # tile number of every pixel
+        self.n_tiles = uniq.size
+        self.cols = np.arange(dyn_index.size)
+
+    def best(self, d: np.ndarray, k: int) -> np.ndarray:
+        """(k, tiles): the k taught frames with the smallest summed block mismatch, per tile."""
+        score = np.add.reduceat(d[:, self.order], self.starts, axis=1) if d.shape[1] else d
+        if k >= score.shape[0]:
+            return np.broadcast_to(np.arange(score.shape[0])[:, None], (score.shape[0], score.shape[1]))
+        return np.argpartition(score, k - 1, axis=0)[:k]
+
+    def envelope(self, library: np.ndarray, best: np.ndarray) -> np.ndarray:
+        """Per dynamic pixel, the maximum over its tile's best frames."""
+        rows = best[:, self.pix_tile]  # (k, M)
+        return library[rows, self.cols].max(axis=0)
+
+
+TILE = 3  # blocks per tile side (24 px at 160×120)
+
+
+def _check_repeats(raw: np.ndarray, library: np.ndarray, signature: np.ndarray, times: np.ndarray,
+                   high_k: float, band_hi_k: float, min_person_px: int, dyn_index: np.ndarray,
+                   shape: tuple[int, int], tiles: _Tiles) -> None:
+    """Every taught frame's warm content must be explained by frames of other cycles (not its neighbours)."""
+    n = raw.shape[0]
+    if raw.shape[1] == 0:
+        return
+    from scipy import ndimage
+
+    sep_s = max(0.6, 4 * float(np.median(np.diff(times))) if n > 1 else 0.6)
+    if int(np.count_nonzero(np.abs(times - times[0]) >= sep_s)) < MATCH_K:
+        raise TeachError("the teach-in is too short: it must cover at least two cycles of the machinery")
+    for i in range(n):
+        d = np.minimum(np.abs(signature - signature[i]), np.float32(SIGNATURE_CLIP_K))
+        d[np.abs(times - times[i]) < sep_s] = np.float32(1e9)  # its own moment does not explain it
+        expect = tiles.envelope(library, tiles.best(d, MATCH_K))
+        resid = raw[i] - expect
+        hot = (resid > high_k) & (raw[i] < band_hi_k)
+        if int(np.count_nonzero(hot)) < min_person_px:
+            continue
+        img = np.zeros(shape[0] * shape[1], dtype=bool)
+        img[dyn_index[hot]] = True
+        lab, m = ndimage.label(img.reshape(shape), structure=np.ones((3, 3), dtype=bool))
+        sizes = np.bincount(lab.ravel())[1:] if m else np.zeros(0, int)
+        if sizes.size and int(sizes.max()) >= min_person_px:
+            big = int(np.argmax(sizes)) + 1
+            ys, xs = np.nonzero(lab == big)
+            raise TeachError(
+                f"something warm ({int(sizes.max())} px near x={xs.mean():.0f}, y={ys.mean():.0f}, "
+                f"{times[i] - times[0]:.1f} s into the teach-in) did not repeat: the cell must be "
+                "empty and the machinery must run at least two of its normal cycles; teach again")
+
+
+class CellMatcher:
+    """The run-time side of a taught cell model: the expected excess of the machinery in a frame."""
+
+    def __init__(self, model: TaughtModel) -> None:
+        a = model.arrays
+        try:
+            self.floor = a["floor"].astype(np.float32)
+            self.median = a["median"].astype(np.float32)
+            self.dyn_index = a["dyn_index"].astype(np.intp)
+            library = np.asarray(a["library"], dtype=np.float32)
+            self.signature = np.ascontiguousarray(a["signature"], dtype=np.float32)
+            cells = a["cells"].astype(np.intp)
+            self.ref_band = a["ref_band"].astype(np.float32)
+            self.static = a["static"].astype(bool)
+        except KeyError as err:
+            raise TeachError(f"taught model lacks {err.args[0]!r}: not a presence cell model") from None
+        h, w = model.shape
+        if library.ndim != 2 or self.signature.ndim != 2:
+            raise TeachError("taught model arrays do not fit together: not a usable cell model")
+        n, m = library.shape
+        block = int(model.info.get("block", signature_block((h, w))))
+        n_cells = max(1, h // block) * max(1, w // block) if block >= 1 else 0
+        if (block < 1 or self.floor.shape != (h, w) or self.median.shape != (h, w)
+                or self.ref_band.shape != (h, w) or self.static.shape != (h, w) or self.dyn_index.ndim != 1
+                or self.dyn_index.size != m or self.signature.shape != (n, cells.size) or n < 1
+                or (m and (self.dyn_index.min() < 0 or self.dyn_index.max() >= h * w))
+                or (cells.size and (cells.min() < 0 or cells.max() >= n_cells))):
+            raise TeachError("taught model arrays do not fit together: not a usable cell model")
+        self.library = np.ascontiguousarray(library)
+        all_cells = cell_index((h, w), block)
+        self.cell_pix = all_cells[cells]  # (D, block²)
+        self.tiles = _Tiles((h, w), block, cells, self.dyn_index)
+        self.shape = (h, w)
+        self.k = min(MATCH_K, n)
+        self.shift_score = float(model.info.get("shift_score", 0.0))
+
+    def expected(self, diff: np.ndarray, fg_prev: np.ndarray) -> np.ndarray:
+        """Expected excess (M,) of the machinery at the dynamic pixels for a frame whose difference to the
+        background is `diff` (H×W). Blocks that held a reported blob last frame do not steer the match
+        (unless every block of a tile did: then all do, so the machinery itself is never left unexplained
+        for good)."""
+        if self.library.shape[1] == 0:
+            return np.zeros(0, dtype=np.float32)
+        live = diff.ravel()[self.cell_pix].mean(axis=1)
+        d = np.abs(self.signature - live)
+        np.minimum(d, np.float32(SIGNATURE_CLIP_K), out=d)
+        busy = fg_prev.ravel()[self.cell_pix].any(axis=1)
+        if busy.any():
+            tiles = self.tiles
+            free = np.add.reduceat((~busy)[tiles.order].astype(np.int32), tiles.starts)
+            all_busy_cells = np.zeros_like(busy)
+            full = np.flatnonzero(free == 0)
+            if full.size:  # tiles whose every block is busy: all blocks count
+                tile_of_col = np.empty(busy.size, dtype=np.intp)
+                tile_of_col[tiles.order] = np.repeat(np.arange(tiles.n_tiles),
+                                                     np.diff(np.append(tiles.starts, busy.size)))
+                all_busy_cells = np.isin(tile_of_col, full)
+            d[:, busy & ~all_busy_cells] = 0.0
+        return self.tiles.envelope(self.library, self.tiles.best(d, self.k))

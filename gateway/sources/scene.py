@@ -17,7 +17,16 @@ import numpy as np
 
 from gateway.frame import PersonTruth, Truth
 from gateway.profile import ZoneConfig
-from gateway.scenario import EquipmentSpec, MovingObjectSpec, PersonSpec, Scenario, Waypoint, WindowSpec
+from gateway.scenario import (
+    ConveyorSpec,
+    EquipmentSpec,
+    MovingObjectSpec,
+    PersonSpec,
+    RobotSpec,
+    Scenario,
+    Waypoint,
+    WindowSpec,
+)
 from gateway.zones import polygon_mask
 
 # Body parts seen from above: (forward m, lateral m, half-length m, half-width m, height as a share of the
@@ -198,8 +207,14 @@ class SceneRenderer:
         self.people = [(p, PathTrack(p.path, self.sx, self.sy, open_ended=True)) for p in scenario.people]
         self.objects = [(o, PathTrack(o.path, self.sx, self.sy, open_ended=True)) for o in scenario.objects]
         self.sway_phase = rng.uniform(0, 2 * np.pi, size=(max(1, len(self.people)), 2))
+        self.robots = [(r, np.random.default_rng([seed, 111, i])) for i, r in enumerate(scenario.robots)]
+        self._robot_cycle_starts: dict[int, np.ndarray] = {}
+        self.conveyors = list(scenario.conveyors)
         self.zone_masks = zone_masks(zones or [], width, height)
         self._img = np.empty(shape, dtype=np.float32)
+        self._cover = np.zeros(shape, dtype=np.float32)  # robot coverage of this frame (drawn over people)
+        self._robot_add = np.zeros(shape, dtype=np.float32)
+        self._yy, self._xx = np.mgrid[0:height, 0:width].astype(np.float32) + np.float32(0.5)
         self._sprites: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray, int]] = {}
 
     # --- precomputed parts -------------------------------------------------------------------------
@@ -253,19 +268,139 @@ class SceneRenderer:
             if level > 0:
                 target = np.float32(ambient_c + level * (e.temp_c - ambient_c))
                 img += cov * (target - img)
+        for conveyor in self.conveyors:
+            self._draw_conveyor(img, conveyor, t, ambient_c)
         for o, track in self.objects:
             p = track.at(t)
             if p is not None:
                 self._draw_object(img, o, p)
+        robots = self._robot_layer(t, ambient_c) if self.robots else None
         people = []
         for k, (person, track) in enumerate(self.people):
             p = track.at(t)
             if p is None:
                 continue
-            truth = self._draw_person(img, k, person, p, t)
+            truth = self._draw_person(img, k, person, p, t, robots)
             if truth is not None:
                 people.append(truth)
+        if robots is not None:  # the arm is between the people and the camera: composited last
+            cover, add = robots
+            img *= 1.0 - cover
+            img += add
         return img.copy(), Truth(human_present=bool(people), count=len(people), people=tuple(people))
+
+    # --- machinery ---------------------------------------------------------------------------------
+
+    def robot_phase(self, i: int, robot: RobotSpec, rng: np.random.Generator, t: float) -> float:
+        """Where robot i is in its cycle at time t, 0..1 (cycle lengths jitter by `jitter_s` per cycle)."""
+        if t < robot.on_s:
+            return 0.0
+        dt = t - robot.on_s
+        if robot.jitter_s <= 0:
+            return (dt / robot.period_s) % 1.0
+        starts = self._robot_cycle_starts.get(i)
+        if starts is None or starts[-1] <= dt:
+            n = int(dt / robot.period_s) + 64
+            lengths = robot.period_s + rng.uniform(-robot.jitter_s, robot.jitter_s, size=n)
+            starts = np.concatenate([[0.0], np.cumsum(np.maximum(0.2 * robot.period_s, lengths))])
+            self._robot_cycle_starts[i] = starts
+        k = int(np.searchsorted(starts, dt, side="right") - 1)
+        return float((dt - starts[k]) / (starts[k + 1] - starts[k]))
+
+    @staticmethod
+    def _swing(robot: RobotSpec, phase: float) -> float:
+        """-1..1: the swing of a link through the cycle (a sine, or move-and-hold for `dwell`)."""
+        if robot.motion == "sine":
+            return math.sin(2 * math.pi * phase)
+        # dwell: a smooth move over 40 % of each half cycle, then hold at the end point
+        half = (phase * 2.0) % 1.0
+        move = min(1.0, half / 0.4)
+        level = move * move * (3 - 2 * move)
+        return (-1.0 + 2.0 * level) if phase < 0.5 else (1.0 - 2.0 * level)
+
+    def _robot_layer(self, t: float, ambient_c: float) -> tuple[np.ndarray, np.ndarray]:
+        """Coverage (0..1) and composited temperature × coverage of every robot arm at time t."""
+        cover, add = self._cover, self._robot_add
+        cover[...] = 0.0
+        add[...] = 0.0
+        sx, sy = self.sx, self.sy
+        scale = 0.5 * (sx + sy)
+        for i, (robot, rng) in enumerate(self.robots):
+            phase = self.robot_phase(i, robot, rng, t)
+            x, y = robot.base[0] * sx, robot.base[1] * sy
+            if robot.base_radius > 0:
+                self._paint_disc(x, y, robot.base_radius * scale, ambient_c + robot.base_delta_k)
+            angle = 0.0
+            for link in robot.links:
+                swing = self._swing(robot, (phase + link.phase_deg / 360.0) % 1.0)
+                angle += math.radians(link.angle_deg + link.swing_deg * swing)
+                x1 = x + link.length * sx * math.cos(angle)
+                y1 = y + link.length * sy * math.sin(angle)
+                self._paint_bar(x, y, x1, y1, 0.5 * link.width * scale, ambient_c + link.delta_k)
+                x, y = x1, y1
+            if robot.wrist_radius > 0:
+                self._paint_disc(x, y, robot.wrist_radius * scale, ambient_c + robot.wrist_delta_k)
+        return cover, add
+
+    def _window_box(self, x0: float, y0: float, x1: float, y1: float, r: float) -> tuple[slice, slice] | None:
+        h, w = self.height, self.width
+        a0, a1 = max(0, int(min(x0, x1) - r - 1)), min(w, int(max(x0, x1) + r + 2))
+        b0, b1 = max(0, int(min(y0, y1) - r - 1)), min(h, int(max(y0, y1) + r + 2))
+        if a0 >= a1 or b0 >= b1:
+            return None
+        return slice(b0, b1), slice(a0, a1)
+
+    def _paint(self, win: tuple[slice, slice], dist: np.ndarray, r: float, temp_c: float) -> None:
+        """Composite a shape given the distance of each pixel centre to its outline (soft edge, cool rim)."""
+        cov = np.clip(np.float32(r + 0.5) - dist, 0.0, 1.0)
+        rim = np.clip(dist / np.float32(max(r, 0.5)), 0.0, 1.0)
+        target = np.float32(temp_c) - np.float32(0.3 * EDGE_COOLING_K) * rim * rim
+        cover, add = self._cover[win], self._robot_add[win]
+        add *= 1.0 - cov
+        add += cov * target
+        cover += cov * (1.0 - cover)
+
+    def _paint_disc(self, x: float, y: float, r: float, temp_c: float) -> None:
+        win = self._window_box(x, y, x, y, r)
+        if win is not None:
+            dist = np.hypot(self._xx[win] - np.float32(x), self._yy[win] - np.float32(y))
+            self._paint(win, dist, r, temp_c)
+
+    def _paint_bar(self, x0: float, y0: float, x1: float, y1: float, r: float, temp_c: float) -> None:
+        win = self._window_box(x0, y0, x1, y1, r)
+        if win is None:
+            return
+        px, py = self._xx[win] - np.float32(x0), self._yy[win] - np.float32(y0)
+        dx, dy = np.float32(x1 - x0), np.float32(y1 - y0)
+        length2 = float(dx * dx + dy * dy) or 1e-9
+        u = np.clip((px * dx + py * dy) / np.float32(length2), 0.0, 1.0)
+        dist = np.hypot(px - u * dx, py - u * dy)
+        self._paint(win, dist, r, temp_c)
+
+    def _draw_conveyor(self, img: np.ndarray, c: ConveyorSpec, t: float, ambient_c: float) -> None:
+        x0, y0, x1, y1 = c.rect
+        x0, x1, y0, y1 = x0 * self.sx, x1 * self.sx, y0 * self.sy, y1 * self.sy
+        belt = _rect_coverage(img.shape, x0, y0, x1, y1)
+        img += np.float32(c.belt_delta_k) * belt
+        along_x = c.direction in ("+x", "-x")
+        sign = 1.0 if c.direction.startswith("+") else -1.0
+        scale = self.sx if along_x else self.sy
+        spacing, length = c.spacing * scale, c.part_size[0] * scale
+        across = c.part_size[1] * (self.sy if along_x else self.sx)
+        start, stop = (x0, x1) if along_x else (y0, y1)
+        mid = 0.5 * (y0 + y1) if along_x else 0.5 * (x0 + x1)
+        offset = (sign * c.speed_px_s * scale * t) % spacing
+        pos = start - spacing + offset
+        temp = np.float32(ambient_c + c.part_delta_k)
+        while pos < stop + spacing:
+            a, b = max(start, pos - length / 2), min(stop, pos + length / 2)
+            if b > a:
+                if along_x:
+                    cov = _rect_coverage(img.shape, a, mid - across / 2, b, mid + across / 2)
+                else:
+                    cov = _rect_coverage(img.shape, mid - across / 2, a, mid + across / 2, b)
+                img += cov * (temp - img)
+            pos += spacing
 
     def _draw_object(self, img: np.ndarray, o: MovingObjectSpec, p: PathPoint) -> None:
         c, s = math.cos(p.heading), math.sin(p.heading)
@@ -280,7 +415,7 @@ class SceneRenderer:
             img[sl] += cov * (target - img[sl])
 
     def _draw_person(self, img: np.ndarray, k: int, person: PersonSpec, p: PathPoint,
-                     t: float) -> PersonTruth | None:
+                     t: float, robots: tuple[np.ndarray, np.ndarray] | None = None) -> PersonTruth | None:
         phase = self.sway_phase[k]
         # a person standing still still sways and breathes: a few centimetres
         x = p.x + 0.35 * self.sx * math.sin(2 * math.pi * t / 3.7 + phase[0])
@@ -313,8 +448,10 @@ class SceneRenderer:
         view *= keep[local]
         view += add[local]
         body = mask[local]
+        if robots is not None:  # the arm hides what it covers (by at least half)
+            body = body & (robots[0][region] < 0.5)
         if not body.any():
-            return None  # only a sliver at the edge: not in view
+            return None  # only a sliver at the edge, or hidden by the arm: not in view
         zones = tuple(name for name, zmask in self.zone_masks if np.any(zmask[region] & body))
         return PersonTruth(x=round(x, 3), y=round(y, 3), zones=zones)
 

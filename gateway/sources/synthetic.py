@@ -109,7 +109,12 @@ class SyntheticSource:
     def _build(self) -> None:
         c, sc = self.config, self.scenario
         h, w = self.height, self.width
-        self.renderer = SceneRenderer(sc, w, h, c.mounting_height_m, c.hfov_deg, c.seed, self.zones)
+        mount = sc.mounting_height_m if sc.mounting_height_m is not None else c.mounting_height_m
+        self.renderer = SceneRenderer(sc, w, h, mount, c.hfov_deg, c.seed, self.zones)
+        sw, sh = sc.scene_size
+        # camera moves (someone knocked the camera): from slot first on, the image is offset by (dx, dy) px
+        self.moves = sorted((round(ev.t * self.fps), ev.dx * w / sw, ev.dy * h / sh)
+                            for ev in sc.events if ev.kind == "camera_move")
         rng = np.random.default_rng([c.seed, 202])
         self.fpn = (FPN_PIXEL_K * rng.standard_normal((h, w))
                     + FPN_COLUMN_K * rng.standard_normal((1, w))
@@ -138,6 +143,8 @@ class SyntheticSource:
                 self.frozen[span] = True
             elif ev.kind == "ffc":
                 self.ffc_events.append((first, ev.duration_s))
+            elif ev.kind == "camera_move":
+                pass  # applied to the scene in _frame
             else:
                 for k in range(first, min(self.n_slots, first + ev.frames)):
                     self.frame_faults[k] = ev
@@ -265,6 +272,8 @@ class SyntheticSource:
             self._hold = None
         ambient = self.ambient_c(slot)
         scene, truth = self.renderer.render(t_scene, ambient)
+        if self.moves:
+            scene = self._moved(scene, local)
         fault = None
         telemetry = None
         if in_progress:
@@ -293,6 +302,18 @@ class SyntheticSource:
             meta["fault"] = fault
         return Frame(pixels=pixels, seq=self._seq, t=t, telemetry=telemetry, ffc_imminent=imminent,
                      ffc_in_progress=in_progress, truth=truth, meta=meta)
+
+    def _moved(self, scene: np.ndarray, local: int) -> np.ndarray:
+        """The scene as a camera moved by the camera_move events so far sees it (edges repeated)."""
+        dx = sum(m[1] for m in self.moves if m[0] <= local)
+        dy = sum(m[2] for m in self.moves if m[0] <= local)
+        ix, iy = round(dx), round(dy)
+        if ix == 0 and iy == 0:
+            return scene
+        h, w = scene.shape
+        cols = np.clip(np.arange(w) - ix, 0, w - 1)
+        rows = np.clip(np.arange(h) - iy, 0, h - 1)
+        return scene[rows[:, None], cols[None, :]]
 
     def _sense(self, scene: np.ndarray, slot: int) -> np.ndarray:
         """What the sensor reports for a scene: plus fixed pattern, offset, noise; TLinear-quantised."""
