@@ -45,6 +45,7 @@ def _ms(values: list[float]) -> str:
 def run(interface: str, channel: str, telegrams: int) -> None:
     profile = Profile()
     profile.canopen.interface, profile.canopen.channel, profile.canopen.node_id = interface, channel, NODE_ID
+    profile.canopen.store_parameters = False  # nothing stored in the working directory is merged in
     loop = asyncio.new_event_loop()
     threading.Thread(target=loop.run_forever, daemon=True).start()
 
@@ -85,6 +86,12 @@ def run(interface: str, channel: str, telegrams: int) -> None:
         start = time.perf_counter()
         node.sdo.upload(0x2003, 0)
         sdo.append(time.perf_counter() - start)
+    block = []
+    for _ in range(50):  # 0x1009, 22 bytes: initiate, start, 4 segments, ack, end, end response
+        start = time.perf_counter()
+        with node.sdo.open(0x1009, 0, "rb", block_transfer=True) as f:
+            f.read()
+        block.append(time.perf_counter() - start)
 
     asyncio.run_coroutine_threadsafe(pub.stop(), loop).result(10)
     network.disconnect()
@@ -94,6 +101,7 @@ def run(interface: str, channel: str, telegrams: int) -> None:
     print(f"[{interface}] telegram -> TPDO1 at the master: {_ms(latency)}; "
           f"lost {telegrams - len(latency)} of {telegrams}")
     print(f"[{interface}] SDO expedited upload round trip: {_ms(sdo)}")
+    print(f"[{interface}] SDO block upload of 22 bytes (0x1009): {_ms(block)}")
     if heartbeat:
         print(f"[{interface}] heartbeat interval (100 ms configured), at the master: {_ms(heartbeat)}")
 
