@@ -147,6 +147,8 @@ class Gateway:
         for pub in self.publishers:  # publishers that change the profile (CANopen SDO) go through us
             if hasattr(pub, "request_profile"):
                 pub.request_profile = lambda new, origin=pub.name: self.apply_profile(new, origin)
+            if hasattr(pub, "teach_refusal"):  # publishers that answer a teach-in start at once (CANopen SDO)
+                pub.teach_refusal = getattr(self.pipeline, "teach_refusal", None)
         self._stop = asyncio.Event()
         self._wake: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
