@@ -628,3 +628,59 @@ def test_the_final_stop_with_shutdown_is_sent_and_repeated_while_the_heartbeat_g
             proc.kill()
             proc.wait(5)
         network.disconnect()
+
+
+# --- teach-in end to end: the gateway in a child process, the controller starts it over SDO -----------------------
+
+def test_a_teach_in_started_from_the_canopen_command_object_runs_and_changes_the_identity(url, tmp_path):
+    import yaml
+
+    from gateway.events import read_events
+    from gateway.telegram import Flag
+    scenario = tmp_path / "empty.yaml"
+    scenario.write_text(yaml.safe_dump({"name": "empty", "duration_s": 600, "ffc_interval_s": 0, "people": []}))
+    events = tmp_path / "events.jsonl"
+    network = canopen.Network(can.Bus(interface="remote", channel=url))
+    network.NOTIFIER_CYCLE = 0.1
+    recorder = Recorder()
+    network.listeners.append(recorder)
+    network.connect()
+    node = network.add_node(NODE_ID, str(eds_path()))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gateway", "run", "--seconds", "60", "--set", "source.kind=synthetic",
+         "--set", f"source.synthetic.scenario={scenario}", "--set", "detector.kind=presence",
+         "--set", "detector.presence.teach_duration_s=5", "--set", f"data_dir={tmp_path}",
+         "--set", "canopen.enabled=true", "--set", "canopen.interface=remote", "--set", f"canopen.channel={url}",
+         "--set", f"canopen.node_id={NODE_ID}", "--set", "modbus.enabled=false", "--set", "web.enabled=false",
+         "--set", f"logging.event_log={events}"],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        recorder.wait(0x700 + NODE_ID, lambda m: m.data[0] == 0x7F, timeout=30)
+        identity = node.sdo[0x2009].raw
+        assert node.sdo[0x200A].raw == 0  # no taught model yet
+        deadline = time.monotonic() + 20
+        while True:  # refused (0x08000022) while the detector warms up
+            try:
+                node.sdo[0x2013].raw = 1
+                break
+            except SdoAbortedError as err:
+                assert err.code == 0x08000022 and time.monotonic() < deadline
+                time.sleep(0.5)
+        node.nmt.state = "OPERATIONAL"
+        since = time.time()
+        teaching = recorder.wait(0x280 + NODE_ID, lambda m: m.data[3] & Flag.TEACHING, since=since, timeout=10)
+        assert recorder.wait(0x180 + NODE_ID, since=teaching.timestamp).data[0] == 0  # STOP while teaching
+        deadline = time.monotonic() + 20
+        while node.sdo[0x200A].raw == 0:
+            assert time.monotonic() < deadline, "no taught model after the teach-in"
+            time.sleep(0.5)
+        assert node.sdo[0x2009].raw != identity  # registers 8-9 / 0x2009: a re-teach is visible to the PLC
+        proc.terminate()
+        assert proc.wait(20) == 0, proc.stderr.read()
+        taught = [e for e in read_events(events) if e["kind"] == "teach_in"]
+        assert taught and taught[-1]["source"] == "canopen sdo"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+        network.disconnect()
