@@ -5,6 +5,10 @@ Run: `python benchmarks/bench_web.py [--seconds 5]` (or `thermal-gateway bench w
 2. Rendering /metrics: µs per scrape.
 3. A real gateway (synthetic camera, real time, Modbus off) runs for --seconds with one WebSocket client
    and one /healthz poller on 127.0.0.1: live messages per second received, /healthz round trip p50/p99.
+4. Never-reading live-view clients (--flood N, web.live_max_clients = --flood-limit, default the profile's
+   16): a real gateway with Modbus on runs in a thread; a pymodbus client polls every 10 ms for --seconds
+   without, then with N raw WebSocket connections that never read: Modbus round trip p50/p99/max, process
+   RSS, connections refused (503) and dropped as too slow.
 Prints figures; asserts nothing (speed depends on the machine and what else runs on it).
 """
 
@@ -107,12 +111,85 @@ async def bench_running(seconds: float) -> None:
           f"({len(rtts)} requests)")
 
 
+def _rss_mib() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def _never_reading_client(port: int):
+    import base64
+    import os
+    import socket
+    s = socket.socket()
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    s.connect(("127.0.0.1", port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    s.sendall((f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+               f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+    return s
+
+
+def bench_flood(n: int, seconds: float, limit: int | None) -> None:
+    import threading
+
+    from pymodbus.client import ModbusTcpClient
+    modbus_port = _free_port()
+    profile = load_profile(ROOT / "profiles/demo.yaml", [
+        f"web.port={_free_port()}", f"modbus.port={modbus_port}", "logging.event_log=''",
+        "source.synthetic.speed=1", *([f"web.live_max_clients={limit}"] if limit else [])])
+    gateway = Gateway(profile)
+    thread = threading.Thread(target=lambda: asyncio.run(gateway.run()), daemon=True)
+    thread.start()
+    client = ModbusTcpClient("127.0.0.1", port=modbus_port)
+    for _ in range(100):
+        if client.connect():
+            break
+        time.sleep(0.1)
+
+    def poll(duration: float) -> list[float]:
+        rtts, end = [], time.monotonic() + duration
+        while time.monotonic() < end:
+            t0 = time.perf_counter()
+            client.read_input_registers(0, count=28, device_id=1)
+            rtts.append(time.perf_counter() - t0)
+            time.sleep(0.01)
+        return sorted(rtts)
+
+    def figures(rtts: list[float]) -> str:
+        p99 = rtts[min(len(rtts) - 1, int(0.99 * len(rtts)))]
+        return (f"p50 {statistics.median(rtts) * 1000:.2f} ms, p99 {p99 * 1000:.2f} ms, max {rtts[-1] * 1000:.2f} ms"
+                f" ({len(rtts)} reads)")
+
+    time.sleep(1.0)
+    quiet = poll(seconds)
+    rss0 = _rss_mib()
+    socks = [_never_reading_client(profile.web.port) for _ in range(n)]
+    flooded = poll(seconds)
+    rss1 = _rss_mib()
+    server = gateway.publisher("web")
+    print(f"Modbus without live clients: {figures(quiet)}")
+    print(f"Modbus with {n} never-reading live clients (limit {server.max_clients}): {figures(flooded)}; "
+          f"RSS {rss0:.0f} -> {rss1:.0f} MiB; {server.live_refused} refused, {server.slow_dropped} dropped as too "
+          f"slow, {len(server._clients)} still connected")
+    for s in socks:
+        s.close()
+    client.close()
+    gateway._loop.call_soon_threadsafe(gateway.request_stop)
+    thread.join(timeout=10)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=5.0)
+    parser.add_argument("--flood", type=int, default=400, metavar="N", help="never-reading live clients (0 = skip)")
+    parser.add_argument("--flood-limit", type=int, default=None, metavar="N", help="web.live_max_clients for it")
     args = parser.parse_args(argv)
     bench_build()
     asyncio.run(bench_running(args.seconds))
+    if args.flood:
+        bench_flood(args.flood, args.seconds, args.flood_limit)
 
 
 if __name__ == "__main__":

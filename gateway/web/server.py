@@ -33,6 +33,7 @@ import math
 import os
 import re
 import secrets
+import socket
 import stat
 import struct
 import sys
@@ -78,6 +79,7 @@ CLIENT_HEADER = "X-Gateway-Client"  # a custom header makes every write a non-si
 LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
 SLOW_CLIENT_SKIPS = 20  # live messages a client left untaken in a row (2 s at 10 Hz): it is dropped
 MAX_SEND_BUFFER = 256 * 1024  # bytes waiting in one client's transport: beyond this it is dropped
+LIVE_SNDBUF = 128 * 1024  # kernel send buffer of a live-view socket (about three messages)
 TEACH_CONFIRMATION = "the cell is empty and the machinery runs its normal cycle"
 
 
@@ -1093,6 +1095,10 @@ class WebServer:
             return self._refuse(503, f"the live view serves at most {self.max_clients} clients "
                                      "(web.live_max_clients)")
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096, compress=False)  # deflate costs loop time
+        sock = request.transport.get_extra_info("socket") if request.transport is not None else None
+        if sock is not None:  # a small kernel buffer: a peer that does not read shows up (and goes) in seconds
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, LIVE_SNDBUF)
         await ws.prepare(request)
         client = _LiveClient(ws, self.can_write(request), request.transport)
         self._clients.add(client)
