@@ -647,3 +647,73 @@ zone_sets:
         assert saved["zones"][0]["name"] == "robot"  # set 0 untouched
         assert "# the robot loads at the left" in profile_file.read_text()
         assert gt.on_loop(lambda: gt.gateway.profile.fences[0].line[0]) == (70.0, 0.0)
+
+
+# --- pure: ISO 13855, floor homography, Host names, token sources ------------------------------------
+
+def test_iso13855_parallel_approach_c_t1_and_an_empty_stopping_time():
+    from gateway import iso13855 as iso
+    assert iso.intrusion_c_mm(0) == 1200 and iso.intrusion_c_mm(500) == 1000 and iso.intrusion_c_mm(1000) == 850
+    assert iso.intrusion_c_mm(900) == 850  # 1200 - 360 = 840: at least 850
+    with pytest.raises(iso.Iso13855Error, match="height_mm"):
+        iso.intrusion_c_mm(1200)
+    assert iso.response_time_s(0.115, 0.002, 0.010, 0.004) == pytest.approx(2 * 0.115 + 0.002 + 0.010 + 0.004)
+    r = iso.minimum_distance(iso.Inputs(frame_period_s=0.115, processing_p99_s=0.002, stopping_time_s=0.3,
+                                        plc_poll_s=0.01, plc_cycle_s=0.004, height_mm=0))
+    assert r.s_mm == pytest.approx(1600 * (0.246 + 0.3) + 1200) and r.c_mm == 1200
+    for bad in (None, float("nan"), -0.1, "0.3"):
+        with pytest.raises(iso.Iso13855Error, match="stopping_time_s"):
+            iso.minimum_distance(iso.Inputs(frame_period_s=0.115, processing_p99_s=0.002, stopping_time_s=bad))
+    square = [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0)]
+    ok = iso.check_zone(square, (2.0, 2.0), 1900.0)
+    assert ok["ok"] and ok["inside"] and ok["distance_mm"] == 2000.0
+    short = iso.check_zone(square, (1.0, 2.0), 1900.0)
+    assert not short["ok"] and short["shortfall_mm"] == 900.0 and "too close" in short["message"]
+    outside = iso.check_zone(square, (5.0, 2.0), 100.0)
+    assert not outside["ok"] and not outside["inside"] and "outside" in outside["message"]
+
+
+def test_floor_homography_reproduces_gateway_geometry():
+    from gateway.geometry import pixel_to_floor
+    from gateway.profile import profile_from_dict
+    from gateway.web.server import apply_homography, floor_homography
+    assert floor_homography(profile_from_dict({}), (120, 160)) is None  # no mounting: pixels only
+    for tilt in (0.0, 25.0, 50.0):
+        profile = profile_from_dict({"mounting": {"height_m": 3.2, "tilt_deg": tilt}})
+        hm = floor_homography(profile, (120, 160))
+        assert hm is not None
+        for x, y in ((0, 119), (80, 100), (159, 90), (40, 70)):
+            try:
+                expected = pixel_to_floor(profile.mounting, (120, 160), x, y)
+            except ValueError:
+                continue
+            assert apply_homography(hm, x, y) == pytest.approx(expected, abs=1e-6)
+
+
+def test_host_names_and_the_allow_list():
+    from gateway.profile import WebConfig
+    from gateway.web.server import allowed_host_names, host_allowed, host_name
+    assert host_name("127.0.0.1:8080") == "127.0.0.1" and host_name("[::1]:8080") == "::1"
+    assert host_name("Cell7.Plant.Example.") == "cell7.plant.example" and host_name("::1") == "::1"
+    allowed = allowed_host_names(WebConfig(allowed_hosts=["cell7.plant.example"]))
+    assert {"localhost", "127.0.0.1", "::1", "cell7.plant.example"} <= allowed
+    assert not host_allowed("evil.example", allowed, wildcard_bind=False)
+    assert not host_allowed("192.168.1.20", allowed, wildcard_bind=False)
+    assert host_allowed("192.168.1.20", allowed, wildcard_bind=True)  # bound to every address: an IP literal
+    assert not host_allowed("evil.example", allowed, wildcard_bind=True)  # but never a name it was not given
+
+
+def test_token_sources_in_order_environment_file_digest_clear(tmp_path):
+    import hashlib
+
+    from gateway.profile import WebConfig
+    from gateway.web.server import token_digest, token_secret
+    sha = lambda t: hashlib.sha256(t.encode()).digest()  # noqa: E731
+    f = tmp_path / "t"
+    f.write_text("from-file\n")
+    cfg = WebConfig(token="clear", token_sha256=sha("digest").hex(), token_file=str(f))
+    assert token_digest(cfg, {"THERMAL_GATEWAY_TOKEN": "env"}) == sha("env")
+    assert token_digest(cfg, {}) == sha("from-file") and token_secret(cfg, {}) == "from-file"
+    assert token_digest(WebConfig(token="clear", token_sha256=sha("digest").hex()), {}) == sha("digest")
+    assert token_secret(WebConfig(token_sha256=sha("digest").hex()), {}) == ""  # the digest cannot be sent
+    assert token_digest(WebConfig(token="clear"), {}) == sha("clear") and token_digest(WebConfig(), {}) is None
