@@ -109,6 +109,7 @@ class Pipeline:
         self._zones_key: tuple | None = None
         self._layout_problem = ""  # check_layout on the real frame size failed (CONFIG_ERROR)  # (shape, active set, previous set) last given to configure_zones
         self.teaching: _Teaching | None = None
+        self._identity: tuple[tuple[int, int], int, int] | None = None
         self.taught = None  # the TaughtModel in use (gateway.detection.teach), None = none
         self._taught_at: str | None = None
         self._teach_problem = ""  # a stored model that cannot be used (CONFIG_ERROR)
@@ -243,7 +244,22 @@ class Pipeline:
     @property
     def identity(self) -> int:
         """The configuration identity in registers 8-9: profile CRC, and the taught model when one is in use."""
-        return config_identity(self.profile.crc32(), self.taught.sha256 if self.taught is not None else None)
+        return self._identities()[0]
+
+    @property
+    def teach_crc(self) -> int:
+        """CRC-32 of the taught cell model in use, 0 = none (Telegram.teach_crc)."""
+        return self._identities()[1]
+
+    def _identities(self) -> tuple[int, int]:
+        # the profile CRC (~0.1 ms) and the model's SHA-256 (over every array) are computed once per change
+        key = (id(self.profile), id(self.taught))
+        if self._identity is None or self._identity[0] != key:
+            m = self.taught
+            sha = m.sha256 if m is not None else None
+            teach_crc = m.crc32 if m is not None else 0
+            self._identity = (key, config_identity(self.profile.crc32(), sha), teach_crc)
+        return self._identity[1], self._identity[2]
 
     def _teach_conditions(self, conditions: int, messages: dict[int, str]) -> int:
         if self._teach_problem:
@@ -375,7 +391,7 @@ class Pipeline:
         flags = telegram.flags | (Flag.TEACHING if self.teaching is not None else 0)
         telegram = dataclasses.replace(
             telegram, flags=int(flags), profile_crc=self.identity,
-            teach_crc=self.taught.crc32 if self.taught is not None else 0,
+            teach_crc=self.teach_crc,
             fence_counts=self.zone_map.fence_counts())
         self.last_telegram = telegram
         return telegram
