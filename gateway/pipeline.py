@@ -109,7 +109,7 @@ class Pipeline:
         self._zones_key: tuple | None = None
         self._layout_problem = ""  # check_layout on the real frame size failed (CONFIG_ERROR)  # (shape, active set, previous set) last given to configure_zones
         self.teaching: _Teaching | None = None
-        self._identity: tuple[tuple[int, int], int, int] | None = None
+        self._identity: tuple[tuple[int, int], int, int, str | None] | None = None
         self.taught = None  # the TaughtModel in use (gateway.detection.teach), None = none
         self._taught_at: str | None = None
         self._teach_problem = ""  # a stored model that cannot be used (CONFIG_ERROR)
@@ -176,8 +176,8 @@ class Pipeline:
         return {
             "mode": self._teach_mode(),
             "teaching": self.teaching is not None,
-            "sha256": m.sha256.hex() if m is not None else None,
-            "crc32": f"{m.crc32:#010x}" if m is not None else None,
+            "sha256": self.teach_sha256,
+            "crc32": f"{self.teach_crc:#010x}" if m is not None else None,
             "frames": int(m.frames) if m is not None else None,
             "duration_s": float(m.duration_s) if m is not None else None,
             "taught_at": self._taught_at if m is not None else None,
@@ -258,8 +258,14 @@ class Pipeline:
             m = self.taught
             sha = m.sha256 if m is not None else None
             teach_crc = m.crc32 if m is not None else 0
-            self._identity = (key, config_identity(self.profile.crc32(), sha), teach_crc)
+            self._identity = (key, config_identity(self.profile.crc32(), sha), teach_crc, sha.hex() if sha else None)
         return self._identity[1], self._identity[2]
+
+    @property
+    def teach_sha256(self) -> str | None:
+        """SHA-256 (hex) of the taught cell model in use, None = none."""
+        self._identities()
+        return self._identity[3]  # type: ignore[index]
 
     def _teach_conditions(self, conditions: int, messages: dict[int, str]) -> int:
         if self._teach_problem:
