@@ -31,3 +31,16 @@ def test_the_metrics_table_matches_what_metrics_serves(shared_data):
     documented = set(re.findall(r"`(thermal_gateway_[a-z_]+)", doc)) - {"thermal_gateway_"}
     assert sorted(own - documented) == []  # every metric is documented
     assert sorted(documented - own) == []  # and the document names no metric that does not exist
+
+
+def test_the_limits_and_headers_stated_here_are_the_servers():
+    from gateway.web import server as srv
+    doc = " ".join(DOC.read_text().split())
+    assert f"{srv.MAX_POLYGON_POINTS} points per polygon" in doc
+    assert f"at most **{srv.MAX_PROPOSALS} validated proposals**" in doc
+    assert f"{srv.MAX_BODY // 1024} KiB" in doc and f"{srv.MAX_FENCES} fences" in doc
+    assert f"`{srv.CLIENT_HEADER}`" in doc and f"`${srv.TOKEN_ENV}`" in doc
+    assert f"{srv.SLOW_CLIENT_SKIPS} messages in a row" in doc
+    assert f"{srv.LIVE_SNDBUF // 1024} KiB kernel send buffer" in doc and f"{srv.MAX_SEND_BUFFER // 1024} KiB waiting" in doc
+    from gateway.profile import WebConfig
+    assert f"(default {WebConfig().live_max_clients};" in doc
