@@ -27,7 +27,7 @@ from gateway.detection import Detection, Detector, make_detector
 from gateway.events import EventLog
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
-from gateway.layout import DEFAULT_SHAPE, check_layout, layout_shape  # noqa: F401 (DEFAULT_SHAPE re-exported)
+from gateway.layout import DEFAULT_SHAPE, blanking_mask, check_layout, layout_shape  # noqa: F401 (DEFAULT_SHAPE re-exported)
 from gateway.profile import Profile, ProfileError
 from gateway.protection import ProtectionDiff, protection_changes
 from gateway.safety import SafetyLogic
@@ -106,8 +106,8 @@ class Pipeline:
         self._pending: Commands | None = None
         self._occupied: dict[tuple[int, int], list[float]] = {}
         self._resolved: tuple[ResolvedZoneSet, ...] | None = None
-        self._zones_key: tuple | None = None
-        self._layout_problem = ""  # check_layout on the real frame size failed (CONFIG_ERROR)  # (shape, active set, previous set) last given to configure_zones
+        self._zones_key: tuple | None = None  # (shape, active set, previous set, map) given to configure_zones
+        self._layout_problem = ""  # check_layout on the real frame size failed (CONFIG_ERROR)
         self.teaching: _Teaching | None = None
         self._identity: tuple[tuple[int, int], int, int, str | None] | None = None
         self.taught = None  # the TaughtModel in use (gateway.detection.teach), None = none
@@ -238,7 +238,7 @@ class Pipeline:
         self._taught_at = _mtime_iso(path)
         self._teach_problem = ""
         self._emit("teach_in", now, source=teaching.source, duration_s=round(now - teaching.start_t, 3),
-                   frames=teaching.frames, sha256=model.sha256.hex(), path=str(path),
+                   frames=teaching.frames, sha256=self.teach_sha256, path=str(path),
                    identity=f"{self.identity:#010x}")
 
     @property
@@ -300,10 +300,7 @@ class Pipeline:
         for si in sets:
             if si >= len(configs):
                 continue
-            polys = list(self.profile.detector.presence.mask) + list(configs[si].masks)
-            b = np.zeros(shape, dtype=bool)
-            for poly in polys:
-                b |= polygon_mask([tuple(p) for p in poly], shape)
+            b = blanking_mask(self.profile, si, shape)
             # while switching, only what both sets blank stays blank: the stricter of the two
             blanking = b if blanking is None else (blanking & b)
             g = np.zeros(shape, dtype=bool)
