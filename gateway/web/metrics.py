@@ -62,6 +62,8 @@ class GatewayCollector(Collector):
         events = g.events
         yield CounterMetricFamily(f"{PREFIX}_event_log_write_errors", "Failed writes of the persisted event log",
                                   value=getattr(events, "write_errors", 0))
+        yield CounterMetricFamily(f"{PREFIX}_event_log_dropped_events", "Events lost because the disk refused them",
+                                  value=getattr(events, "dropped_events", 0))
         persist_ok = getattr(events, "persist_ok", None)
         if persist_ok is None:  # until the event log says so itself: nothing failed, or it was retried
             persist_ok = not (getattr(events, "write_errors", 0) and getattr(events, "_pending", None))

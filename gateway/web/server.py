@@ -736,7 +736,9 @@ class WebServer:
         persist_ok = getattr(events, "persist_ok", None)
         if persist_ok is False or (persist_ok is None and getattr(events, "_pending", None)
                                    and getattr(events, "write_errors", 0)):
-            reasons.append(f"the event log cannot be written ({getattr(events, 'write_errors', 0)} write errors)")
+            detail = getattr(events, "last_write_error", "")
+            reasons.append(f"the event log cannot be written ({getattr(events, 'write_errors', 0)} write errors"
+                           f"{': ' + detail if detail else ''}, {getattr(events, 'dropped_events', 0)} events lost)")
         return reasons
 
     async def healthz(self, request: web.Request) -> web.Response:
