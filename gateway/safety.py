@@ -34,30 +34,6 @@ OCCUPANCY_FAULTS = (Fault.NO_FRAME | Fault.FROZEN_STREAM | Fault.INVALID_FRAME |
                     | Fault.DETECTOR_ERROR | Fault.CAMERA_TAMPERED | Fault.CAMERA_LOST | Fault.CAMERA_OVERHEAT
                     | Fault.CONFIG_ERROR | Fault.SHUTDOWN | Fault.TEACH_REQUIRED | Fault.SCENE_SHIFT)
 
-# ISO 13855 approach speeds and intrusion distance for a body approaching a protective field.
-K_WALKING_MM_S = 1600.0
-C_DEFAULT_MM = 850.0
-
-
-def minimum_distance_mm(response_time_s: float, stopping_time_s: float, c_mm: float = C_DEFAULT_MM,
-                        k_mm_s: float = K_WALKING_MM_S) -> float:
-    """ISO 13855 minimum distance S = K * (t1 + t2) + C, in mm.
-
-    t1 = this sensor's response time (frame period + processing), t2 = the machine's stopping time
-    (measured on the machine, including its controller). K = 1600 mm/s walking speed, C = 850 mm reach
-    when nothing limits reaching over or through. Both times must be >= 0.
-    """
-    if response_time_s < 0 or stopping_time_s < 0:
-        raise ValueError("response_time_s and stopping_time_s must be >= 0")
-    return k_mm_s * (response_time_s + stopping_time_s) + c_mm
-
-
-def response_time_s(fps: float, processing_s: float) -> float:
-    """Worst-case sensor response: one frame period (a person may arrive just after a capture) + processing."""
-    if fps <= 0:
-        raise ValueError("fps must be > 0")
-    return 1.0 / fps + processing_s
-
 
 class _FaultLatch:
     """One fault bit: raised at once with its condition, cleared after `fault_clear_s` without it."""

@@ -8,7 +8,7 @@ from gateway.commands import Commands
 from gateway.events import EventLog
 from gateway.faults import Fault
 from gateway.profile import SafetyConfig
-from gateway.safety import OCCUPANCY_FAULTS, SafetyLogic, minimum_distance_mm, response_time_s
+from gateway.safety import OCCUPANCY_FAULTS, SafetyLogic
 from gateway.telegram import Flag, SafetyState
 from gateway.zones import Occupancy, ZoneOccupancy, ZoneSpec
 
@@ -423,19 +423,6 @@ def test_a_set_whose_zone_misses_the_frame_is_a_config_error():
 
 
 # --- timing helpers -------------------------------------------------------------------------------
-
-def test_minimum_distance_follows_iso_13855():
-    assert minimum_distance_mm(0.2, 0.3) == pytest.approx(1600 * 0.5 + 850)
-    assert minimum_distance_mm(0.0, 0.0, c_mm=0) == 0
-    with pytest.raises(ValueError):
-        minimum_distance_mm(-1, 0)
-
-
-def test_response_time_is_a_frame_period_plus_processing():
-    assert response_time_s(8.7, 0.002) == pytest.approx(1 / 8.7 + 0.002)
-
-
-# --- docs/safety.md is checked against the code -----------------------------------------------------
 
 def test_the_fault_table_in_the_docs_is_the_one_of_the_code():
     from pathlib import Path
