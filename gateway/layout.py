@@ -9,7 +9,8 @@ naming the key path (`zone_sets[1].zones[0].polygon: ...`). What it refuses (doc
 - a protective or warning zone smaller than the smallest person the detector reports, or smaller than its
   own `min_blob_px` (it could never trip), or whose `min_blob_px` is larger than that smallest person;
 - blanking masks (detector.presence.mask + the set's masks) that leave less of a protective zone unblanked
-  than it needs to trip.
+  than it needs to trip;
+- a fence of zero length or wholly outside the frame (it could never count).
 `layout_shape(profile)` is the frame size a profile is checked against before any frame exists.
 """
 
@@ -215,3 +216,30 @@ def check_layout(profile: Profile, shape: tuple[int, int] | None = None) -> None
                     raise ProfileError(f"{_masks_path(profile, si)}: blanking covers {what} of protective zone "
                                        f"{zone.name!r} ({zone.pixels} px; it needs {zone.min_blob_px} px to "
                                        "trip); a mask never silently disables a protective zone")
+    for fi, fence in enumerate(profile.fences):
+        (x0, y0), (x1, y1) = fence.line
+        if fence.normalized:
+            x0, y0, x1, y1 = x0 * w, y0 * h, x1 * w, y1 * h
+        if (x0, y0) == (x1, y1):
+            raise ProfileError(f"fences[{fi}].line: fence {fence.name!r} has zero length")
+        if not _segment_meets_frame((x0, y0), (x1, y1), w, h):
+            raise ProfileError(f"fences[{fi}].line: fence {fence.name!r} lies outside the {w}x{h} frame")
+
+
+def _segment_meets_frame(a: tuple[float, float], b: tuple[float, float], w: int, h: int) -> bool:
+    """Does segment a-b touch the frame rectangle [0, w] x [0, h]? (Liang-Barsky clipping.)"""
+    t0, t1 = 0.0, 1.0
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    for p, q in ((-dx, a[0]), (dx, w - a[0]), (-dy, a[1]), (dy, h - a[1])):
+        if p == 0:
+            if q < 0:
+                return False
+            continue
+        r = q / p
+        if p < 0:
+            t0 = max(t0, r)
+        else:
+            t1 = min(t1, r)
+        if t0 > t1:
+            return False
+    return True

@@ -88,3 +88,11 @@ def test_the_cli_check_refuses_a_bad_layout_with_exit_2(tmp_path: Path) -> None:
     res = subprocess.run([sys.executable, "-m", "gateway", "check", str(bad)], cwd=ROOT, capture_output=True,
                          text=True, timeout=60)
     assert res.returncode == 2 and "zones[0].rect: protective zone 'robot' covers 25 px" in res.stderr
+
+
+def test_a_fence_of_zero_length_or_outside_the_frame_is_refused() -> None:
+    refused({"zones": [ROBOT], "fences": [{"name": "door", "line": [[10, 10], [10, 10]]}]},
+            r"^fences\[0\]\.line: fence 'door' has zero length")
+    refused({"zones": [ROBOT], "fences": [{"name": "door", "line": [[200, 0], [300, 120]]}]},
+            r"^fences\[0\]\.line: fence 'door' lies outside the 160x120 frame")
+    check_layout(profile_from_dict({"zones": [ROBOT], "fences": [{"name": "door", "line": [[-10, 60], [170, 60]]}]}))
