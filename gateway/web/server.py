@@ -51,6 +51,7 @@ from gateway import iso13855
 from gateway.events import read_events, write_csv
 from gateway.faults import FAULTS, fault_names
 from gateway.profile import (
+    MAX_POLYGON_POINTS,  # the schema's cap, checked here before anything is parsed
     MAX_ZONES,
     Profile,
     ProfileError,
@@ -71,7 +72,6 @@ COOKIE = "gateway_token"
 MAX_BODY = 256 * 1024
 PROPOSAL_TTL_S = 600.0
 MAX_PROPOSALS = 8  # validated, not yet applied edits kept at once (the oldest goes first)
-MAX_POLYGON_POINTS = 256  # per zone or mask polygon from the editor: a hand-drawn zone needs far fewer
 MAX_FENCES = 16
 ROLE_ORDER = ("protective", "warning", "monitor")
 TOKEN_ENV = "THERMAL_GATEWAY_TOKEN"
