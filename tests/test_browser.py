@@ -119,6 +119,17 @@ def test_page_loads_offline_shows_the_live_image_and_is_read_only_without_token(
             assert "not certified" in page.text_content("#tab-iso")
             page.click("button[data-tab=events]")
             page.wait_for_function("document.querySelectorAll('#ev-table tbody tr').length > 0", timeout=5000)
+            assert page.eval_on_selector_all("#fence-table tbody tr", "rs => rs.map(r => r.dataset.fence)") == [
+                "cell-entry"]
+            gt.on_loop(lambda: [gt.gateway.events.emit("zone_entry", zone="robot", track=i) for i in range(120)])
+            page.click("#ev-refresh")
+            page.wait_for_function("document.getElementById('ev-page').textContent.startsWith('1–50 of ')")
+            assert page.eval_on_selector_all("#ev-table tbody tr", "rs => rs.length") == 50
+            assert page.text_content("#ev-table tbody tr td:nth-child(3)") == "robot"  # the zone column
+            page.click("#ev-older")
+            page.wait_for_function("document.getElementById('ev-page').textContent.startsWith('51–100 of ')")
+            page.select_option("#ev-kind", "startup")
+            page.wait_for_function("document.getElementById('ev-page').textContent === '1–1 of 1 (newest first)'")
             first_time = page.text_content("#ev-table tbody tr td")
             assert "T" not in first_time and len(first_time) == 23  # local time, not ISO UTC
             assert page.is_hidden("#reset")  # restart auto: never waiting for a reset
@@ -259,6 +270,13 @@ def test_a_zone_drawn_and_saved_in_the_page_drives_the_modbus_zone_clear_bits(br
             op.screenshot("web-live-new-zone.png")
             changed = [e for e in gt.gateway.events.recent if e["kind"] == "profile_changed"]
             assert changed and changed[-1]["zones"] == ["right"] and changed[-1]["lost"] == lost
+            page.click("button[data-tab=events]")
+            page.select_option("#ev-kind", "profile_changed")
+            page.wait_for_selector("#ev-table tbody tr[data-kind=profile_changed] details")
+            page.click("#ev-table tbody tr[data-kind=profile_changed] details summary")
+            geometry = page.text_content("#ev-table tbody tr[data-kind=profile_changed] details pre")
+            assert "robot: before" in geometry and "after none" in geometry
+            op.screenshot("web-event-profile-changed.png")
             assert "right" in profile_file.read_text()
             assert http("GET", gt.url("/healthz"))[0] == 200
             assert op.errors == [] and op.offsite() == []
