@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -367,16 +368,14 @@ class BlockPoller(threading.Thread):
 
 def mbpoll_blocks(text: str) -> list[list[int]]:
     """The 28-register blocks in mbpoll's output (`[i]: value` lines, one group per poll)."""
-    blocks, current = [], []
-    for line in text.splitlines():
-        m = re.match(r"\[(\d+)\]:\s+(-?\d+)", line.strip())
-        if m:
-            index, value = int(m.group(1)), int(m.group(2)) & 0xFFFF
-            if index == 0:
-                current = []
-            current.append(value)
-            if index == 27:
-                blocks.append(current)
+    blocks, current = [], {}
+    for m in re.finditer(r"\[(\d+)\]:\s+(\d+)", text):
+        index, value = int(m.group(1)), int(m.group(2))
+        if index == 0:
+            current = {}
+        current[index] = value
+        if index == 27 and sorted(current) == list(range(28)):
+            blocks.append([current[i] for i in range(28)])
     return blocks
 
 
@@ -403,9 +402,10 @@ def test_every_poller_reads_the_shutdown_stop_before_its_connection_closes(tmp_p
             pollers = [BlockPoller(port) for _ in range(4)]
             for p in pollers:
                 p.start()
-            mb = subprocess.Popen([mbpoll, "-m", "tcp", "-a", "1", "-0", "-t", "3", "-r", "0", "-c", "28",
-                                   "-l", "20", "-p", str(port), "127.0.0.1"],
-                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            line_buffered = ["stdbuf", "-oL"] if shutil.which("stdbuf") else []  # whole lines, even when killed
+            mb = subprocess.Popen([*line_buffered, mbpoll, "-m", "tcp", "-a", "1", "-0", "-t", "3", "-r", "0",
+                                   "-c", "28", "-l", "20", "-p", str(port), "127.0.0.1"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
             assert all(p.connected.wait(10) for p in pollers)
             time.sleep(1.0)  # running and polled
             proc.send_signal(sig)
