@@ -272,6 +272,11 @@ def test_0x1016_declares_one_consumer_and_watches_it_and_zero_length_frames_are_
         time.sleep(0.05)
     assert not cell.child.take()["external_faults"] & Fault.CAN_HEARTBEAT_LOST
     assert cell.child.call("stats")["frames_refused"] >= 12
+    for _ in range(8):  # rewriting the same entry (or any other object) does not restart the watch
+        sdo[0x1016][1].raw = (CONTROLLER_ID << 16) | 300
+        sdo[0x1006].raw = 10000
+        time.sleep(0.06)
+    assert cell.child.take()["external_faults"] & Fault.CAN_HEARTBEAT_LOST
 
 
 # --- 0x2011: the active zone set ---------------------------------------------------------------------------
@@ -513,6 +518,8 @@ def test_pdo_cob_ids_are_writable_through_the_masters_save_and_bit_31_disables(c
     cell.recorder.wait(0x190, since=since)
     assert cell.recorder.of(0x180 + NODE_ID, since) == []
     assert cell.abort_code(lambda: setattr(node.sdo[0x1800][1], "raw", 0x1B0)) == 0x06090030  # enabled: no change
+    for restricted in (0x701, 0x080 - 1, 0x5A0, 0x7E5):  # heartbeat, NMT range, SDO, LSS
+        assert cell.abort_code(lambda c=restricted: setattr(node.sdo[0x1801][1], "raw", 0x80000000 | c)) == 0x06090030
     node.sdo[0x1801][1].raw = 0x80000000 | (0x280 + NODE_ID)  # disable TPDO2
     time.sleep(0.3)
     quiet = time.time()

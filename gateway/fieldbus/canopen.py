@@ -122,6 +122,15 @@ def decode_tpdo(pdo_map: pdo.PdoMap, data: bytes | bytearray, node_id: int) -> d
     return out
 
 
+RESTRICTED_COB_IDS = ((0x000, 0x07F), (0x101, 0x180), (0x581, 0x5FF), (0x601, 0x67F), (0x6E0, 0x6FF),
+                      (0x701, 0x77F), (0x780, 0x7FF))
+
+
+def restricted_cob_id(cob_id: int) -> bool:
+    """CiA 301's restricted COB-IDs (NMT, SYNC/EMCY range start, SRDO, SDO, LSS, heartbeat): no PDO may use them."""
+    return any(lo <= cob_id <= hi for lo, hi in RESTRICTED_COB_IDS)
+
+
 def machine_serial(path: str = "/etc/machine-id") -> int:
     """0x1018 sub 4 when the profile sets none: CRC-32 of the machine ID (stable per installation), 0 if absent."""
     try:
@@ -579,13 +588,24 @@ class CanopenPublisher:
         return value
 
     def _apply_all(self) -> None:
-        self._apply_heartbeat(self._param(PRODUCER_HEARTBEAT, 0))
-        self._apply_consumer(self._param(CONSUMER_HEARTBEAT, 1))
-        for n in range(len(self.tpdos)):
-            self._apply_tpdo(n)
-        self._emcy_out.inhibit_s = self._param(EMCY_INHIBIT, 0) / 10000.0
-        self._apply_srdo()
+        for index in (PRODUCER_HEARTBEAT, CONSUMER_HEARTBEAT, *TPDO_COMM, EMCY_INHIBIT, srdo.COMM_INDEX):
+            self._apply(index)
         self._route()
+
+    def _apply(self, index: int) -> None:
+        """Put a changed communication parameter into effect (only what it touches: a write to one object
+        must not re-arm the heartbeat consumer or restart another timer)."""
+        if index == PRODUCER_HEARTBEAT:
+            self._apply_heartbeat(self._param(PRODUCER_HEARTBEAT, 0))
+        elif index == CONSUMER_HEARTBEAT:
+            self._apply_consumer(self._param(CONSUMER_HEARTBEAT, 1))
+        elif index in TPDO_COMM:
+            self._apply_tpdo(TPDO_COMM.index(index))
+        elif index == EMCY_INHIBIT:
+            self._emcy_out.inhibit_s = self._param(EMCY_INHIBIT, 0) / 10000.0
+        elif index in (srdo.COMM_INDEX, srdo.CONFIG_VALID_INDEX):
+            self._apply_srdo()
+        self._route()  # COB-IDs: 0x1005, 0x1016, 0x1400
 
     def _route(self) -> None:
         """COB-ID -> handler for what this node receives now (its node-ID, 0x1005, 0x1016, 0x1400)."""
@@ -885,23 +905,25 @@ class CanopenPublisher:
         elif index == ERROR_BEHAVIOUR and value not in (0, 1, 2):
             raise SdoAbort(abort.VALUE_RANGE)
         elif index in (*TPDO_COMM, RPDO1_COMM) and subindex == 1:
-            if value & PDO_EXTENDED or not 0x001 <= value & COB_MASK <= 0x7FF:
-                raise SdoAbort(abort.VALUE_RANGE)
+            if value & PDO_EXTENDED or restricted_cob_id(value & COB_MASK):
+                raise SdoAbort(abort.VALUE_RANGE, "a 29-bit or restricted COB-ID (CiA 301 table 69)")
         elif index in (*TPDO_COMM, RPDO1_COMM) and subindex == 2:
             if not sync.transmission_type_ok(value, tx=index != RPDO1_COMM):
                 raise SdoAbort(abort.VALUE_RANGE, "transmission types 0-240, 254, 255")
 
     def _write_param(self, index: int, subindex: int, value: int) -> None:
         self._check_param(index, subindex, value)
+        if index == CONSUMER_HEARTBEAT and value == self._param(index, subindex):
+            return  # the same entry again: the watch goes on (re-arming it would hide a lost controller)
         self._params[(index, subindex)] = value
-        self._apply_all()
+        self._apply(index)
 
     def _write_srdo(self, subindex: int, value: int) -> None:
         if self.state != NmtState.PRE_OPERATIONAL:
             raise SdoAbort(abort.DEVICE_STATE)
         self._params[(srdo.COMM_INDEX, subindex)] = value
         self._params[(srdo.CONFIG_VALID_INDEX, 0)] = 0  # CiA 304: a changed SRDO parameter must be re-validated
-        self._apply_all()
+        self._apply(srdo.COMM_INDEX)
 
     def _write_pdo_cob_id(self, index: int, value: int) -> None:
         """CiA 301: bit 31 disables the PDO; the COB-ID itself may change only while it is disabled."""
@@ -910,7 +932,7 @@ class CanopenPublisher:
         if not value & PDO_INVALID and not current & PDO_INVALID and (value ^ current) & COB_MASK:
             raise SdoAbort(abort.VALUE_RANGE, "disable the PDO (bit 31) before changing its COB-ID")
         self._params[(index, 1)] = value
-        self._apply_all()
+        self._apply(index)
 
     def _write_rpdo_comm(self, subindex: int, value: int) -> None:
         if subindex == 1:
