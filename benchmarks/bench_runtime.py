@@ -128,7 +128,8 @@ def latency_run(label: str, overrides: list[str], seconds: float) -> None:
     pub = [published_t[c] - capture_t[c] for c in counters]
     mod = [modbus_t[c] - capture_t[c] for c in counters if c in modbus_t]
     cn = [can_t[c] - capture_t[c] for c in counters if c in can_t]
-    print(f"{label}: {gw.stats.frames} frames, {gw.slot.dropped} dropped, fps {gw.stats.fps():.1f}")
+    print(f"{label}: {gw.stats.frames} frames, {gw.slot.dropped} dropped, fps {gw.stats.fps():.1f}, "
+          f"late telegrams {gw.stats.late_telegrams} (RuntimeStats.late_telegrams, docs/safety.md)")
     print(f"  capture -> published (block readable): {_pct(pub)}")
     print(f"  capture -> read by a Modbus client:    {_pct(mod)}   ({len(counters) - len(mod)} telegrams not seen "
           "by the 1 ms poller)")
