@@ -467,6 +467,20 @@ def test_with_mounting_zones_are_in_metres_and_the_iso_tab_checks_the_distance(b
             first.dispatch_event("change")
             x_px = page.evaluate("window.gatewayPage.editing[0].points[0][0]")
             assert x_px < 95
+            bar = page.evaluate("window.gatewayPage.scaleBar")
+            assert bar and bar["metres"] > 0 and 50 <= bar["px"] <= 400  # a scale bar is drawn
+            page.check("#snap")  # a dragged point lands on the 0.1 m floor grid
+            box = page.locator("#thermal").bounding_box()
+            to_screen = lambda x, y: (box["x"] + x / 160 * box["width"], box["y"] + y / 120 * box["height"])  # noqa: E731
+            page.mouse.move(*to_screen(145, 95))
+            page.mouse.down()
+            page.mouse.move(*to_screen(141.3, 91.7), steps=4)
+            page.mouse.up()
+            floor = page.evaluate("(() => { const p = window.gatewayPage.editing[0].points[2]; "
+                                  "return applyH(window.gatewayPage.hm, p[0], p[1]); })()")
+            assert all(abs(v * 10 - round(v * 10)) < 0.05 for v in floor), floor
+            page.click("#undo")
+            assert page.evaluate("window.gatewayPage.editing[0].points[2]") == [145, 95]
             page.click("#edit-cancel")
             page.click("button[data-tab=iso]")
             page.fill("#iso-stop", "200")

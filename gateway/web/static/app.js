@@ -315,7 +315,9 @@ function drawScaleBar(ctx, w, hh, sx, sy) {
     metres = m;
     if (len >= 50) break;
   }
+  page.scaleBar = null;
   if (!isFinite(len) || len <= 0 || len > 400) return;
+  page.scaleBar = { metres, px: len };  // canvas pixels for `metres` on the floor (tests read it)
   ctx.fillStyle = "#000000aa"; ctx.fillRect(x0 * sx - 6, y0 * sy - 20, len + 12, 28);
   ctx.strokeStyle = "#fff"; ctx.lineWidth = 3;
   ctx.beginPath(); ctx.moveTo(x0 * sx, y0 * sy); ctx.lineTo(x0 * sx + len, y0 * sy); ctx.stroke();
