@@ -59,7 +59,7 @@ def test_a_protective_zone_smaller_than_the_smallest_person_is_refused() -> None
     # issue 19: a 5x5 px robot zone (25 px) never tripped; at 160x120 presence reports people from 96 px
     msg = refused({"zones": [{"name": "robot", "role": "protective", "rect": [10, 10, 15, 15]}]},
                   r"^zones\[0\]\.rect: protective zone 'robot' covers 25 px")
-    assert "smallest person" in msg
+    assert "could not trip" in msg
     refused({"zones": [ROBOT, {"name": "w", "role": "warning", "rect": [0, 0, 5, 5]}]}, r"^zones\[1\]\.rect")
     check_layout(profile_from_dict({"zones": [ROBOT, {"name": "m", "role": "monitor", "rect": [0, 0, 5, 5]}]}))
 

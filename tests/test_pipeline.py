@@ -627,8 +627,8 @@ def test_a_profile_with_a_tiny_protective_zone_is_refused_when_applied():
 
     rig = Rig(cell_profile())
     rig.frames(3)
-    tiny = edited(rig.pipe.profile, robot={"rect": [60, 20, 64, 24]})  # 16 px; a person: 24 px at 80x60
-    with pytest.raises(ProfileError, match=r"zones\[0\].rect: protective zone 'robot' covers 16 px"):
+    tiny = edited(rig.pipe.profile, robot={"rect": [60, 20, 63, 23]})  # 9 px: below min_blob_px (10 at 80x60)
+    with pytest.raises(ProfileError, match=r"zones\[0\].rect: protective zone 'robot' covers 9 px"):
         rig.pipe.apply_profile(tiny, rig.now)
 
 
