@@ -66,10 +66,77 @@ def time_detector(kind: str, frames: list[Frame]) -> dict[str, float]:
             "cpu_p99": float(np.percentile(c, 99)), "cpu_max": float(c.max()), "fps": len(w) / total_s}
 
 
+def scenario_frames(name: str, n: int) -> list[Frame]:
+    """The first n valid 160×120 frames of a built-in scenario (not looping past its end)."""
+    from gateway.sources import EndOfStream
+    from gateway.sources.synthetic import SyntheticSource
+
+    source = SyntheticSource(SyntheticConfig(scenario=name, speed=0, loop=False))
+    source.open()
+    frames: list[Frame] = []
+    try:
+        while len(frames) < n:
+            try:
+                f = source.read(0.0)
+            except EndOfStream:
+                break
+            if f is not None and np.isfinite(f.pixels).all():
+                frames.append(f)
+    finally:
+        source.close()
+    return frames
+
+
+def taught_run(n_timed: int) -> None:
+    """Teach-in (CPU time of teach_finish on 60 s of frames) and detect() with the taught model, 160×120.
+
+    cobot-approach: the arm sweeps (4 s cycle) and the conveyor runs; 60 s of frames (522) are taught
+    (on the empty cobot-empty cell of the same layout); detect() is timed on cobot-approach's frames (the
+    arm, the conveyor, then people beside it) with a model of the default 30 s teach-in.
+    """
+    teach = scenario_frames("cobot-empty", 522)
+    det = make_detector(DetectorConfig(kind="presence"))
+    det.teach_start(teach[0].t)  # type: ignore[attr-defined]
+    for f in teach:
+        det.detect(f)
+    c0 = time.process_time()
+    model = det.teach_finish(teach[-1].t)  # type: ignore[attr-defined]
+    teach_cpu = time.process_time() - c0
+    print(f"teach-in: {model.frames} frames ({model.duration_s:.0f} s of camera time), teach_finish CPU "
+          f"{teach_cpu:.2f} s  target <= 2 s: {'met' if teach_cpu <= 2.0 else 'MISSED'}; "
+          f"{model.info['dynamic_px']} px of moving machinery")
+    # detect() runs with a model of the default teach-in length (detector.presence.teach_duration_s, 30 s)
+    det = make_detector(DetectorConfig(kind="presence"))
+    n_default = round(DetectorConfig().presence.teach_duration_s * teach[0].meta.get("fps", 8.7)) \
+        if isinstance(teach[0].meta, dict) and "fps" in teach[0].meta else 261
+    det.teach_start(teach[0].t)  # type: ignore[attr-defined]
+    for f in teach[:n_default]:
+        det.detect(f)
+    det.load_taught(det.teach_finish(teach[n_default - 1].t))  # type: ignore[attr-defined]
+    frames = scenario_frames("cobot-approach", 1044)
+    frames = (frames * (1 + (n_timed + WARMUP) // len(frames)))[:n_timed + WARMUP]
+    wall, cpu = [], []
+    for i, f in enumerate(frames):
+        w0, c0n = time.perf_counter_ns(), time.thread_time_ns()
+        det.detect(f)
+        c1, w1 = time.thread_time_ns(), time.perf_counter_ns()
+        if i >= WARMUP:
+            wall.append(w1 - w0)
+            cpu.append(c1 - c0n)
+    w, c = np.asarray(wall) / 1000.0, np.asarray(cpu) / 1000.0
+    p99 = float(np.percentile(w, 99))
+    print(f"{'taught':9s} {'160x120':>8s} {np.percentile(w, 50):9.0f} {p99:9.0f} {w.max():9.0f} "
+          f"{np.percentile(c, 50):8.0f} {np.percentile(c, 99):8.0f} {c.max():8.0f} {len(w) / (w.sum() / 1e6):7.0f}"
+          f"  target p99 <= 1000 µs: "
+          + ("met" if p99 <= TARGET_P99_US else "met in CPU time" if np.percentile(c, 99) <= TARGET_P99_US
+             else "MISSED"))
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=1000, help="timed frames per detector and size")
     ap.add_argument("--detectors", default="presence,mog2")
+    ap.add_argument("--taught-only", action="store_true", help="only the teach-in and taught-model figures")
     args = ap.parse_args(argv)
     kinds = [k.strip() for k in args.detectors.split(",") if k.strip()]
     load = os.getloadavg()
@@ -79,7 +146,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"frames: synthetic demo scenario, {args.frames} timed per detector and size after {WARMUP} warm-up")
     print(f"{'detector':9s} {'size':>8s} {'wall p50':>9s} {'wall p99':>9s} {'wall max':>9s} "
           f"{'cpu p50':>8s} {'cpu p99':>8s} {'cpu max':>8s} {'fps':>7s}   (µs per frame)")
-    for width, height in SIZES:
+    if "presence" in kinds:
+        taught_run(args.frames)
+    for width, height in ([] if args.taught_only else SIZES):
         frames = demo_frames(width, height, args.frames + WARMUP)
         for kind in kinds:
             try:

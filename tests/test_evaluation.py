@@ -238,3 +238,39 @@ def test_every_shared_recording_evaluates(shared_data):
             c = r.confusion
             assert documented[(s.detector, Path(r.path).name)] == [str(v) for v in (c.frames, c.tp, c.fp, c.tn, c.fn)], \
                 f"docs/detection.md is stale for {s.detector} on {Path(r.path).name}: re-run the command it shows"
+
+
+@pytest.mark.parametrize("meta, frames, message", [
+    ("[1, 2]", None, "expected a JSON object"),
+    ('{"units": "celsius", "fps": "fast"}', None, "fps 'fast'"),
+    ('{"units": "celsius", "fps": 9}', "strings", "expected numbers"),
+])
+def test_eval_on_a_malformed_recording_is_one_line_and_exit_2(tmp_path, meta, frames, message):
+    import subprocess
+    import sys
+
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    (rec / "meta.json").write_text(meta)
+    data = np.full((4, 12, 16), "a") if frames == "strings" else np.zeros((4, 12, 16), np.float32)
+    np.save(rec / "frames.npy", data)
+    (rec / "labels.csv").write_text("frame,human_present,count\n" + "".join(f"{i},0,0\n" for i in range(4)))
+    r = subprocess.run([sys.executable, "-m", "gateway", "eval", str(rec), "-d", "presence"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert message in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_eval_teach_frames_uses_the_live_teach_in_path_and_skips_those_frames():
+    from gateway.evaluation import evaluate
+
+    notes: list[str] = []
+    scores = evaluate(["synthetic:cobot-empty"], ["presence", "hybrid"], teach_frames=261, notes=notes)
+    presence, hybrid = (s.recordings[0] for s in scores)
+    assert presence.confusion.frames == hybrid.confusion.frames == 1044 - 261
+    assert presence.unscored.get("teach-in") == 261
+    assert "taught on 261 frames" in presence.note
+    assert any("hybrid: has no teach-in" in n for n in notes) and len(notes) == 1
+    assert presence.confusion.fpr <= 0.02  # the arm is explained
+    (untaught,) = evaluate(["synthetic:cobot-empty"], ["presence"])
+    assert untaught.recordings[0].confusion.fpr > 0.5  # without the teach-in the arm is a person

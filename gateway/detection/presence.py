@@ -46,6 +46,7 @@ from gateway.detection.blobs import (
     dilate8,
     find_blobs,
     min_blob_px,
+    people_in_area,
     polygon_mask,
 )
 from gateway.detection.teach import (
@@ -68,7 +69,10 @@ _ALIVE_SHARE = 0.02  # share of a blob's pixels that must change for it to count
 _BLIND_SPREAD_K = 0.05  # a frame whose pixels all lie within this is uniform: not an image of a scene
 _SPLIT_SHARE = 0.25  # share of a new blob's pixels in a person blob last frame that makes it a split-off
 _STARTUP_SEED_K = 2.0  # first frame: a warm body is at least this much above the room (see _first_frame)
-_SAMPLE_TARGET = 1024  # pixels used for the robust medians (a strided view of the frame)
+_SAMPLE_TARGET = 1024
+# with mounting geometry, a small blob in a guarded zone is dropped only below this share of the smallest
+# person anywhere in view (a child, a crouching or half-hidden person is well above it)
+_SMALL_SHARE_WITH_GEOMETRY = 0.15  # pixels used for the robust medians (a strided view of the frame)
 
 
 def _median(values: np.ndarray) -> float:
@@ -161,9 +165,7 @@ class PresenceDetector:
             self._mask |= self._blanking
         self._keep = ~self._mask
         self._guard = self._guarded if self._guarded is not None and self._guarded.shape == shape else None
-        self._person_map = None
-        if self._mounting is not None:
-            self._person_map = person_area_map(self._mounting, shape)
+        self._set_person_map(shape)
         self._min_px = min_blob_px(shape, c.min_blob_fraction, c.min_blob_floor_px)
         self._person_px = c.person_area_fraction * h * w
         self._person_min_px = max(self._min_px, c.person_min_fraction * self._person_px)
@@ -268,7 +270,18 @@ class PresenceDetector:
         """Optional camera mounting (profile `mounting`): the expected size of a person at each pixel."""
         self._mounting = mounting
         if self._shape is not None:
-            self._person_map = None if mounting is None else person_area_map(mounting, self._shape)
+            self._set_person_map(self._shape)
+
+    def _set_person_map(self, shape: tuple[int, int]) -> None:
+        self._person_map = None
+        self._person_floor = 0.0
+        if self._mounting is not None:
+            pm = person_area_map(self._mounting, shape)
+            seen = pm[pm > 0]
+            if seen.size:
+                self._person_map = pm
+                # the smallest a person can look anywhere in this view (far edge, straight below)
+                self._person_floor = float(seen.min())
 
     @property
     def noise_sigma_k(self) -> float | None:
@@ -442,6 +455,13 @@ class PresenceDetector:
         self._fg[...] = fg
         np.copyto(self._prev, pixels)  # type: ignore[arg-type]
         ready = self._frames >= c.warmup_frames and not any(k.startup for k in self._candidates.values())
+        if self._person_map is not None and blobs:  # people per blob by the expected size where it is
+            h, w = pixels.shape
+            pm = self._person_map
+            blobs = [Blob(b.label, b.area, b.centroid, b.bbox, b.peak_c, b.mean_c,
+                          people_in_area(b.area, float(pm[min(h - 1, max(0, int(b.centroid[1]))),
+                                                          min(w - 1, max(0, int(b.centroid[0])))])),
+                          b.track_id) for b in blobs]
         people = sum(b.people for b in blobs)
         return Detection(present=bool(blobs), mask=fg, blobs=tuple(blobs), labels=labels, people=people,
                          ready=ready,
@@ -489,7 +509,11 @@ class PresenceDetector:
         # no fixed person size where it matters: inside a protective or warning zone (everywhere when the
         # zones are not known) anything human-warm that arrived or moves is a person from the minimum blob
         # on (a far person, a child, a crouching person; a cat too: the safe side of the error)
-        return big or at_edge or (self._in_guard(b) and not self._hot_rim(b))
+        if big or at_edge:
+            return True
+        if self._person_map is not None and area < _SMALL_SHARE_WITH_GEOMETRY * self._person_floor:
+            return False  # mounting known: smaller than any person anywhere in this view could be
+        return self._in_guard(b) and not self._hot_rim(b)
 
     def _hot_rim(self, b: Blob) -> bool:
         """Whether a blob borders pixels hotter than the human band: the rim of a hot part, not a person."""
@@ -703,11 +727,13 @@ class _Teach:
 
 class _ShiftCheck:
     """Whether the scene still lines up with the taught one: its structure (band-passed) is compared with the
-    taught structure at no shift and at small shifts, one comparison per frame (a cycle of len(SHIFTS)+1
-    frames). Shifted = a moved copy matches clearly better than the unmoved one, or the unmoved one has lost
-    most of the taught agreement; two bad cycles in a row raise it, two good ones clear it."""
+    taught structure at no shift and at small shifts. The work is spread over a cycle of frames (the live
+    structure in STRIPS row strips, then one comparison per frame), so no frame pays for all of it.
+    Shifted = a moved copy matches clearly better than the unmoved one, or the unmoved one has lost most of
+    the taught agreement; two bad cycles in a row raise it, two good ones clear it."""
 
-    CYCLE = len(SHIFTS) + 1
+    STRIPS = 4
+    CYCLE = STRIPS + 1 + len(SHIFTS)
 
     def __init__(self) -> None:
         self.step_i = 0
@@ -718,12 +744,19 @@ class _ShiftCheck:
         self.shifted = False
 
     def step(self, pixels: np.ndarray, m: CellMatcher, fg: np.ndarray) -> bool:
-        if self.step_i == 0:
-            valid = m.static & ~fg
-            self.live = band_pass(pixels) * valid
-            self.scores = [_corr(self.live, m.ref_band)]
+        i = self.step_i
+        if i < self.STRIPS:
+            h = pixels.shape[0]
+            if self.live is None or self.live.shape != pixels.shape:
+                self.live = np.zeros(pixels.shape, dtype=np.float32)
+            y0, y1 = i * h // self.STRIPS, (i + 1) * h // self.STRIPS
+            a, b = max(0, y0 - 4), min(h, y1 + 4)  # the 9 px box needs 4 rows either side
+            part = band_pass(pixels[a:b])[y0 - a:y0 - a + (y1 - y0)]
+            self.live[y0:y1] = part * (m.static[y0:y1] & ~fg[y0:y1])
+        elif i == self.STRIPS:
+            self.scores = [_corr(self.live, m.ref_band)]  # type: ignore[arg-type]
         else:
-            dx, dy = SHIFTS[self.step_i - 1]
+            dx, dy = SHIFTS[i - self.STRIPS - 1]
             self.scores.append(_corr(self.live, _shifted(m.ref_band, dx, dy)))  # type: ignore[arg-type]
         self.step_i += 1
         if self.step_i == self.CYCLE:

@@ -356,34 +356,59 @@ class CellMatcher:
                 or (m and (self.dyn_index.min() < 0 or self.dyn_index.max() >= h * w))
                 or (cells.size and (cells.min() < 0 or cells.max() >= n_cells))):
             raise TeachError("taught model arrays do not fit together: not a usable cell model")
-        self.library = np.ascontiguousarray(library)
         all_cells = cell_index((h, w), block)
-        self.cell_pix = all_cells[cells]  # (D, block²)
-        self.tiles = _Tiles((h, w), block, cells, self.dyn_index)
+        tiles = _Tiles((h, w), block, cells, self.dyn_index)
+        # laid out tile by tile (signature columns and pixels), so that a tile's best frames are a contiguous
+        # block of the library: a row gather per tile instead of a gather per pixel
+        col_order = tiles.order
+        pix_order = np.argsort(tiles.pix_tile, kind="stable")
+        self.dyn_index = self.dyn_index[pix_order]
+        self.signature = np.ascontiguousarray(self.signature[:, col_order])
+        self.cell_pix = all_cells[cells[col_order]]  # (D, block²)
+        pix_tile = tiles.pix_tile[pix_order]
+        col_tile = np.repeat(np.arange(tiles.n_tiles), np.diff(np.append(tiles.starts, cells.size)))
+        self.col_starts = tiles.starts
+        self.col_tile = col_tile
+        onehot = np.zeros((tiles.n_tiles, cells.size), dtype=np.float32)
+        onehot[col_tile, np.arange(cells.size)] = 1.0
+        self._tile_sum = onehot  # (tiles, D): the per-tile sum of block mismatches as one small matrix product
+        pix_bounds = np.searchsorted(pix_tile, np.arange(tiles.n_tiles + 1))
+        self.blocks = [(int(pix_bounds[t]), int(pix_bounds[t + 1]),
+                        np.ascontiguousarray(library[:, pix_order[pix_bounds[t]:pix_bounds[t + 1]]]))
+                       for t in range(tiles.n_tiles)]
+        self.library = library[:, pix_order]
         self.shape = (h, w)
         self.k = min(MATCH_K, n)
         self.shift_score = float(model.info.get("shift_score", 0.0))
+        self._d = np.empty_like(self.signature)
+        self._out = np.zeros(m, dtype=np.float32)
 
     def expected(self, diff: np.ndarray, fg_prev: np.ndarray) -> np.ndarray:
-        """Expected excess (M,) of the machinery at the dynamic pixels for a frame whose difference to the
-        background is `diff` (H×W). Blocks that held a reported blob last frame do not steer the match
-        (unless every block of a tile did: then all do, so the machinery itself is never left unexplained
-        for good)."""
-        if self.library.shape[1] == 0:
-            return np.zeros(0, dtype=np.float32)
+        """Expected excess (M,) of the machinery at the dynamic pixels (in `dyn_index` order) for a frame
+        whose difference to the background is `diff` (H×W). Blocks that held a reported blob last frame do
+        not steer the match (unless every block of a tile did: then all do, so the machinery itself is never
+        left unexplained for good)."""
+        out = self._out
+        if out.size == 0:
+            return out
         live = diff.ravel()[self.cell_pix].mean(axis=1)
-        d = np.abs(self.signature - live)
+        d = self._d
+        np.subtract(self.signature, live, out=d)
+        np.abs(d, out=d)
         np.minimum(d, np.float32(SIGNATURE_CLIP_K), out=d)
-        busy = fg_prev.ravel()[self.cell_pix].any(axis=1)
-        if busy.any():
-            tiles = self.tiles
-            free = np.add.reduceat((~busy)[tiles.order].astype(np.int32), tiles.starts)
-            all_busy_cells = np.zeros_like(busy)
-            full = np.flatnonzero(free == 0)
-            if full.size:  # tiles whose every block is busy: all blocks count
-                tile_of_col = np.empty(busy.size, dtype=np.intp)
-                tile_of_col[tiles.order] = np.repeat(np.arange(tiles.n_tiles),
-                                                     np.diff(np.append(tiles.starts, busy.size)))
-                all_busy_cells = np.isin(tile_of_col, full)
-            d[:, busy & ~all_busy_cells] = 0.0
-        return self.tiles.envelope(self.library, self.tiles.best(d, self.k))
+        busy = fg_prev.ravel()[self.cell_pix].any(axis=1) if fg_prev.any() else None
+        if busy is not None and busy.any():
+            free = ~busy
+            none_free = np.add.reduceat(free.astype(np.int32), self.col_starts) == 0
+            free |= none_free[self.col_tile]
+            d *= free
+        score = self._tile_sum @ d.T  # (tiles, N)
+        k = self.k
+        if k < score.shape[1]:
+            best = np.argpartition(score, k - 1, axis=1)[:, :k]
+        else:
+            best = np.broadcast_to(np.arange(score.shape[1])[None, :], score.shape)
+        reduce = np.maximum.reduce
+        for t, (a, b, lib) in enumerate(self.blocks):
+            reduce(lib[best[t]], axis=0, out=out[a:b])
+        return out

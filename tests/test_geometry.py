@@ -1,0 +1,65 @@
+"""Mounting geometry: pixels to floor metres and back, and the expected size of a person per pixel."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gateway.geometry import floor_to_pixel, person_area_map, person_area_px, pixel_to_floor
+from gateway.profile import MountingConfig
+
+SHAPE = (120, 160)
+
+
+@pytest.mark.parametrize("tilt", [0.0, 20.0, 45.0])
+def test_pixel_floor_round_trip(tilt):
+    m = MountingConfig(height_m=4.0, tilt_deg=tilt)
+    for x, y in [(0.5, 0.5), (80, 60), (159.5, 119.5), (33.3, 77.7)]:
+        fx, fy = pixel_to_floor(m, SHAPE, x, y)
+        assert floor_to_pixel(m, SHAPE, fx, fy) == pytest.approx((x, y), abs=1e-6)
+
+
+def test_straight_down_centre_is_under_the_camera_and_the_fov_is_right():
+    m = MountingConfig(height_m=3.0)
+    assert pixel_to_floor(m, SHAPE, 80, 60) == pytest.approx((0.0, 0.0), abs=1e-9)
+    left, _ = pixel_to_floor(m, SHAPE, 0, 60)
+    assert left == pytest.approx(-3.0 * math.tan(math.radians(28.5)))
+    _, far = pixel_to_floor(m, SHAPE, 80, 0)  # the top of the image is forward (+y)
+    assert far > 0
+
+
+def test_above_the_horizon_is_an_error_and_sees_no_person():
+    m = MountingConfig(height_m=3.0, tilt_deg=80.0)  # the top rows look above the horizon
+    with pytest.raises(ValueError, match="horizon"):
+        pixel_to_floor(m, SHAPE, 80, 0)
+    assert person_area_px(m, SHAPE, 80, 0) == 0.0
+    with pytest.raises(ValueError, match="behind"):
+        floor_to_pixel(MountingConfig(height_m=3.0, tilt_deg=60.0), SHAPE, 0.0, -10.0)
+
+
+def test_person_size_follows_the_mounting_height_like_the_synthetic_camera():
+    # the synthetic camera's standing person at the image centre (docs/synthetic.md): 1009 px at 3 m,
+    # 191 px at 5 m, 117 px at 6 m
+    for height, synthetic in [(3.0, 1009), (5.0, 191), (6.0, 117)]:
+        area = person_area_px(MountingConfig(height_m=height), SHAPE, 80, 60)
+        assert area == pytest.approx(synthetic, rel=0.1)
+    amap = person_area_map(MountingConfig(height_m=4.0, tilt_deg=30.0), SHAPE)
+    assert amap.shape == SHAPE and amap.dtype == np.float32 and (amap > 0).all()
+    assert amap[0, 80] < amap[100, 80]  # farther away (top rows) looks smaller
+
+
+def test_with_geometry_a_small_warm_thing_is_not_a_person_but_a_far_person_is():
+    from gateway.evaluation import evaluate
+    from gateway.profile import load_profile
+
+    far = load_profile(None, overrides=["mounting.height_m=7.0"])
+    (score,) = evaluate(["synthetic:far-person"], ["presence"], far)  # the scenario is rendered at 7 m
+    assert score.recordings[0].confusion.recall >= 0.995
+    low = load_profile(None, overrides=["mounting.height_m=2.5"])
+    (cat,) = evaluate(["synthetic:small-warm-object"], ["presence"], low)
+    (no_geometry,) = evaluate(["synthetic:small-warm-object"], ["presence"])
+    # under a 2.5 m mount the 218 px cat is far below any person (2176 px): not reported; without the
+    # geometry it is (a small, warm, moving thing in a guarded area: the safe side of the error)
+    assert cat.recordings[0].confusion.fpr <= 0.05 < no_geometry.recordings[0].confusion.fpr
