@@ -309,3 +309,25 @@ def test_csv_cells_that_a_spreadsheet_would_run_are_escaped(running_gateway):
 def running_gateway(shared_data, tmp_path):
     with GatewayThread(replay_profile(shared_data, tmp_path)) as gt:
         yield gt
+
+
+def test_the_editor_refuses_layouts_that_cannot_protect_with_the_key_path(running_gateway):
+    """Issue 19 point 2 and issue 18: validation runs the start-up layout check (gateway.layout)."""
+    url = running_gateway.url("/api/zones/validate")
+    cases = {
+        "a 5x5 px protective zone (below the smallest person)": [
+            {"name": "robot", "role": "protective", "polygon": [[100, 50], [105, 50], [105, 55], [100, 55]]}],
+        "a zone wholly outside the frame": [
+            {"name": "robot", "role": "protective", "polygon": [[300, 300], [400, 300], [400, 400]]}],
+        "a self-intersecting (bow-tie) polygon": [
+            {"name": "robot", "role": "protective", "polygon": [[10, 10], [100, 100], [100, 10], [10, 100]]}],
+        "no protective zone at all": [
+            {"name": "approach", "role": "warning", "polygon": [[10, 10], [150, 10], [150, 110], [10, 110]]}],
+        "an empty zone list": [],
+    }
+    for what, zones in cases.items():
+        status, body, _ = http("POST", url, {"zones": zones})
+        errors = json.loads(body).get("errors")
+        assert status == 422 and errors and errors[0]["path"].startswith("zones"), (what, body)
+    assert running_gateway.on_loop(lambda: [z.name for z in running_gateway.gateway.pipeline.active_zones]) == [
+        "robot", "approach", "workbench"]
