@@ -199,3 +199,8 @@ def test_making_every_zone_monitor_is_refused() -> None:
     with pytest.raises(ProfileError, match="no protective zone"):
         rig.pipe.apply_profile(profile_from_dict(data), rig.now)
     assert rig.frame().state.name == "RUN"  # the running profile is untouched
+
+
+def test_an_endless_device_as_profile_is_refused_after_the_size_cap() -> None:
+    with pytest.raises(ProfileError, match="larger than"):
+        load_profile("/dev/zero")
