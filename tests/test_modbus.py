@@ -270,6 +270,9 @@ def test_zone_set_write_selects_it_and_a_set_that_does_not_exist_gets_illegal_da
             # holding register 1 reads back the ACTIVE set: still 0 until the safety logic switched
             regs = (await c.read_holding_registers(1, count=4, device_id=1)).registers
             assert regs == [0, 2, 2, 0b01]  # zone set 0: robot (protective), aisle (warning)
+            rr = await c.readwrite_registers(read_address=1, read_count=1, write_address=1, values=[1], device_id=1)
+            assert rr.registers == [0]  # FC 23: the read part too shows the active set, not the request
+            assert inbox.take().zone_set == 1
             pub.publish(telegram(1, active_zone_set=1))
             regs = (await c.read_holding_registers(1, count=4, device_id=1)).registers
             assert regs == [1, 2, 1, 0b1]  # zone set 1 has one protective zone

@@ -560,7 +560,7 @@ class ModbusPublisher:
             return None
         if function_code in (5, 15):
             return self._write_coils(address, [bool(v) for v in values], registers[0])
-        return self._write_holding(address - start_address, [int(v) for v in values], registers)
+        return self._write_holding(address - start_address, values, registers)  # type: ignore[arg-type]
 
     def _write_coils(self, address: int, bits: list[bool], current: int) -> ExcCodes | None:
         source = f"modbus {_peer.get()}"
@@ -583,6 +583,8 @@ class ModbusPublisher:
         return None
 
     def _write_holding(self, offset: int, values: list[int], registers: list[int]) -> ExcCodes | None:
+        """Check and act on a holding-register write; `values` is the datastore's list of what it will store
+        (pymodbus' action may change it: the zone-set register stores the active set, not the request)."""
         for i, value in enumerate(values):
             point = rmap.point_at(Table.HOLDING_REGISTERS, offset + i)
             if point is None or not point.writable:
@@ -603,9 +605,9 @@ class ModbusPublisher:
             elif name == "zone_set":
                 self.inbox.select_zone_set(value, source)
                 self._stats["zone_set_writes"] += 1
-                # register 1 reads back the ACTIVE set: undo the datastore's copy of the request right after
-                # this write (the switch shows when the safety logic has made it, input register 30)
-                asyncio.get_running_loop().call_soon(self._refresh_readback)
+                # register 1 reads back the ACTIVE set (also in the read part of this FC 23): the switch
+                # shows when the safety logic has made it (input register 30), not when it was asked for
+                values[i] = self._active_set
         return None
 
     # -- connection bookkeeping (called by _Connection) --
