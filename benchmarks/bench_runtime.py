@@ -158,7 +158,8 @@ def rss_run(frames: int) -> None:
            "--replay", str(data), "--speed", "0", "--frames", str(frames),
            "--set", "source.replay.loop=true", "--set", "web.enabled=false",
            "--set", f"modbus.port={free_port()}", "--set", f"logging.event_log={tmp}/events.jsonl",
-           "--set", "logging.level=WARNING", "--set", "zones=[]", "--set", "zone_sets=[]", "--set", "fences=[]"]
+           "--set", "logging.level=WARNING", "--set", "zones=[{name: cell, role: protective, rect: [0, 0, 16, 12]}]",
+           "--set", "zone_sets=[]", "--set", "fences=[]"]  # the recording is 16x12; run refuses an empty layout
     start = time.monotonic()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     samples: list[tuple[float, int]] = []
