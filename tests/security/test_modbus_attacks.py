@@ -98,9 +98,13 @@ def test_20000_refused_writes_leave_every_safety_event_readable(tmp_path: Path, 
     async def scenario():
         async with running(profile) as (gw, client):
             await wait_for(client, lambda t: t.state == SafetyState.RUN)  # start-up, warm-up, state changes
+            await client.write_register(1, 9, device_id=1)  # a fault and its clearing, to be kept as well
+            await wait_for(client, lambda t: t.fault_bits & Fault.CONFIG_ERROR)
+            await client.write_register(1, 0, device_id=1)
+            await wait_for(client, lambda t: t.state == SafetyState.RUN)
             assert await flood_refused_writes(profile.modbus.port, 20_000) == 20_000
             stats = gw.publisher("modbus").stats()
-            assert stats["refused_writes"] == 20_000
+            assert stats["refused_writes"] == 20_001  # and the zone set 9 above
             t = await block(client)
             assert t.state == SafetyState.RUN  # the flood changed nothing
             recent = [e["kind"] for e in gw.events.recent]
@@ -112,11 +116,13 @@ def test_20000_refused_writes_leave_every_safety_event_readable(tmp_path: Path, 
     assert len([r for r in caplog.records if "refused write" in r.getMessage()]) <= 2
     path = tmp_path / "events.jsonl"
     kinds = [e["kind"] for e in read_events(path)]
-    for kind in ("startup", "profile_loaded", "state_change", "shutdown"):
+    for kind in ("startup", "profile_loaded", "state_change", "zone_set_refused", "fault_raised", "fault_cleared",
+                 "shutdown"):
         assert kind in kinds, kind
     assert main(["events", "--file", str(path)]) == 0
     out = capsys.readouterr().out
-    assert " startup " in out and " state_change " in out and " shutdown " in out
+    for kind in ("startup", "state_change", "fault_raised", "fault_cleared", "shutdown"):
+        assert f" {kind} " in out, kind
 
 
 def test_idle_connections_of_an_attacker_do_not_lock_the_plc_out():
