@@ -131,7 +131,7 @@ class PresenceConfig(Section):
     margin_sigma: float = Field(6.0, gt=0)  # foreground when warmer than background by this many sigma
     min_margin_k: float = Field(0.8, gt=0)  # ... and by at least this many kelvin
     human_band_k: tuple[float, float] = (1.0, 20.0)  # skin/clothing above ambient, kelvin (1.0: heavy clothing)
-    min_blob_fraction: float = Field(0.005, gt=0, lt=1)  # of the frame's pixels: smallest blob kept
+    min_blob_fraction: float = Field(0.004, gt=0, lt=1)  # of the frame: smallest blob kept (0.4 %: a far person)
     person_area_fraction: float = Field(0.05, gt=0, lt=1)  # typical area of one person, for splitting
     background_alpha: float = Field(0.02, gt=0, le=1)
     warmup_frames: int = Field(8, ge=1)
