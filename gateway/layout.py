@@ -150,6 +150,11 @@ def _area(points: list[tuple[float, float]]) -> float:
     return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2)
 
 
+def zone_map_for(profile: Profile) -> ZoneMap:
+    """The ZoneMap of a profile, its default zone thresholds capped at the detector's smallest person."""
+    return ZoneMap(profile.zone_set_list(), profile.fences, person_px=lambda shape: smallest_person(profile, shape))
+
+
 def blanking_mask(profile: Profile, set_index: int, shape: tuple[int, int]) -> np.ndarray:
     """H×W bool: what the detector ignores while set `set_index` is active (presence.mask + the set's masks)."""
     cfg = profile.zone_set_list()[set_index]
@@ -164,7 +169,7 @@ def check_layout(profile: Profile, shape: tuple[int, int] | None = None) -> None
     shape = layout_shape(profile) if shape is None else (int(shape[0]), int(shape[1]))
     h, w = shape
     smallest = smallest_person(profile, shape)
-    zone_map = ZoneMap(profile.zone_set_list(), profile.fences)
+    zone_map = zone_map_for(profile)
     resolved = zone_map.resolve(shape)
     set_configs = profile.zone_set_list()
     crossings: dict[tuple, tuple[int, int] | None] = {}  # the same outline in several sets is checked once

@@ -27,7 +27,7 @@ from gateway.detection import Detection, Detector, make_detector
 from gateway.events import EventLog
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
-from gateway.layout import DEFAULT_SHAPE, blanking_mask, check_layout, layout_shape  # noqa: F401 (DEFAULT_SHAPE re-exported)
+from gateway.layout import DEFAULT_SHAPE, blanking_mask, check_layout, layout_shape, zone_map_for  # noqa: F401 (DEFAULT_SHAPE re-exported)
 from gateway.profile import Profile, ProfileError
 from gateway.protection import ProtectionDiff, protection_changes
 from gateway.safety import SafetyLogic
@@ -326,7 +326,7 @@ class Pipeline:
 
     @staticmethod
     def _make_zone_map(profile: Profile) -> ZoneMap:
-        return ZoneMap(profile.zone_set_list(), profile.fences)
+        return zone_map_for(profile)  # default thresholds never above the detector's smallest person
 
     # --- read-only views for the web page -----------------------------------------------------------
 

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gateway.layout import blanking_mask
+from gateway.layout import blanking_mask, zone_map_for
 from gateway.profile import Profile
-from gateway.zones import Zone, ZoneMap, polygon_mask
+from gateway.zones import Zone, polygon_mask
 
 
 @dataclass(slots=True)
@@ -71,8 +71,8 @@ def protection_changes(old: Profile, new: Profile, shape: tuple[int, int]) -> Pr
     """What changing from `old` to `new` does to protection on frames of `shape` (height, width)."""
     shape = (int(shape[0]), int(shape[1]))
     diff = ProtectionDiff()
-    old_sets = ZoneMap(old.zone_set_list()).resolve(shape)
-    new_sets = ZoneMap(new.zone_set_list()).resolve(shape)
+    old_sets = zone_map_for(old).resolve(shape)
+    new_sets = zone_map_for(new).resolve(shape)
     old_cfgs, new_cfgs = old.zone_set_list(), new.zone_set_list()
     for si in range(max(len(old_sets), len(new_sets))):
         o_set = old_sets[si] if si < len(old_sets) else None

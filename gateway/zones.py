@@ -19,7 +19,7 @@ for a line drawn from left to right, "in" is above the line. Draw the line the o
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -227,7 +227,11 @@ class ZoneMap:
     """Turns a Detection into an Occupancy for every zone set; keeps the fence history of tracks."""
 
     def __init__(self, zone_sets: Sequence[ZoneSetConfig], fences: Sequence[FenceConfig] = (),
-                 min_blob_fraction: float = DEFAULT_MIN_BLOB_FRACTION) -> None:
+                 min_blob_fraction: float = DEFAULT_MIN_BLOB_FRACTION,
+                 person_px: Callable[[tuple[int, int]], int] | None = None) -> None:
+        # person_px(shape): the smallest person the detector reports; a zone's default threshold is never
+        # above it, so a person the detector reports inside a zone always occupies it
+        self.person_px = person_px
         self.set_configs = tuple(zone_sets)
         self.specs = tuple(zone_specs(s) for s in self.set_configs)
         self.fence_configs = tuple(fences)
@@ -262,6 +266,8 @@ class ZoneMap:
         if shape == self._shape:
             return self._sets
         min_default = default_min_blob_px(shape, self.min_blob_fraction)
+        if self.person_px is not None:
+            min_default = max(1, min(min_default, int(self.person_px(shape))))
         sets, masks, ids = [], [], []
         for si, (cfg, specs) in enumerate(zip(self.set_configs, self.specs, strict=True)):
             zones = []

@@ -225,3 +225,12 @@ def test_polygon_masks_are_shared_read_only_and_large_frames_are_not_cached():
     before = _cached_polygon_mask.cache_info().currsize
     big = polygon_mask(square, (2000, 2000))
     assert big.sum() == 100 and _cached_polygon_mask.cache_info().currsize == before
+
+
+def test_the_default_threshold_is_never_above_the_smallest_person_the_detector_reports():
+    cfg = [zset(ZoneConfig(name="robot", role="protective", rect=(100, 0, 160, 120)),
+                ZoneConfig(name="set", role="protective", rect=(0, 0, 50, 50), min_blob_px=30))]
+    assert ZoneMap(cfg).resolve(SHAPE)[0].zones[0].min_blob_px == 38
+    small = ZoneMap(cfg, person_px=lambda shape: 20).resolve(SHAPE)[0].zones
+    assert small[0].min_blob_px == 20 and small[1].min_blob_px == 30  # an explicit threshold stays
+    assert ZoneMap(cfg, person_px=lambda shape: 500).resolve(SHAPE)[0].zones[0].min_blob_px == 38
