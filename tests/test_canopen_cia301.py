@@ -527,6 +527,38 @@ def test_pdo_cob_ids_are_writable_through_the_masters_save_and_bit_31_disables(c
     assert cell.recorder.of(0x280 + NODE_ID, quiet) == [] and cell.recorder.of(0x190, quiet)
 
 
+def test_dynamic_mapping_of_the_status_objects_through_the_masters_save(cell):
+    node, sdo = cell.node, cell.node.sdo
+    node.tpdo.read()
+    tpdo2 = node.tpdo[2]
+    tpdo2.clear()
+    tpdo2.add_variable(0x2003)  # counter
+    tpdo2.add_variable(0x200A)  # teach CRC
+    tpdo2.add_variable(0x2030, 1)  # fence 0 crossings in
+    tpdo2.enabled = True
+    tpdo2.save()
+    assert sdo[0x1A01][0].raw == 3 and sdo[0x1A01][2].raw == 0x200A0020
+    since = cell.operational()
+    cell.child.publish(counter=7, teach_crc=0xCAFEBABE, fence_counts=[[5, 0]])
+    frame = cell.recorder.wait(0x280 + NODE_ID, lambda m: m.data[:2] == b"\x07\x00", since=since)
+    assert bytes(frame.data) == struct.pack("<HIH", 7, 0xCAFEBABE, 5)
+    cell.nmt("PRE-OPERATIONAL", 0x7F)
+    assert cell.abort_code(lambda: setattr(sdo[0x1A01][1], "raw", 0x20050008)) == 0x08000022  # enabled
+    sdo[0x1801][1].raw = 0x80000000 | (0x280 + NODE_ID)
+    assert cell.abort_code(lambda: setattr(sdo[0x1A01][1], "raw", 0x20050008)) == 0x08000022  # sub 0 not 0
+    sdo[0x1A01][0].raw = 0
+    assert cell.abort_code(lambda: setattr(sdo[0x1A01][1], "raw", 0x10080008)) == 0x06040041  # not mappable
+    assert cell.abort_code(lambda: setattr(sdo[0x1A01][1], "raw", 0x20000010)) == 0x06040041  # wrong size
+    for sub in range(1, 6):
+        sdo[0x1A01][sub].raw = 0x20090020  # 5 x 32 bits
+    assert cell.abort_code(lambda: setattr(sdo[0x1A01][0], "raw", 5)) == 0x06040042  # more than 64 bits
+    assert cell.abort_code(lambda: setattr(sdo[0x1801][1], "raw", 0x280 + NODE_ID)) == 0x06040043  # nothing mapped
+    sdo[0x1A01][0].raw = 2
+    sdo[0x1801][1].raw = 0x280 + NODE_ID
+    since = cell.nmt("RESET COMMUNICATION", 0x7F)
+    assert sdo[0x1A01][0].raw == 7  # not stored: the EDS mapping is back after a reset
+
+
 # --- identity, LSS ---------------------------------------------------------------------------------------------
 
 def test_identity_serial_comes_from_the_profile_or_the_machine(cell):

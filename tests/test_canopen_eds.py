@@ -123,6 +123,10 @@ def test_the_eds_loads_in_the_canopen_master_without_a_warning(caplog):
     assert [r for r in caplog.records if r.levelno >= logging.WARNING] == []
 
 
+def d_access(index: int) -> str:
+    return od()[index][0].access_type
+
+
 def test_the_eds_says_what_the_node_does():
     import configparser
     eds = configparser.RawConfigParser()
@@ -130,7 +134,8 @@ def test_the_eds_says_what_the_node_does():
     eds.read_string(node_module.eds_text())
     info = eds["FileInfo"]
     assert info["ModificationTime"] and info["ModificationDate"] and info["ModifiedBy"]
-    assert eds["DeviceInfo"]["Granularity"] == "0"  # the mappings are fixed
+    assert eds["DeviceInfo"]["Granularity"] == "8"  # the TPDO mappings are dynamic, in bytes
+    assert d_access(0x1A00) == "rw" and d_access(0x1600) == "ro"  # RPDO1 (the commands) stays fixed
     assert eds["DeviceInfo"]["LSS_Supported"] == "1"
     d = od()
     for index in (0x1005, 0x1006, 0x1010, 0x1011, 0x1015, 0x1029, 0x2013, 0x200A, 0x2030):

@@ -36,6 +36,7 @@ from gateway.commands import CommandInbox
 from gateway.events import EventLog
 from gateway.faults import Fault, error_register
 from gateway.fieldbus import emcy, heartbeat, lss, nmt, pdo, srdo, stored_params, sync
+from gateway.fieldbus import od as od_module
 from gateway.fieldbus import sdo_server as abort
 from gateway.fieldbus.nmt import NmtState
 from gateway.fieldbus.od import (  # noqa: F401 (re-exported)
@@ -240,7 +241,6 @@ class CanopenPublisher:
         self._wake_watch = asyncio.Event()
         self._running = False
         self._readers: dict[int, Callable[[int], Any]] = {
-            ERROR_REGISTER: lambda sub: error_register(self._telegram.fault_bits),
             ERROR_HISTORY: self._read_history,
             STORE: lambda sub: 1, RESTORE: lambda sub: 1,  # "saves on command" (CiA 301 bit 0)
             IDENTITY: lambda sub: self.serial if sub == 4 else None,
@@ -251,7 +251,6 @@ class CanopenPublisher:
             TEACH: lambda sub: self._commands.get(("sdo", TEACH), 0),
             srdo.COMM_INDEX: lambda sub: (srdo.DIRECTION_TRANSMIT if self.cfg.srdo else 0) if sub == 1 else None,
             ZONE_NAMES: self._zone_name,
-            FENCE_COUNTS: self._fence_count,
             THRESHOLDS: self._threshold_value,
         }
         self._writers: dict[int, Callable[[int, int], None]] = {
@@ -261,6 +260,8 @@ class CanopenPublisher:
             RPDO1_COMM: self._write_rpdo_comm,
             TPDO_COMM[0]: lambda sub, value: self._write_tpdo_comm(0, sub, value),
             TPDO_COMM[1]: lambda sub, value: self._write_tpdo_comm(1, sub, value),
+            TPDO_MAP[0]: lambda sub, value: self._write_tpdo_map(0, sub, value),
+            TPDO_MAP[1]: lambda sub, value: self._write_tpdo_map(1, sub, value),
             RESET_REQUEST: lambda sub, value: self._command(RESET_REQUEST, value, "sdo"),
             ZONE_SET: lambda sub, value: self._command(ZONE_SET, value, "sdo"),
             FFC_REQUEST: lambda sub, value: self._command(FFC_REQUEST, value, "sdo"),
@@ -391,6 +392,12 @@ class CanopenPublisher:
         v[(PROFILE_CRC, 0)] = t.profile_crc & 0xFFFFFFFF
         v[(TEACH_CRC, 0)] = getattr(t, "teach_crc", 0) & 0xFFFFFFFF
         v[(ZONE_SET, 0)] = getattr(t, "active_zone_set", 0) & 0xFF
+        v[(ERROR_REGISTER, 0)] = error_register(t.fault_bits)
+        counts = getattr(t, "fence_counts", ())
+        for i in range(od_module.MAX_FENCES):
+            fence = counts[i] if i < len(counts) else (0, 0)
+            v[(FENCE_COUNTS, 2 * i + 1)] = min(0xFFFF, max(0, int(fence[0])))
+            v[(FENCE_COUNTS, 2 * i + 2)] = min(0xFFFF, max(0, int(fence[1])))
         for i in range(16):
             people = t.zone_people[i] if i < len(t.zone_people) else 0
             v[(ZONE_PEOPLE, i + 1)] = min(255, max(0, int(people)))
@@ -562,11 +569,19 @@ class CanopenPublisher:
         for (index, sub), value in self.stored.objects.items():
             if index in COMMUNICATION_AREA and (index, sub) in self._params:
                 try:
-                    self._check_param(index, sub, value)
+                    if index not in TPDO_MAP:  # a mapping is checked as a whole, below
+                        self._check_param(index, sub, value)
                 except SdoAbort as err:
                     self._warn("stored", "canopen: stored 0x%04X sub %d = %d ignored: %s", index, sub, value, err)
                     continue
                 self._params[(index, sub)] = value
+        for n, map_index in enumerate(TPDO_MAP):
+            try:
+                self._check_mapping(self._mapped(n))
+            except SdoAbort as err:
+                self._warn("stored", "canopen: stored mapping of TPDO%d ignored: %s", n + 1, err)
+                for sub in range(0, od_module.MAX_MAPPED + 1):
+                    self._params[(map_index, sub)] = od_variable(self.od, map_index, sub).default
         self._apply_all()
 
     def _apply_stored_application(self) -> None:
@@ -601,6 +616,8 @@ class CanopenPublisher:
             self._apply_consumer(self._param(CONSUMER_HEARTBEAT, 1))
         elif index in TPDO_COMM:
             self._apply_tpdo(TPDO_COMM.index(index))
+        elif index in TPDO_MAP:
+            self._apply_tpdo(TPDO_MAP.index(index))
         elif index == EMCY_INHIBIT:
             self._emcy_out.inhibit_s = self._param(EMCY_INHIBIT, 0) / 10000.0
         elif index in (srdo.COMM_INDEX, srdo.CONFIG_VALID_INDEX):
@@ -638,7 +655,25 @@ class CanopenPublisher:
             self._set_external(Fault.CAN_HEARTBEAT_LOST, False)  # consumer disabled: nothing is watched any more
         self._wake_watch.set()
 
+    def _mapped(self, n: int) -> tuple[pdo.MappedObject, ...]:
+        count = min(self._param(TPDO_MAP[n], 0), od_module.MAX_MAPPED)
+        return tuple(pdo.MappedObject.from_entry(self._param(TPDO_MAP[n], i)) for i in range(1, count + 1))
+
+    def _check_mapping(self, entries: tuple[pdo.MappedObject, ...]) -> None:
+        """CiA 301: every entry a PDO-mappable object of its own size, at most 64 bits in all."""
+        for e in entries:
+            try:
+                var = od_variable(self.od, e.index, e.subindex)
+            except KeyError:
+                raise SdoAbort(abort.PDO_CANNOT_MAP, f"0x{e.index:04X} sub {e.subindex} does not exist") from None
+            if not var.pdo_mappable or e.bits != len(var) or e.bits % 8:
+                raise SdoAbort(abort.PDO_CANNOT_MAP, f"0x{e.index:04X} sub {e.subindex} cannot be mapped")
+        if sum(e.bits for e in entries) > 64:
+            raise SdoAbort(abort.PDO_LENGTH_EXCEEDED)
+
     def _apply_tpdo(self, n: int) -> None:
+        self.tpdos = tuple(pdo.PdoMap(m.name, self._tpdo_cob(i), self._mapped(i)) if i == n else m
+                           for i, m in enumerate(self.tpdos))
         timer = self._timers[n]
         timer.inhibit_s, timer.event_s = self._param(TPDO_COMM[n], 3) / 10000.0, self._param(TPDO_COMM[n], 5) / 1000.0
         self._sync_counters[n].transmission_type = self._param(TPDO_COMM[n], 2)
@@ -931,6 +966,8 @@ class CanopenPublisher:
         current = self._param(index, 1)
         if not value & PDO_INVALID and not current & PDO_INVALID and (value ^ current) & COB_MASK:
             raise SdoAbort(abort.VALUE_RANGE, "disable the PDO (bit 31) before changing its COB-ID")
+        if index in TPDO_COMM and not value & PDO_INVALID and not self._param(TPDO_MAP[TPDO_COMM.index(index)], 0):
+            raise SdoAbort(abort.PARAMETER_INCOMPATIBLE, "a TPDO without mapped objects cannot be enabled")
         self._params[(index, 1)] = value
         self._apply(index)
 
@@ -944,6 +981,22 @@ class CanopenPublisher:
             if not value:
                 self._set_external(RPDO_TIMEOUT, False)
             self._wake_watch.set()
+
+    def _write_tpdo_map(self, n: int, subindex: int, value: int) -> None:
+        """Dynamic mapping, CiA 301's way: disable the TPDO, sub 0 = 0, the entries, sub 0 = their number."""
+        if self._tpdo_enabled(n):
+            raise SdoAbort(abort.DEVICE_STATE, f"disable TPDO{n + 1} (0x{TPDO_COMM[n]:04X} sub 1 bit 31) first")
+        if subindex == 0:
+            if value > od_module.MAX_MAPPED:
+                raise SdoAbort(abort.VALUE_RANGE)
+            self._check_mapping(tuple(pdo.MappedObject.from_entry(self._param(TPDO_MAP[n], i))
+                                      for i in range(1, value + 1)))
+        else:
+            if self._param(TPDO_MAP[n], 0) != 0:
+                raise SdoAbort(abort.DEVICE_STATE, "write 0 to sub 0 before changing the entries")
+            self._check_mapping((pdo.MappedObject.from_entry(value),))
+        self._params[(TPDO_MAP[n], subindex)] = value
+        self._apply(TPDO_MAP[n])
 
     def _write_tpdo_comm(self, n: int, subindex: int, value: int) -> None:
         if subindex == 1:
@@ -986,13 +1039,6 @@ class CanopenPublisher:
         active = getattr(self._telegram, "active_zone_set", 0)
         zones = sets[active].zones if 0 <= active < len(sets) else []
         return zones[subindex - 1].name if subindex <= len(zones) else ""
-
-    def _fence_count(self, subindex: int) -> int | None:
-        if subindex == 0:
-            return None
-        fence, direction = divmod(subindex - 1, 2)
-        counts = getattr(self._telegram, "fence_counts", ())
-        return min(0xFFFF, int(counts[fence][direction])) if fence < len(counts) else 0
 
     # --- guarded writes (thresholds) ----------------------------------------------------------------
 

@@ -101,9 +101,23 @@ def _pdo_comm(n: int, tx: bool) -> Obj:
     return compound((0x1800 if tx else 0x1400) + n, f"{kind}{n + 1} communication parameter", "RECORD", subs)
 
 
-def _pdo_map(index: int, name: str, entries: list[int]) -> Obj:
-    subs = {i + 1: Var(f"Mapped object {i + 1}", UNSIGNED32, "ro", e) for i, e in enumerate(entries)}
-    return compound(index, f"{name} mapping parameter", "RECORD", subs, count_name="Number of mapped objects")
+MAX_MAPPED = 8  # 8 objects of 8 bits fill a CAN frame
+
+
+def _pdo_map(index: int, name: str, entries: list[int], dynamic: bool = False) -> Obj:
+    """A PDO mapping; `dynamic`: 8 writable entries (the defaults first), sub 0 writable."""
+    if not dynamic:
+        subs = {i + 1: Var(f"Mapped object {i + 1}", UNSIGNED32, "ro", e) for i, e in enumerate(entries)}
+        return compound(index, f"{name} mapping parameter", "RECORD", subs, count_name="Number of mapped objects")
+    doc = ("(index << 16) | (sub-index << 8) | bits; writable while the TPDO is disabled (COB-ID bit 31) and sub 0 "
+           "is 0")
+    subs = {i + 1: Var(f"Mapped object {i + 1}", UNSIGNED32, "rw", entries[i] if i < len(entries) else 0, doc=doc)
+            for i in range(MAX_MAPPED)}
+    count = Var("Number of mapped objects", UNSIGNED8, "rw", len(entries),
+                doc="0 to change the entries, then the number of entries: checked then (PDO-mappable objects, "
+                    "at most 64 bits)")
+    return compound(index, f"{name} mapping parameter", "RECORD", subs, count=count,
+                    doc="dynamic mapping of the status objects (the defaults are the table above)")
 
 
 def _entry(index: int, sub: int, bits: int) -> int:
@@ -194,9 +208,9 @@ OBJECTS: tuple[Obj, ...] = (
     _pdo_comm(0, tx=True),
     _pdo_comm(1, tx=True),
     _pdo_map(0x1A00, "TPDO1", [_entry(0x2000, 0, 8), _entry(0x2001, 0, 16), _entry(0x2002, 0, 16),
-                               _entry(0x2003, 0, 16), _entry(0x2004, 0, 8)]),
+                               _entry(0x2003, 0, 16), _entry(0x2004, 0, 8)], dynamic=True),
     _pdo_map(0x1A01, "TPDO2", [_entry(0x2003, 0, 16), _entry(0x2005, 0, 8), _entry(0x2006, 0, 8)]
-             + [_entry(0x2020, i, 8) for i in range(1, 5)]),
+             + [_entry(0x2020, i, 8) for i in range(1, 5)], dynamic=True),
     # --- manufacturer objects: the status telegram (Modbus input registers), commands, zones, parameters ---
     var(0x2000, Var("Safety state", UNSIGNED8, "ro", 0, True, "0 = STOP, 1 = SLOW, 2 = RUN (Modbus input register 0)"),
         "manufacturer"),
@@ -299,7 +313,7 @@ def render_eds() -> str:
         "OrderCode=",
         *(f"BaudRate_{rate}={int(rate in (125, 250, 500, 1000))}" for rate in (10, 20, 50, 125, 250, 500, 800, 1000)),
         "SimpleBootUpMaster=0", "SimpleBootUpSlave=1",
-        "Granularity=0",  # the PDO mappings are fixed
+        "Granularity=8",  # TPDO mappings are dynamic, in whole bytes; RPDO1 and SRDO1 are fixed
         "DynamicChannelsSupported=0", "GroupMessaging=0", "NrOfRXPDO=1", "NrOfTXPDO=2", "LSS_Supported=1", "",
         "[DeviceComissioning]", "NodeID=0x20", "Baudrate=250", "",
         "[DummyUsage]", *(f"Dummy000{i}=0" for i in range(1, 8)), "",
