@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gateway.layout import check_layout, layout_shape, self_intersection
 from gateway.profile import ProfileError, load_profile, profile_from_dict
@@ -96,3 +98,33 @@ def test_a_fence_of_zero_length_or_outside_the_frame_is_refused() -> None:
     refused({"zones": [ROBOT], "fences": [{"name": "door", "line": [[200, 0], [300, 120]]}]},
             r"^fences\[0\]\.line: fence 'door' lies outside the 160x120 frame")
     check_layout(profile_from_dict({"zones": [ROBOT], "fences": [{"name": "door", "line": [[-10, 60], [170, 60]]}]}))
+
+
+def _crosses_brute(points) -> bool:
+    def orient(a, b, c):
+        v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        return (v > 0) - (v < 0)
+
+    def on(a, b, c):
+        return min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(a[1], b[1])
+
+    n = len(points)
+    edges = [(points[i], points[(i + 1) % n]) for i in range(n)]
+    for i in range(n):
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue
+            (a, b), (c, d) = edges[i], edges[j]
+            o1, o2, o3, o4 = orient(c, d, a), orient(c, d, b), orient(a, b, c), orient(a, b, d)
+            if o1 * o2 < 0 and o3 * o4 < 0:
+                return True
+            if (o1 == 0 and on(c, d, a)) or (o2 == 0 and on(c, d, b)) or (o3 == 0 and on(a, b, c)) \
+                    or (o4 == 0 and on(a, b, d)):
+                return True
+    return False
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 12), st.integers(0, 12)), min_size=3, max_size=9))
+def test_self_intersection_agrees_with_a_pairwise_check(points):
+    assert (self_intersection(points) is not None) == _crosses_brute(points)
