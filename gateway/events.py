@@ -208,6 +208,8 @@ class EventLog:
         self._closed = False
         self._dirty = threading.Event()
         self._syncer: threading.Thread | None = None
+        # Called with every event after it is recorded (MQTT, OPC UA); must be O(1) and never raise.
+        self.listeners: list = []
 
     @property
     def dropped_events(self) -> int:
@@ -236,6 +238,11 @@ class EventLog:
             if self._rings is not None:
                 self._rings[ring].queue(line)
                 urgent = kind in FLUSH_NOW or len(self._rings[ring].pending) >= MAX_PENDING
+        for listener in self.listeners:
+            try:
+                listener(event)
+            except Exception:  # a broken listener must not lose the event nor stop the caller
+                pass
         if urgent:
             self.flush()
         return event

@@ -345,6 +345,68 @@ class CanopenConfig(Section):
         return self
 
 
+class OpcuaUser(Section):
+    """One OPC UA user who may call methods: a name and a password hash (never the password itself)."""
+
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.@-]+$")
+    # "scrypt$n$r$p$<salt hex>$<key hex>" or "pbkdf2_sha256$<iterations>$<salt hex>$<key hex>";
+    # make one with `python -m gateway.fieldbus.opcua hash-password`
+    password_hash: str = Field(min_length=1, max_length=512,
+                               pattern=r"^(scrypt\$\d+\$\d+\$\d+|pbkdf2_sha256\$\d+)\$[0-9a-f]{16,128}\$[0-9a-f]{32,256}$")
+
+
+OpcuaPolicy = Literal["None", "Basic256Sha256", "Aes256Sha256RsaPss"]
+
+
+class OpcuaConfig(Section):
+    """OPC UA server for line controllers, MES and SCADA (information only, never the protective path)."""
+
+    enabled: bool = False
+    host: str = "127.0.0.1"
+    port: Port = 4840
+    # Security policies offered; None (the default) = "None" on a loopback host only, plus Basic256Sha256 and
+    # Aes256Sha256RsaPss (SignAndEncrypt). "None" on a host that is not loopback is refused.
+    security: list[OpcuaPolicy] | None = Field(None, min_length=1, max_length=3)
+    cert_dir: str = ""  # application certificate (made on first start), trusted/ and rejected/; "" = <data_dir>/opcua
+    users: list[OpcuaUser] = Field(default_factory=list, max_length=32)  # may call methods
+    anonymous: bool = True  # anonymous sessions may browse, read and subscribe (never call methods)
+    max_subscriptions: int = Field(32, ge=1, le=1000)  # more: BadTooManySubscriptions
+
+    @model_validator(mode="after")
+    def _none_on_loopback(self) -> OpcuaConfig:
+        if self.security is not None and "None" in self.security and not _is_loopback(self.host):
+            raise ValueError("security: 'None' is allowed only when opcua.host is a loopback address")
+        return self
+
+
+class MqttTlsConfig(Section):
+    """TLS to the MQTT broker."""
+
+    enabled: bool = False
+    cafile: str = ""  # the broker's CA; "" = the system's CAs
+    certfile: str = ""  # client certificate (brokers that require one)
+    keyfile: str = ""
+
+
+class MqttConfig(Section):
+    """MQTT fleet reporting: retained state per cell, events (QoS 1, kept on disk), metrics, birth/last will."""
+
+    enabled: bool = False
+    host: str = "127.0.0.1"
+    port: Port = 1883
+    topic_prefix: str = Field("thermal-gateway", min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_./-]+$")
+    gateway_id: str = Field("", max_length=64, pattern=r"^[A-Za-z0-9_.-]*$")  # "" = from the device serial
+    username: str = Field("", max_length=128)
+    password_file: str = ""  # a file holding the password (or $THERMAL_GATEWAY_MQTT_PASSWORD)
+    tls: MqttTlsConfig = Field(default_factory=MqttTlsConfig)
+    keepalive_s: int = Field(10, ge=2, le=600)
+    state_interval_s: float = Field(5.0, ge=0.1, le=3600)  # retained state re-sent at least this often
+    metrics_interval_s: float = Field(10.0, ge=1, le=3600)
+    outbox_dir: str = ""  # events not yet acknowledged by the broker; "" = <data_dir>/mqtt
+    outbox_max_events: int = Field(10000, ge=10, le=1_000_000)  # more: the oldest are dropped (counted)
+    reconnect_max_s: float = Field(30.0, ge=0.5, le=600)  # exponential back-off from 0.5 s up to this
+
+
 class WebConfig(Section):
     """HTTP: health, status, metrics and the commissioning page."""
 
@@ -409,6 +471,8 @@ class Profile(Section):
     modbus: ModbusConfig = Field(default_factory=ModbusConfig)
     canopen: CanopenConfig = Field(default_factory=CanopenConfig)
     web: WebConfig = Field(default_factory=WebConfig)
+    opcua: OpcuaConfig = Field(default_factory=OpcuaConfig)
+    mqtt: MqttConfig = Field(default_factory=MqttConfig)
     logging: LoggingConfig = Field(default_factory=LoggingConfig)
 
     @field_validator("masks")

@@ -1,0 +1,375 @@
+"""MQTT fleet reporting (paho-mqtt): retained cell state, events (QoS 1, kept on disk), metrics, birth/will.
+
+Information for the plant, never the protective path: `publish()` runs on the frame loop and only stores
+the telegram and wakes the worker thread (O(1)); everything that touches a socket or a file runs in that
+thread. A dead or slow broker therefore changes no frame timing (benchmarks/bench_plant.py measures it).
+
+Topics (docs/plant.md), `<p>` = mqtt.topic_prefix, `<gw>` = the gateway id:
+    <p>/<gw>/status                      "online" (birth) / "offline" (last will, or a clean stop), retained
+    <p>/<gw>/cells/<cell>/state          state JSON (gateway.fieldbus.plant.cell_state), retained, QoS 1
+    <p>/<gw>/cameras/<camera>/health     stream health JSON, retained, QoS 1
+    <p>/<gw>/events                      every event-log entry with seq and severity, QoS 1, in order
+    <p>/<gw>/metrics                     metrics summary JSON, retained, every mqtt.metrics_interval_s
+
+Each connection attempt uses a new paho client: nothing of a broken session is carried over, the outbox
+alone decides what is (re)sent. Events are at least once: after a reconnect the first unacknowledged
+event is sent again, so a subscriber may see a `seq` twice (and drops it).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import os
+import random
+import ssl
+import threading
+import time
+from collections import deque
+from pathlib import Path
+
+import paho.mqtt.client as paho
+
+from gateway.commands import CommandInbox
+from gateway.events import EventLog
+from gateway.faults import fault_names
+from gateway.fieldbus import plant
+from gateway.fieldbus.mqtt_outbox import Outbox
+from gateway.profile import Profile, ProfileError
+from gateway.telegram import Telegram
+
+log = logging.getLogger(__name__)
+
+PASSWORD_ENV = "THERMAL_GATEWAY_MQTT_PASSWORD"
+WINDOW = 64  # events in flight (sent, not yet acknowledged)
+BACKOFF_MIN_S = 0.5
+CONNECT_TIMEOUT_S = 5.0
+STOP_FLUSH_S = 1.5  # at stop: wait this long at most for the final state, events and `offline` to be acked
+
+
+def topics(prefix: str, gateway_id: str) -> dict[str, str]:
+    """The topic of each message kind of one gateway (cells and cameras: format with the name)."""
+    base = f"{prefix}/{gateway_id}"
+    return {"status": f"{base}/status", "state": f"{base}/cells/{{cell}}/state",
+            "health": f"{base}/cameras/{{camera}}/health", "events": f"{base}/events",
+            "metrics": f"{base}/metrics"}
+
+
+def read_password(profile: Profile) -> str | None:
+    """mqtt.password_file, else $THERMAL_GATEWAY_MQTT_PASSWORD, else None (no password)."""
+    cfg = profile.mqtt
+    if cfg.password_file:
+        try:
+            return Path(cfg.password_file).read_text(encoding="utf-8").strip()
+        except (OSError, UnicodeDecodeError) as err:
+            raise ProfileError(f"mqtt.password_file: cannot read {cfg.password_file!r}: "
+                               f"{getattr(err, 'strerror', None) or err}") from None
+    return os.environ.get(PASSWORD_ENV)
+
+
+def tls_context(profile: Profile) -> ssl.SSLContext:
+    tls = profile.mqtt.tls
+    ctx = ssl.create_default_context(ssl.Purpose.SERVER_AUTH)
+    ctx.minimum_version = ssl.TLSVersion.TLSv1_2
+    try:
+        if tls.cafile:
+            ctx.load_verify_locations(tls.cafile)
+        if tls.certfile:
+            ctx.load_cert_chain(tls.certfile, tls.keyfile or None)
+    except (OSError, ssl.SSLError) as err:
+        raise ProfileError(f"mqtt.tls: cannot load the CA or client certificate: "
+                           f"{getattr(err, 'strerror', None) or err}") from None
+    return ctx
+
+
+def outbox_dir(profile: Profile) -> Path:
+    return Path(profile.mqtt.outbox_dir) if profile.mqtt.outbox_dir else Path(profile.data_dir) / "mqtt"
+
+
+class MqttPublisher:
+    """Reports one gateway to an MQTT broker; the worker thread owns the connection and the outbox."""
+
+    name = "mqtt"
+
+    def __init__(self, profile: Profile, inbox: CommandInbox, events: EventLog | None = None) -> None:
+        self.profile = profile
+        self.config = profile.mqtt
+        self.inbox = inbox
+        self.events = events
+        self.ident = plant.identity(profile)
+        self.cell = plant.cell_names(profile)[0]
+        self.camera = plant.camera_names(profile)[0]
+        self.topics = topics(self.config.topic_prefix, self.ident.gateway_id)
+        self.client_id = f"thermal-gateway-{self.ident.gateway_id}"[:64]
+        self.password = read_password(profile)  # ProfileError before any port opens
+        self.ssl = tls_context(profile) if self.config.tls.enabled else None
+        self.outbox: Outbox | None = None
+        self._incoming: deque[dict] = deque()  # events from the loop (deque.append is atomic)
+        self._latest: Telegram | None = None
+        self._signature: tuple | None = None
+        self._state_dirty = False
+        self._wake = threading.Event()
+        self._stopping = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._client: paho.Client | None = None
+        self._connected = False
+        self._inflight: dict[int, int] = {}  # paho mid -> event seq
+        self._sent_upto = 0  # events of the outbox already sent on this connection (position)
+        self._acks: deque[int] = deque()  # PUBACKs from paho's callbacks (same thread)
+        self._backoff = BACKOFF_MIN_S
+        self._stats = {key: 0 for key in (
+            "telegrams", "state_messages", "events_sent", "events_acked", "connects", "disconnects",
+            "connect_failures")}
+        self._telegram_times: deque[float] = deque(maxlen=32)
+
+    # --- the interface the runtime calls ------------------------------------------------------------------
+    async def start(self) -> None:
+        if not self.config.enabled:
+            return
+        self.outbox = await asyncio.to_thread(Outbox, outbox_dir(self.profile), self.config.outbox_max_events)
+        if self.events is not None:
+            # what this process logged before we started (startup, profile_loaded) goes out first
+            self._incoming.extend(self.events.recent)
+            self.events.listeners.append(self._on_event)
+        self._stopping.clear()
+        self._thread = threading.Thread(target=self._run, name="mqtt", daemon=True)
+        self._thread.start()
+        log.info("mqtt: reporting to %s:%d as %s (topics %s/%s/...)", self.config.host, self.config.port,
+                 self.client_id, self.config.topic_prefix, self.ident.gateway_id)
+
+    def publish(self, telegram: Telegram) -> None:
+        """Keep the newest telegram and wake the worker: O(1), never waits for the broker."""
+        self._latest = telegram
+        self._stats["telegrams"] += 1
+        self._telegram_times.append(time.monotonic())
+        sig = plant.state_signature(telegram)
+        if sig != self._signature:
+            self._signature = sig
+            self._state_dirty = True
+            self._wake.set()
+
+    def apply_profile(self, profile: Profile) -> None:
+        self.profile = profile
+        self._state_dirty = True  # zone names may have changed
+        self._wake.set()
+
+    def linger_s(self) -> float:
+        return 0.2 if self._connected else 0.0  # the final STOP is flushed by stop() anyway
+
+    async def stop(self) -> None:
+        if self.events is not None and self._on_event in self.events.listeners:
+            self.events.listeners.remove(self._on_event)
+        if self._thread is None:
+            return
+        self._stopping.set()
+        self._wake.set()
+        await asyncio.to_thread(self._thread.join, STOP_FLUSH_S + CONNECT_TIMEOUT_S)
+        self._thread = None
+
+    def stats(self) -> dict:
+        box = self.outbox
+        return {**self._stats, "connected": self._connected,
+                "events_pending": len(box) if box is not None else 0,
+                "events_dropped": box.dropped if box is not None else 0,
+                "outbox_disk_errors": box.disk_errors if box is not None else 0}
+
+    # --- event-log listener (any thread) ----------------------------------------------------------------
+    def _on_event(self, event: dict) -> None:
+        self._incoming.append(event)
+        self._wake.set()
+
+    # --- worker thread ----------------------------------------------------------------------------------
+    def _run(self) -> None:
+        next_attempt = 0.0
+        next_state = next_metrics = 0.0
+        last_health = None
+        while True:
+            stopping = self._stopping.is_set()
+            self._take_events()
+            now = time.monotonic()
+            if self._client is None and not stopping and now >= next_attempt:
+                if not self._connect():
+                    next_attempt = time.monotonic() + self._backoff * random.uniform(0.8, 1.2)
+                    self._backoff = min(self._backoff * 2, self.config.reconnect_max_s)
+            client = self._client
+            if client is not None:
+                client.loop(timeout=0.02)
+                if self._client is None:  # disconnected inside loop()
+                    next_attempt = time.monotonic() + self._backoff * random.uniform(0.8, 1.2)
+                    self._backoff = min(self._backoff * 2, self.config.reconnect_max_s)
+                    continue
+                self._handle_acks()
+                if self._connected:
+                    t = self._latest
+                    if t is not None and (self._state_dirty or now >= next_state):
+                        self._state_dirty = False
+                        next_state = now + self.config.state_interval_s
+                        self._send_state(t)
+                        health = self._health(t)
+                        if health != last_health or now >= next_state:
+                            last_health = health
+                            self._send(self.topics["health"].format(camera=self.camera),
+                                       {**health, "ts": round(time.time(), 3)}, retain=True)
+                    if now >= next_metrics:
+                        next_metrics = now + self.config.metrics_interval_s
+                        self._send(self.topics["metrics"], self._metrics(), retain=True)
+                    self._send_events()
+            if stopping:
+                self._finish()
+                return
+            if self.outbox is not None:
+                self.outbox.sync()
+            if client is None:
+                self._wake.wait(max(0.0, min(0.5, next_attempt - time.monotonic())))
+                self._wake.clear()
+
+    def _take_events(self) -> None:
+        box = self.outbox
+        if box is None:
+            return
+        while self._incoming:
+            event = self._incoming.popleft()
+            box.append(lambda seq, e=event: self._event_payload(seq, e))
+
+    def _event_payload(self, seq: int, event: dict) -> bytes:
+        body = {"seq": seq, "gateway": self.ident.gateway_id, "cell": self.cell,
+                "severity": plant.event_severity(event), **event}
+        return json.dumps(body, default=str, ensure_ascii=False).encode("utf-8")
+
+    def _new_client(self) -> paho.Client:
+        client = paho.Client(paho.CallbackAPIVersion.VERSION2, client_id=self.client_id, clean_session=True,
+                             protocol=paho.MQTTv311)
+        if self.config.username:
+            client.username_pw_set(self.config.username, self.password)
+        if self.ssl is not None:
+            client.tls_set_context(self.ssl)
+        client.will_set(self.topics["status"], b"offline", qos=1, retain=True)
+        client.max_inflight_messages_set(WINDOW + 8)
+        client.max_queued_messages_set(0)
+        client.connect_timeout = CONNECT_TIMEOUT_S
+        client.on_connect = self._on_connect
+        client.on_disconnect = self._on_disconnect
+        client.on_publish = self._on_publish
+        return client
+
+    def _connect(self) -> bool:
+        client = self._new_client()
+        try:
+            client.connect(self.config.host, self.config.port, keepalive=self.config.keepalive_s)
+        except (OSError, ssl.SSLError, ValueError) as err:
+            self._stats["connect_failures"] += 1
+            if self._stats["connect_failures"] in (1, 10) or self._stats["connect_failures"] % 100 == 0:
+                log.warning("mqtt: cannot connect to %s:%d: %s (retrying with back-off)", self.config.host,
+                            self.config.port, err)
+            return False
+        self._client = client
+        return True
+
+    def _on_connect(self, client, userdata, flags, reason_code, properties) -> None:
+        if reason_code.is_failure:
+            self._stats["connect_failures"] += 1
+            log.warning("mqtt: broker refused the connection: %s", reason_code)
+            client.disconnect()
+            return
+        self._connected = True
+        self._stats["connects"] += 1
+        self._backoff = BACKOFF_MIN_S
+        self._inflight.clear()
+        self._sent_upto = 0  # everything not acknowledged is sent again, in order
+        self._state_dirty = True
+        client.publish(self.topics["status"], b"online", qos=1, retain=True)
+        log.info("mqtt: connected to %s:%d", self.config.host, self.config.port)
+
+    def _on_disconnect(self, client, userdata, flags, reason_code, properties) -> None:
+        if self._connected:
+            self._stats["disconnects"] += 1
+            log.warning("mqtt: disconnected from the broker (%s)", reason_code)
+        self._connected = False
+        self._inflight.clear()
+        self._acks.clear()
+        self._client = None
+
+    def _on_publish(self, client, userdata, mid, reason_code, properties) -> None:
+        seq = self._inflight.pop(mid, None)
+        if seq is not None:
+            self._acks.append(seq)
+
+    def _handle_acks(self) -> None:
+        box = self.outbox
+        while self._acks and box is not None:
+            seq = self._acks.popleft()
+            before = len(box)
+            box.ack(seq)
+            done = before - len(box)
+            self._sent_upto = max(0, self._sent_upto - done)
+            self._stats["events_acked"] += done
+
+    def _send(self, topic: str, body: dict, retain: bool = False, qos: int = 1) -> int | None:
+        client = self._client
+        if client is None:
+            return None
+        info = client.publish(topic, json.dumps(body, default=str).encode("utf-8"), qos=qos, retain=retain)
+        return info.mid if info.rc == paho.MQTT_ERR_SUCCESS else None
+
+    def _send_state(self, t: Telegram) -> None:
+        body = plant.cell_state(t, self.profile, gateway_id=self.ident.gateway_id, cell=self.cell, ts=time.time())
+        if self._send(self.topics["state"].format(cell=self.cell), body, retain=True) is not None:
+            self._stats["state_messages"] += 1
+
+    def _send_events(self) -> None:
+        box = self.outbox
+        client = self._client
+        if box is None or client is None:
+            return
+        room = WINDOW - len(self._inflight)
+        if room <= 0:
+            return
+        for seq, payload in box.pending(self._sent_upto, room):
+            info = client.publish(self.topics["events"], payload, qos=1)
+            if info.rc != paho.MQTT_ERR_SUCCESS:
+                return
+            self._inflight[info.mid] = seq
+            self._sent_upto += 1
+            self._stats["events_sent"] += 1
+
+    def _health(self, t: Telegram) -> dict:
+        return {"camera": self.camera, "health": plant.camera_health(t), "frame_age_ms": t.frame_age_ms,
+                "faults": fault_names(t.fault_bits & plant.CAMERA_FAULTS)}
+
+    def _metrics(self) -> dict:
+        times = self._telegram_times
+        rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) >= 2 and times[-1] > times[0] else 0.0
+        box = self.outbox
+        return {"gateway": self.ident.gateway_id, "serial": self.ident.serial, "version": self.ident.software_revision,
+                "telegram_rate": round(rate, 2), "telegrams": self._stats["telegrams"],
+                "events_sent": self._stats["events_sent"], "events_pending": len(box) if box else 0,
+                "events_dropped": box.dropped if box else 0, "reconnects": max(0, self._stats["connects"] - 1),
+                "ts": round(time.time(), 3)}
+
+    def _finish(self) -> None:
+        """At stop: the final state, pending events and `offline`, each acknowledged, then disconnect."""
+        client = self._client
+        box = self.outbox
+        if client is not None and self._connected:
+            t = self._latest
+            if t is not None:
+                self._send_state(t)
+            deadline = time.monotonic() + STOP_FLUSH_S
+            self._take_events()
+            while time.monotonic() < deadline and self._client is not None:
+                self._send_events()
+                client.loop(timeout=0.02)
+                self._handle_acks()
+                if box is None or len(box) == 0:
+                    break
+            info = client.publish(self.topics["status"], b"offline", qos=1, retain=True)
+            while time.monotonic() < deadline and self._client is not None and not info.is_published():
+                client.loop(timeout=0.02)
+            self._connected = False  # our own disconnect: no warning
+            client.disconnect()
+            client.loop(timeout=0.05)
+        self._client = None
+        self._connected = False
+        if box is not None:
+            box.close()
