@@ -733,3 +733,17 @@ def test_a_detector_that_fails_to_start_a_teach_in_is_logged_not_a_crash(tmp_pat
     r.frames(5)
     t = r.frame(commands=teach())
     assert not t.flags & Flag.TEACHING and "no memory" in r.last("teach_failed")["reason"]
+
+
+def test_every_event_kind_the_pipeline_and_safety_logic_emit_is_documented():
+    import re
+    from pathlib import Path
+
+    from gateway.events import EVENT_KINDS
+
+    root = Path(__file__).resolve().parent.parent / "gateway"
+    kinds = set()
+    for name in ("pipeline.py", "safety.py"):
+        kinds |= set(re.findall(r'_?emit\(\s*"([a-z_]+)"', (root / name).read_text()))
+    kinds |= {"teach_cancelled", "teach_failed"}  # chosen at run time in _teach_abort
+    assert kinds and kinds <= set(EVENT_KINDS), kinds - set(EVENT_KINDS)
