@@ -25,7 +25,7 @@ from canopen.sdo import SdoAbortedError
 
 from gateway.faults import Fault
 from gateway.fieldbus import emcy, lss, stored_params
-from gateway.fieldbus.canopen import eds_path, machine_serial
+from gateway.fieldbus.canopen import decode_tpdo, eds_path, machine_serial
 from tests.conftest import ROOT, can_remote_server
 
 NODE_ID = 0x20
@@ -542,6 +542,11 @@ def test_dynamic_mapping_of_the_status_objects_through_the_masters_save(cell):
     cell.child.publish(counter=7, teach_crc=0xCAFEBABE, fence_counts=[[5, 0]])
     frame = cell.recorder.wait(0x280 + NODE_ID, lambda m: m.data[:2] == b"\x07\x00", since=since)
     assert bytes(frame.data) == struct.pack("<HIH", 7, 0xCAFEBABE, 5)
+    from gateway.fieldbus import pdo
+    live = pdo.PdoMap("TPDO2", 0x280 + NODE_ID, tuple(pdo.MappedObject.from_entry(sdo[0x1A01][i].raw) for i in (1, 2, 3)))
+    assert decode_tpdo(live, frame.data, NODE_ID) == {"counter": 7, "teach_crc": 0xCAFEBABE, "fence_counts": {0: (5, 0)}}
+    changes = [e for e in cell.child.call("events") if e["kind"] == "parameter" and e["key"] == "canopen.tpdo2.mapping"]
+    assert changes and changes[-1]["mapping"] == ["0x2003sub0/16", "0x200Asub0/32", "0x2030sub1/16"]
     cell.nmt("PRE-OPERATIONAL", 0x7F)
     assert cell.abort_code(lambda: setattr(sdo[0x1A01][1], "raw", 0x20050008)) == 0x08000022  # enabled
     sdo[0x1801][1].raw = 0x80000000 | (0x280 + NODE_ID)

@@ -120,6 +120,13 @@ def decode_tpdo(pdo_map: pdo.PdoMap, data: bytes | bytearray, node_id: int) -> d
             out[TELEGRAM_OBJECTS[index]] = value
         elif index == ZONE_PEOPLE:
             out.setdefault("zone_people", {})[subindex - 1] = value
+        elif index == FENCE_COUNTS:  # {fence: (in, out)}, with 0 for a direction not mapped
+            fence, direction = divmod(subindex - 1, 2)
+            counts = list(out.setdefault("fence_counts", {}).get(fence, (0, 0)))
+            counts[direction] = value
+            out["fence_counts"][fence] = tuple(counts)
+        elif index == ERROR_REGISTER:
+            out["error_register"] = value
     return out
 
 
@@ -968,6 +975,9 @@ class CanopenPublisher:
             raise SdoAbort(abort.VALUE_RANGE, "disable the PDO (bit 31) before changing its COB-ID")
         if index in TPDO_COMM and not value & PDO_INVALID and not self._param(TPDO_MAP[TPDO_COMM.index(index)], 0):
             raise SdoAbort(abort.PARAMETER_INCOMPATIBLE, "a TPDO without mapped objects cannot be enabled")
+        if value != current and self.events is not None:
+            self.events.emit("parameter", source=SOURCE, key=f"canopen.0x{index:04X}.cob_id", value=value,
+                             object=f"0x{index:04X}sub1", enabled=not value & PDO_INVALID)
         self._params[(index, 1)] = value
         self._apply(index)
 
@@ -997,6 +1007,10 @@ class CanopenPublisher:
             self._check_mapping((pdo.MappedObject.from_entry(value),))
         self._params[(TPDO_MAP[n], subindex)] = value
         self._apply(TPDO_MAP[n])
+        if subindex == 0 and self.events is not None:  # what the controller receives changed: on record
+            self.events.emit("parameter", source=SOURCE, key=f"canopen.tpdo{n + 1}.mapping", value=value,
+                             object=f"0x{TPDO_MAP[n]:04X}sub0",
+                             mapping=[f"0x{e.index:04X}sub{e.subindex}/{e.bits}" for e in self._mapped(n)])
 
     def _write_tpdo_comm(self, n: int, subindex: int, value: int) -> None:
         if subindex == 1:
