@@ -728,3 +728,75 @@ def test_a_teach_in_started_from_the_canopen_command_object_runs_and_changes_the
             proc.kill()
             proc.wait(5)
         network.disconnect()
+
+
+# --- the active zone set, one source for Modbus and CANopen (the whole gateway in a child process) ---------------
+
+def test_the_active_zone_set_reads_the_same_over_modbus_and_canopen_whoever_selected_it(url, tmp_path):
+    import yaml
+    from pymodbus.client import ModbusTcpClient
+
+    from tests.conftest import free_port
+    scenario = tmp_path / "empty.yaml"
+    scenario.write_text(yaml.safe_dump({"name": "empty", "duration_s": 600, "ffc_interval_s": 0, "people": []}))
+    port = free_port()
+    network = canopen.Network(can.Bus(interface="remote", channel=url))
+    network.NOTIFIER_CYCLE = 0.1
+    recorder = Recorder()
+    network.listeners.append(recorder)
+    network.connect()
+    node = network.add_node(NODE_ID, str(eds_path()))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gateway", "run", "--seconds", "60", "--set", "source.kind=synthetic",
+         "--set", f"source.synthetic.scenario={scenario}", "--set", f"data_dir={tmp_path}",
+         "--set", "zones=[{name: robot, role: protective, rect: [95, 35, 145, 95]}]",
+         "--set", "zone_sets=[{name: loading, zones: [{name: table, role: protective, rect: [0, 0, 60, 60]}]}]",
+         "--set", "safety.switch_time_s=0.2", "--set", "safety.fault_clear_s=0.2",
+         "--set", "canopen.enabled=true", "--set", "canopen.interface=remote", "--set", f"canopen.channel={url}",
+         "--set", f"canopen.node_id={NODE_ID}", "--set", f"modbus.port={port}", "--set", "web.enabled=false",
+         "--set", "logging.event_log="],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+
+    def settle(expected: int) -> tuple[int, int]:
+        deadline = time.monotonic() + 10
+        while True:
+            modbus, can_set = client.read_holding_registers(1, count=1, device_id=1).registers[0], node.sdo[0x2011].raw
+            if modbus == can_set == expected or time.monotonic() > deadline:
+                return modbus, can_set
+            time.sleep(0.1)
+
+    try:
+        recorder.wait(0x700 + NODE_ID, lambda m: m.data[0] == 0x7F, timeout=30)
+        for _ in range(100):
+            if client.connect():
+                break
+            time.sleep(0.1)
+        assert settle(0) == (0, 0)
+        node.sdo[0x2011].raw = 1  # selected over CANopen
+        assert settle(1) == (1, 1)
+        client.write_register(1, 0, device_id=1)  # selected over Modbus
+        assert settle(0) == (0, 0)
+        client.write_register(1, 1, device_id=1)
+        assert settle(1) == (1, 1)
+        since = time.time()
+        node.nmt.state = "RESET"
+        recorder.wait(0x700 + NODE_ID, lambda m: m.data[0] == 0x7F, since=since)
+        assert settle(1) == (1, 1)  # a CANopen reset does not change what the safety logic uses
+        with pytest.raises(SdoAbortedError) as err:
+            node.sdo[0x2011].raw = 5
+        assert err.value.code == 0x06090030
+        deadline = time.monotonic() + 10
+        while not node.sdo[0x2002].raw & Fault.CONFIG_ERROR:  # forwarded: CONFIG_ERROR (STOP), old set kept
+            assert time.monotonic() < deadline, "no CONFIG_ERROR after selecting a zone set that does not exist"
+            time.sleep(0.1)
+        assert node.sdo[0x2000].raw == 0 and settle(1) == (1, 1)
+    finally:
+        client.close()
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        network.disconnect()
