@@ -1,7 +1,8 @@
 # Demo: the simulated camera, no hardware. Modbus on 127.0.0.1:5020, web page on 127.0.0.1:8080.
 # The page is bound off loopback inside the container, so it needs a token, and the token comes from the
 # host as a secret file (never on the command line, where `ps` and `docker inspect` show it):
-#   install -m 0600 -o 10001 /dev/null docker/web-token && openssl rand -hex 16 > docker/web-token
+#   sudo install -m 0600 -o 10001 /dev/null docker/web-token
+#   openssl rand -hex 16 | sudo tee docker/web-token >/dev/null
 #   docker compose -f docker/compose.demo.yaml up          (podman: see docs/deployment.md)
 # Then open http://127.0.0.1:8080/?token=<the token>.
 services:
