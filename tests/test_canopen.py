@@ -153,7 +153,7 @@ class Harness:
 @pytest.fixture
 def profile() -> Profile:
     return profile_from_dict({
-        "canopen": {"enabled": True, "node_id": NODE_ID},
+        "canopen": {"enabled": True, "node_id": NODE_ID, "store_parameters": False},  # nothing from ./ merged in
         "zones": [
             {"name": "robot", "role": "protective", "rect": [0, 0, 80, 120]},
             {"name": "aisle", "role": "warning", "rect": [80, 0, 160, 120]},
@@ -658,7 +658,7 @@ def test_the_gateway_process_is_a_node_on_a_remote_bus(remote_server):
         [sys.executable, "-m", "gateway", "run", "--seconds", "30",
          "--set", "canopen.enabled=true", "--set", "canopen.interface=remote",
          "--set", f"canopen.channel={remote_server}", "--set", f"canopen.node_id={NODE_ID}",
-         "--set", "modbus.enabled=false", "--set", "web.enabled=false", "--set", "logging.event_log="],
+         "--set", "canopen.store_parameters=false", "--set", "modbus.enabled=false", "--set", "web.enabled=false", "--set", "logging.event_log="],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         boot = recorder.wait(0x700 + NODE_ID, lambda m: m.data[0] == 0x00, timeout=30)
