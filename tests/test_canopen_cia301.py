@@ -50,6 +50,8 @@ async def main():
     pub = CanopenPublisher(profile, inbox, events)
     refusal = {"reason": ""}
     pub.teach_refusal = lambda: refusal["reason"]
+    pub.reset_refusal = lambda: refusal["reset"]
+    refusal["reset"] = ""
     await pub.start()
     loop = asyncio.get_running_loop()
     queue = asyncio.Queue()
@@ -77,6 +79,8 @@ async def main():
             out = pub.stats()
         elif op == "refuse_teach":
             refusal["reason"] = req["reason"]
+        elif op == "refuse_reset":
+            refusal["reset"] = req["reason"]
         elif op == "stop":
             await pub.stop()
             print(json.dumps({"out": "stopped"}), flush=True)
@@ -400,6 +404,17 @@ def test_rpdo_and_sdo_do_not_share_the_reset_edge(cell):
     cell.node.sdo[0x2010].raw = 1  # the RPDO's 1 is no reason to ignore this rising edge
     cmds = cell.child.take()
     assert cmds["reset"] and cmds["reset_source"] == "canopen sdo"
+
+
+def test_a_reset_the_safety_logic_would_refuse_is_aborted_with_the_reason(cell):
+    cell.child.call("refuse_reset", reason="zone 'robot' is occupied")
+    assert cell.abort_code(lambda: setattr(cell.node.sdo[0x2010], "raw", 1)) == 0x08000022
+    assert not cell.child.take()["reset"]
+    refused = [e for e in cell.child.call("events") if e["kind"] == "command" and e.get("refused")]
+    assert refused[-1]["refused"] == "zone 'robot' is occupied"
+    cell.child.call("refuse_reset", reason="")
+    cell.node.sdo[0x2010].raw = 1  # the next write of 1 is a new request
+    assert cell.child.take()["reset"]
 
 
 def test_ffc_request_carries_its_canopen_source(cell):

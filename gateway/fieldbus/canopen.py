@@ -196,6 +196,8 @@ class CanopenPublisher:
         self.request_profile: Callable[[Profile], None] | None = None
         # set by the runtime (Pipeline.teach_refusal): "" = a teach-in start would be accepted now
         self.teach_refusal: Callable[[], str] | None = None
+        # set by the runtime (Pipeline.reset_refusal): an SDO reset request is answered at once
+        self.reset_refusal: Callable[[], str] | None = None
         self.cfg = profile.canopen
         self.inbox = inbox
         self.events = events
@@ -840,6 +842,12 @@ class CanopenPublisher:
             value = 1 if value else 0
             self._commands[(via, index)] = value
             if value and not previous:  # rising edge
+                refusal = self.reset_refusal() if index == RESET_REQUEST and via == "sdo" and self.reset_refusal \
+                    else ""
+                if refusal:  # the SDO answer says why; the edge is kept, so the next write of 1 is a new request
+                    self._commands[(via, index)] = 0
+                    self._command_event("reset", value, via, refused=refusal)
+                    raise SdoAbort(abort.DEVICE_STATE, refusal)
                 if index == RESET_REQUEST:
                     self.inbox.request_reset(source)
                 else:
