@@ -362,7 +362,7 @@ class PresenceDetector:
             self._apply_floor()
             m = self._matcher
             np.subtract(pixels, self._bg, out=self._diff)
-            expect = m.expected(self._diff, self._fg)
+            expect = m.expected(self._diff)
             flat = excess.ravel()
             flat[m.dyn_index] = np.minimum(flat[m.dyn_index], self._diff.ravel()[m.dyn_index] - expect)
         # start-up contrast to the scene: seeded from 2 K (warm floor materials, a belt a kelvin above the
@@ -397,7 +397,8 @@ class PresenceDetector:
                 self._apply_floor()
                 np.subtract(pixels, bg, out=diff)
             m = self._matcher
-            expect = m.expected(diff, fg_prev)
+            last = self._last
+            expect = m.expected(diff, m.busy_blocks([b.bbox for b in last.blobs]) if last is not None else None)
             flat = diff.ravel()
             flat[m.dyn_index] -= expect
             robot = self._robot_now.ravel()  # type: ignore[union-attr]

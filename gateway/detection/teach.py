@@ -380,29 +380,48 @@ class CellMatcher:
         self.shape = (h, w)
         self.k = min(MATCH_K, n)
         self.shift_score = float(model.info.get("shift_score", 0.0))
-        self._d = np.empty_like(self.signature)
+        self._sig_t = np.ascontiguousarray(self.signature.T)  # (D, N): one block's taught values in a row
+        self._d = np.empty_like(self._sig_t)
         self._out = np.zeros(m, dtype=np.float32)
+        # the signature blocks as (row, column) of the block grid, for the blob boxes of the last frame
+        wb = max(1, w // block)
+        self._block = block
+        self._grid = (max(1, h // block), wb)
+        ordered = cells[col_order]
+        self._cell_rc = (ordered // wb, ordered % wb)
+        self._busy_grid = np.zeros(self._grid, dtype=bool)
 
-    def expected(self, diff: np.ndarray, fg_prev: np.ndarray) -> np.ndarray:
+    def busy_blocks(self, boxes: list[tuple[int, int, int, int]]) -> np.ndarray | None:
+        """Which signature blocks the boxes (x0, y0, x1, y1) of last frame's reported blobs touch (None: none)."""
+        if not boxes:
+            return None
+        g = self._busy_grid
+        g[...] = False
+        b = self._block
+        hb, wb = self._grid
+        for x0, y0, x1, y1 in boxes:
+            g[min(hb - 1, y0 // b):min(hb, (y1 - 1) // b + 1), min(wb - 1, x0 // b):min(wb, (x1 - 1) // b + 1)] = True
+        return g[self._cell_rc]
+
+    def expected(self, diff: np.ndarray, busy: np.ndarray | None = None) -> np.ndarray:
         """Expected excess (M,) of the machinery at the dynamic pixels (in `dyn_index` order) for a frame
-        whose difference to the background is `diff` (H×W). Blocks that held a reported blob last frame do
-        not steer the match (unless every block of a tile did: then all do, so the machinery itself is never
-        left unexplained for good)."""
+        whose difference to the background is `diff` (H×W). `busy` blocks (where a person was reported in
+        the previous frame, from busy_blocks) do not steer the match, unless every block of a tile is busy:
+        then all do, so the machinery itself is never left unexplained for good."""
         out = self._out
         if out.size == 0:
             return out
         live = diff.ravel()[self.cell_pix].mean(axis=1)
         d = self._d
-        np.subtract(self.signature, live, out=d)
+        np.subtract(self._sig_t, live[:, None], out=d)
         np.abs(d, out=d)
         np.minimum(d, np.float32(SIGNATURE_CLIP_K), out=d)
-        busy = fg_prev.ravel()[self.cell_pix].any(axis=1) if fg_prev.any() else None
         if busy is not None and busy.any():
             free = ~busy
             none_free = np.add.reduceat(free.astype(np.int32), self.col_starts) == 0
             free |= none_free[self.col_tile]
-            d *= free
-        score = self._tile_sum @ d.T  # (tiles, N)
+            d[~free] = 0.0
+        score = self._tile_sum @ d  # (tiles, N)
         k = self.k
         if k < score.shape[1]:
             best = np.argpartition(score, k - 1, axis=1)[:, :k]
