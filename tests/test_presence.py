@@ -220,7 +220,7 @@ def test_small_warm_object_is_not_a_person():
         px[50:54, 70:75] = 60.0  # hot, but 20 pixels: far below the minimum blob
 
     def cat(px):
-        px[80:88, 20:30] = 30.0  # 80 pixels: below min_blob_fraction (0.5 % = 96 px)
+        px[80:88, 20:27] = 30.0  # 56 pixels: below min_blob_fraction (0.4 % = 77 px, the smallest person)
 
     assert not any(d.present for d in run(det, scene, 20, extra=mug))
     assert not any(d.present for d in run(det, scene, 20, extra=cat))
