@@ -164,3 +164,21 @@ def test_blanking_is_never_foreground():
     det.configure_zones(blank, None)
     out = [det.detect(f) for f in frames_of("cobot-approach")]
     assert not any(d.mask[:, 60:].any() for d in out)
+
+
+def test_a_frame_size_change_during_the_teach_in_refuses_it():
+    from gateway.frame import Frame
+
+    det = PresenceDetector(DetectorConfig())
+    rng = np.random.default_rng(2)
+    det.teach_start(0.0)
+    for i in range(30):
+        shape = (120, 160) if i < 20 else (60, 80)
+        det.detect(Frame(pixels=(22 + rng.normal(0, 0.05, shape)).astype(np.float32), seq=i + 1, t=i / 8.7))
+    with pytest.raises(TeachError, match="frame size changed"):
+        det.teach_finish(30 / 8.7)
+
+
+def test_taught_model_file_is_small(tmp_path, cobot_model):
+    size = cobot_model.save(tmp_path / "m.npz").stat().st_size
+    assert size < 8 * 1024 * 1024

@@ -224,6 +224,8 @@ class PresenceDetector:
         teach, self._teach = self._teach, None
         if teach is None:
             raise TeachError("no teach-in is running")
+        if teach.broken:
+            raise TeachError(teach.broken)
         if self._shape is None or not teach.frames:
             raise TeachError("the teach-in saw no usable frames (is the camera delivering?)")
         c = self.config
@@ -712,8 +714,15 @@ class _Teach:
         self.level = 0.0
         self.stride = 1
         self._seen = 0
+        self.broken = ""  # why these frames cannot make a model ("" = they can)
 
     def add(self, pixels: np.ndarray, t: float, cum_offset: float) -> None:
+        if self.frames and pixels.shape != self.frames[0].shape:
+            self.broken = (f"the frame size changed during the teach-in ({self.frames[0].shape[1]}x"
+                           f"{self.frames[0].shape[0]} to {pixels.shape[1]}x{pixels.shape[0]})")
+            self.frames, self.times = [], []
+        if self.broken:
+            return
         self._seen += 1
         if (self._seen - 1) % self.stride:
             return
