@@ -43,16 +43,26 @@ from gateway.profile import profile_from_dict
 from gateway.telegram import SafetyState, Telegram
 
 logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s")
-profile = profile_from_dict(json.loads(sys.argv[1]))
-inbox, events = CommandInbox(), EventLog()
+node = {"pub": None, "inbox": None, "events": None}
+refusal = {"teach": "", "reset": ""}
+
+async def begin(profile):
+    # a fresh node (publisher, inbox, event log) in this process: what a test starts from
+    inbox, events = CommandInbox(), EventLog()
+    pub = CanopenPublisher(profile_from_dict(profile), inbox, events)
+    refusal.update(teach="", reset="")
+    pub.teach_refusal = lambda: refusal["teach"]
+    pub.reset_refusal = lambda: refusal["reset"]
+    await pub.start()
+    node.update(pub=pub, inbox=inbox, events=events)
+
+async def end():
+    if node["pub"] is not None:
+        await node["pub"].stop()
+        node["pub"] = None
 
 async def main():
-    pub = CanopenPublisher(profile, inbox, events)
-    refusal = {"reason": ""}
-    pub.teach_refusal = lambda: refusal["reason"]
-    pub.reset_refusal = lambda: refusal["reset"]
-    refusal["reset"] = ""
-    await pub.start()
+    await begin(json.loads(sys.argv[1]))
     loop = asyncio.get_running_loop()
     queue = asyncio.Queue()
     def reader():
@@ -63,7 +73,7 @@ async def main():
     print(json.dumps({"out": "started"}), flush=True)
     while (line := await queue.get()) is not None:
         req = json.loads(line)
-        op, out = req["op"], None
+        op, out, pub = req["op"], None, node["pub"]
         if op == "publish":
             t = req["telegram"]
             t["state"] = SafetyState(t.get("state", 0))
@@ -72,17 +82,22 @@ async def main():
                     t[key] = tuple(tuple(x) if isinstance(x, list) else x for x in t[key])
             pub.publish(Telegram(**t))
         elif op == "take":
-            out = dataclasses.asdict(inbox.take())
+            out = dataclasses.asdict(node["inbox"].take())
         elif op == "events":
-            out = events.recent
+            out = node["events"].recent
         elif op == "stats":
             out = pub.stats()
         elif op == "refuse_teach":
-            refusal["reason"] = req["reason"]
+            refusal["teach"] = req["reason"]
         elif op == "refuse_reset":
             refusal["reset"] = req["reason"]
+        elif op == "begin":
+            await end()
+            await begin(req["profile"])
+        elif op == "end":
+            await end()
         elif op == "stop":
-            await pub.stop()
+            await end()
             print(json.dumps({"out": "stopped"}), flush=True)
             return
         print(json.dumps({"out": out}, default=str), flush=True)
@@ -144,9 +159,16 @@ class ChildNode:
     def take(self) -> dict:
         return self.call("take")
 
+    def mark(self) -> None:
+        """From now on `log()` returns only what was logged after this call (one test's share)."""
+        self._log.flush()
+        self._mark = self.log_path.stat().st_size
+
     def log(self) -> str:
         self._log.flush()
-        return self.log_path.read_text(encoding="utf-8")
+        with open(self.log_path, encoding="utf-8") as f:
+            f.seek(getattr(self, "_mark", 0))
+            return f.read()
 
     def close(self) -> None:
         if self.proc.poll() is None:
@@ -160,10 +182,13 @@ class ChildNode:
 
 
 class Cell:
-    """The master (this process) and the node (child process) on one remote bus."""
+    """The master (this process) and the node (child process) on one remote bus.
 
-    def __init__(self, url: str, tmp_path: Path, **canopen_cfg) -> None:
-        self.url, self.tmp_path = url, tmp_path
+    With `shared`, the node runs in that (module-wide) child process, started afresh for this test; without,
+    in a process of its own (for the tests that restart the process)."""
+
+    def __init__(self, url: str, tmp_path: Path, shared: ChildNode | None = None, **canopen_cfg) -> None:
+        self.url, self.tmp_path, self.shared = url, tmp_path, shared
         self.profile = {
             "data_dir": str(tmp_path),
             "canopen": {"enabled": True, "node_id": NODE_ID, "interface": "remote", "channel": url,
@@ -186,11 +211,17 @@ class Cell:
 
     def start(self, node_id: int = NODE_ID) -> None:
         since = time.time()
-        self.child = ChildNode(self.profile, self.tmp_path / "node.log")
+        if self.shared is not None:
+            self.child = self.shared
+            self.child.mark()
+            self.child.call("begin", profile=self.profile)
+        else:
+            self.child = ChildNode(self.profile, self.tmp_path / "node.log")
         self.wait_state(0x7F, since, node_id)
 
     def restart(self, node_id: int = NODE_ID) -> None:
-        assert self.child is not None
+        """A new process (what a power cycle is to the node's stored parameters)."""
+        assert self.child is not None and self.shared is None
         self.child.close()
         self.start(node_id)
 
@@ -223,7 +254,9 @@ class Cell:
 
     def close(self) -> None:
         try:
-            if self.child is not None:
+            if self.child is not None and self.shared is not None:
+                self.child.call("end")
+            elif self.child is not None:
                 self.child.close()
         finally:
             self.network.disconnect()
@@ -235,8 +268,28 @@ def url():
         yield u
 
 
+@pytest.fixture(scope="module")
+def node_process(url, tmp_path_factory):
+    """One child process for the module: each test starts a fresh node in it (imports paid once)."""
+    tmp = tmp_path_factory.mktemp("node")
+    child = ChildNode({"data_dir": str(tmp), "canopen": {"enabled": True, "node_id": 0x7D, "interface": "remote",
+                                                         "channel": url, "store_parameters": False}},
+                      tmp / "node.log")
+    child.call("end")
+    yield child
+    child.close()
+
+
 @pytest.fixture
-def cell(url, tmp_path):
+def cell(url, tmp_path, node_process):
+    c = Cell(url, tmp_path, shared=node_process)
+    yield c
+    c.close()
+
+
+@pytest.fixture
+def own_cell(url, tmp_path):
+    """A cell whose node has a process of its own (the test restarts it)."""
     c = Cell(url, tmp_path)
     yield c
     c.close()
@@ -453,7 +506,8 @@ def test_fence_counts_and_teach_crc_are_readable(cell):
 
 # --- store / restore, error behaviour ------------------------------------------------------------------------
 
-def test_stored_parameters_survive_a_restart_and_restore_brings_back_the_profile(cell):
+def test_stored_parameters_survive_a_restart_and_restore_brings_back_the_profile(own_cell):
+    cell = own_cell
     sdo = cell.node.sdo
     sdo[0x1017].raw = 250
     sdo[0x1015].raw = 20
@@ -589,7 +643,8 @@ def test_identity_serial_comes_from_the_profile_or_the_machine(cell):
     assert machine_serial("/nonexistent/machine-id") == 0
 
 
-def test_lss_inquire_switch_selective_configure_and_store(cell):
+def test_lss_inquire_switch_selective_configure_and_store(own_cell):
+    cell = own_cell
     master = cell.network.lss
     master.RESPONSE_TIMEOUT = 1.0
     od = canopen.import_od(str(eds_path()), NODE_ID)
