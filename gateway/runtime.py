@@ -56,6 +56,8 @@ MAX_SHUTDOWN_GRACE_S = 5.0  # a publisher asking for more is capped here (a stop
 PUBLISHERS: dict[str, str] = {
     "modbus": "gateway.fieldbus.modbus:ModbusPublisher",
     "canopen": "gateway.fieldbus.canopen:CanopenPublisher",
+    "opcua": "gateway.fieldbus.opcua:OpcuaPublisher",
+    "mqtt": "gateway.fieldbus.mqtt:MqttPublisher",
 }
 
 
@@ -149,6 +151,8 @@ class Gateway:
                 pub.request_profile = lambda new, origin=pub.name: self.apply_profile(new, origin)
             if hasattr(pub, "teach_refusal"):  # publishers that answer a teach-in start at once (CANopen SDO)
                 pub.teach_refusal = getattr(self.pipeline, "teach_refusal", None)
+            if hasattr(pub, "reset_refusal"):  # ... and a reset (OPC UA Reset method)
+                pub.reset_refusal = getattr(self.pipeline, "reset_refusal", None)
         self._stop = asyncio.Event()
         self._wake: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None

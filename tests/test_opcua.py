@@ -1,0 +1,186 @@
+"""OPC UA server: an asyncua client in another process browses the model, subscribes, calls every method
+(allowed and refused), connects with and without security; bad requests get their status codes and the
+server stays up. The gateway runs as `thermal-gateway run` in a child process too."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from asyncua.crypto.cert_gen import setup_self_signed_certificate
+from cryptography.x509.oid import ExtendedKeyUsageOID
+
+from gateway.events import read_events
+from gateway.fieldbus import opcua_model
+from gateway.fieldbus.opcua import export_nodeset, hash_password, policies, verify_password
+from gateway.profile import OpcuaConfig, ProfileError, load_profile
+from tests.conftest import ROOT, free_port
+
+CLIENT = Path(__file__).parent / "opcua_client.py"
+USER, PASSWORD = "line", "opcua-pass-1"
+NODESET = ROOT / "gateway" / "data" / "thermal-gateway.NodeSet2.xml"
+
+
+def _client(url: str, scenario: str, *args: str, timeout: float = 90) -> dict:
+    done = subprocess.run([sys.executable, str(CLIENT), url, scenario, *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _wait_port(port: int, proc: subprocess.Popen, timeout: float = 60) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.stdout.read() if proc.stdout else "gateway exited"
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                return
+        except OSError:
+            time.sleep(0.1)
+    raise AssertionError("the OPC UA port did not open")
+
+
+@pytest.fixture(scope="module")
+def gateway(tmp_path_factory):
+    """A gateway (demo cell, motion detector: no teach-in) with OPC UA on, a user and a trusted client cert."""
+    tmp = tmp_path_factory.mktemp("opcua")
+    port = free_port()
+    certs = tmp / "opcua"
+    (certs / "trusted").mkdir(parents=True)
+    client_key, client_cert = tmp / "client_key.pem", tmp / "client_cert.der"
+    other_key, other_cert = tmp / "other_key.pem", tmp / "other_cert.der"
+    for key, cert in ((client_key, client_cert), (other_key, other_cert)):
+        asyncio.run(setup_self_signed_certificate(key, cert, "urn:thermal-gateway:test-client", "localhost",
+                                                  [ExtendedKeyUsageOID.CLIENT_AUTH], {"commonName": "test client"}))
+    shutil.copy(client_cert, certs / "trusted" / "client.der")
+    profile = yaml.safe_load((ROOT / "profiles" / "demo.yaml").read_text())
+    profile["detector"] = {"kind": "motion"}
+    profile["modbus"]["port"] = free_port()
+    profile["web"] = {"enabled": False}
+    profile["data_dir"] = str(tmp)
+    profile["logging"] = {"event_log": str(tmp / "events.jsonl")}
+    profile["opcua"] = {"enabled": True, "port": port, "max_subscriptions": 5,
+                        "users": [{"name": USER, "password_hash": hash_password(PASSWORD)}]}
+    path = tmp / "profile.yaml"
+    path.write_text(yaml.safe_dump(profile))
+    proc = subprocess.Popen([sys.executable, "-m", "gateway", "run", "--profile", str(path)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait_port(port, proc)
+        yield {"url": f"opc.tcp://127.0.0.1:{port}/thermal-gateway/", "dir": tmp, "proc": proc,
+               "cert": client_cert, "key": client_key, "other_cert": other_cert, "other_key": other_key}
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def test_browse_subscribe_and_methods_as_user(gateway) -> None:
+    r = _client(gateway["url"], "main", USER, PASSWORD)
+    walk = opcua_model.walk(opcua_model.model(load_profile(gateway["dir"] / "profile.yaml")))
+    browsed = {n.split(";s=", 1)[-1] for n in r["browse"]}
+    assert set(walk.variables) - {"ThermalGateway"} <= browsed | {"ThermalGateway"}
+    assert set(walk.methods) <= browsed
+    assert r["identification"]["Manufacturer"] == "Thermal Gateway project" and r["identification"]["SerialNumber"]
+    assert r["state"] in ("STOP", "SLOW", "RUN") and r["zone0"] == "robot" and r["camera_health"] in ("ok", "ffc")
+    # a data change per telegram (8.7 fps): the counter changed often, no gap of several frames
+    assert r["counter_changes"] >= 6 and r["max_gap_s"] < 0.5
+    calls = r["calls"]
+    assert calls["RequestFfc"] == {"call": "Good", "status": "Good", "reason": ""}
+    assert calls["SelectZoneSet0"]["status"] == "Good"
+    assert calls["SelectZoneSet99"]["status"] == "BadOutOfRange" and "does not exist" in calls["SelectZoneSet99"]["reason"]
+    assert calls["SelectZoneSetString"]["call"] == "BadInvalidArgument"
+    assert calls["SelectZoneSetNone"]["call"] == "BadArgumentsMissing"
+    assert calls["Reset"] == {"call": "Good", "status": "BadInvalidState", "reason": "restart is auto: no reset is needed"}
+    assert calls["StartTeachInNoConfirm"]["status"] == "BadInvalidArgument"
+    assert calls["StartTeachIn"] == {"call": "Good", "status": "BadInvalidState",
+                                     "reason": "detector 'motion' has no teach-in"}
+    assert calls["CancelTeachIn"]["status"] == "Good"
+    assert r["unknown_node"] == "BadNodeIdUnknown"
+    assert r["write"] in ("BadUserAccessDenied", "BadNotWritable")
+    assert r["too_many"] == "BadTooManySubscriptions" and r["subscriptions_made"] == 5
+    assert r["still_up"]
+    # the events of the calls came as OPC UA events with a severity (zone_set_refused is severity 700)
+    kinds = {e["Kind"]: e["Severity"] for e in r["events"]}
+    assert kinds.get("zone_set_refused") == 700 and "ffc_requested" in kinds
+    # what reached the safety logic went through the inbox like any other command
+    events = list(read_events(gateway["dir"] / "events.jsonl"))
+    assert any(e["kind"] == "ffc_requested" and e.get("source") == "opcua" for e in events) or \
+        any(e["kind"] == "zone_set_refused" for e in events)
+    assert gateway["proc"].poll() is None
+
+
+def test_anonymous_reads_but_may_not_call(gateway) -> None:
+    r = _client(gateway["url"], "main")
+    assert r["state"] in ("STOP", "SLOW", "RUN") and r["counter_changes"] >= 6
+    assert {c["call"] for c in r["calls"].values()} == {"BadUserAccessDenied"}
+
+
+def test_wrong_password_is_refused(gateway) -> None:
+    assert _client(gateway["url"], "login", USER, "wrong")["login"] == "BadUserAccessDenied"
+    assert _client(gateway["url"], "login", USER, PASSWORD)["login"] == "Good"
+
+
+def test_endpoints_offer_none_only_on_loopback_and_both_encrypted_policies(gateway) -> None:
+    eps = {tuple(e) for e in _client(gateway["url"], "endpoints")["endpoints"]}
+    assert eps == {("None", "None_"), ("Basic256Sha256", "SignAndEncrypt"), ("Aes256_Sha256_RsaPss", "SignAndEncrypt")}
+    assert (gateway["dir"] / "opcua" / "server_cert.der").exists()  # made on first start, kept with the data
+    assert (gateway["dir"] / "opcua" / "server_key.pem").stat().st_mode & 0o077 == 0
+
+
+def test_sign_and_encrypt_with_a_trusted_client_certificate(gateway) -> None:
+    r = _client(gateway["url"], "secure", USER, PASSWORD, str(gateway["cert"]), str(gateway["key"]))
+    for policy in ("Basic256Sha256", "Aes256Sha256RsaPss"):
+        assert r[policy].get("state") in ("STOP", "SLOW", "RUN"), r
+        assert r[policy]["ffc"]["status"] == "Good"
+
+
+def test_an_untrusted_client_certificate_is_refused_and_kept_for_review(gateway) -> None:
+    r = _client(gateway["url"], "secure", USER, PASSWORD, str(gateway["other_cert"]), str(gateway["other_key"]))
+    assert "error" in r["Basic256Sha256"] and "error" in r["Aes256Sha256RsaPss"]
+    assert list((gateway["dir"] / "opcua" / "rejected").glob("*.der"))
+    assert gateway["proc"].poll() is None
+
+
+def test_nodeset2_export_matches_the_model(tmp_path: Path) -> None:
+    out = tmp_path / "ns.xml"
+    asyncio.run(export_nodeset(out))
+    assert out.read_text() == NODESET.read_text(), "regenerate: python -m gateway.fieldbus.opcua nodeset " \
+        "gateway/data/thermal-gateway.NodeSet2.xml"
+    import xml.etree.ElementTree as ET
+    ns = {"n": "http://opcfoundation.org/UA/2011/03/UANodeSet.xsd"}
+    tree = ET.parse(NODESET)
+    ids = {e.get("NodeId").split(";s=", 1)[-1] for e in tree.getroot() if e.get("NodeId")}
+    walk = opcua_model.walk(opcua_model.model(load_profile(ROOT / "profiles" / "demo.yaml")))
+    assert set(walk.variables) <= ids and set(walk.methods) <= ids and set(walk.objects) <= ids
+    assert tree.getroot().find("n:NamespaceUris/n:Uri", ns).text == opcua_model.NAMESPACE_URI
+    # and another OPC UA stack can load it: a fresh asyncua server imports it
+    from asyncua import Server
+
+    async def load() -> int:
+        server = Server()
+        await server.init()
+        nodes = await server.import_xml(str(NODESET))
+        return len(nodes)
+    assert asyncio.run(load()) >= len(walk.variables) + len(walk.methods)
+
+
+def test_passwords_and_policies() -> None:
+    h = hash_password("x" * 12)
+    assert verify_password("x" * 12, h) and not verify_password("y", h) and not verify_password("x", "bogus")
+    assert policies(OpcuaConfig(host="0.0.0.0")) == ["Basic256Sha256", "Aes256Sha256RsaPss"]
+    with pytest.raises(ValueError, match="loopback"):
+        OpcuaConfig(host="0.0.0.0", security=["None"])
+    with pytest.raises(ValueError):
+        OpcuaConfig(users=[{"name": "a", "password_hash": "plain"}])
+    assert ProfileError
