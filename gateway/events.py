@@ -380,6 +380,10 @@ def _read_file(path: Path, since: float | None, strict: bool) -> Iterator[dict]:
         fh = path.open(encoding="utf-8", errors="replace")
     except (FileNotFoundError, NotADirectoryError):
         return
+    except IsADirectoryError:
+        raise EventLogError(f"{path} is a directory, not an event log") from None
+    except OSError as err:
+        raise EventLogError(f"{path}: cannot read: {err.strerror or err}") from None
     with fh:
         for number, line in enumerate(fh, 1):
             line = line.strip()
@@ -405,7 +409,8 @@ def read_events(path: str | Path, since: float | None = None, *, strict: bool = 
     """Events of both rings (older rotated files first), merged in time order.
 
     Lines that are not whole JSON objects are skipped (an unclean stop); a whole line whose `ts` is not a
-    number is skipped too, or with `strict` raises EventLogError naming the file and line.
+    number is skipped too, or with `strict` raises EventLogError naming the file and line. A file that
+    cannot be read (a directory, no permission) raises EventLogError (a ValueError) naming it.
     """
     path = Path(path)
 
@@ -495,16 +500,10 @@ def cmd_events(args: argparse.Namespace) -> int:
     if not any(p.exists() for p in (path, rotated(path), safety_path(path), rotated(safety_path(path)))):
         print(f"error: no event log at {path}", file=sys.stderr)
         return 1
-    if path.is_dir():
-        print(f"error: {path} is a directory, not an event log", file=sys.stderr)
-        return 2
     try:
         events = list(read_events(path, since, strict=True))
     except EventLogError as err:
         print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"error: cannot read the event log {path}: {err.strerror or err}", file=sys.stderr)
         return 2
     if getattr(args, "csv", False):
         write_csv(events, sys.stdout)

@@ -227,3 +227,11 @@ def test_every_kind_the_code_emits_is_in_the_table():
         emitted |= set(re.findall(r'\b_?emit\(\s*"([a-z_]+)"', path.read_text(encoding="utf-8")))
     emitted |= {"teach_cancelled"}  # chosen at run time (pipeline._teach_stop)
     assert emitted - set(EVENT_KINDS) == set()
+
+
+def test_reading_a_directory_as_the_log_is_an_event_log_error(tmp_path):
+    from gateway.events import EventLogError
+
+    (tmp_path / "events.jsonl").mkdir()
+    with pytest.raises(EventLogError, match="is a directory"):
+        list(read_events(tmp_path / "events.jsonl"))
