@@ -137,3 +137,35 @@ def test_20000_refused_writes_leave_every_safety_event_readable(tmp_path: Path, 
     out = capsys.readouterr().out
     assert " startup " in out and " state_change " in out
     assert os.path.getsize(path) < 1_000_000  # the traffic ring is bounded as before
+
+
+def test_hostile_lines_in_the_log_are_skipped_or_one_line_errors_never_a_traceback(tmp_path: Path):
+    path = tmp_path / "events.jsonl"
+    hostile = [
+        b'{"ts": 1, "kind": "startup"}',
+        b"[" * 100_000 + b"]" * 100_000,  # nested beyond the JSON parser's recursion limit
+        b"\xff\xfe\x00\x01 not text",
+        b'["a", "list"]',
+        b'{"ts": 1e999, "kind": "state_change"}',  # inf
+        b'{"kind": "no_ts"}',
+        b'{"ts": 2, "kind": "shutdown"}',
+    ]
+    path.write_bytes(b"\n".join(hostile) + b"\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+    def events_command(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "gateway", "events", "--file", str(path), *args],
+                              capture_output=True, text=True, timeout=60, env=env, cwd=tmp_path)
+
+    done = events_command()
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and '"ts"' in done.stderr  # the line with no number
+    assert [e["kind"] for e in read_events(path)] == ["startup", "shutdown"]  # what the web page shows
+    path.write_bytes(b"\n".join(hostile[:4] + hostile[6:]) + b"\n")
+    done = events_command("--csv")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("\n") == 3  # header, startup, shutdown
+    path.unlink()
+    path.mkdir()
+    done = events_command()
+    assert done.returncode == 2 and "directory" in done.stderr and "Traceback" not in done.stderr
