@@ -86,6 +86,7 @@ HANDLERS = {
     "health": "gateway.web.server:cmd_health",
     "teach": "gateway.web.client:cmd_teach",
     "bench": "gateway.bench:cmd_bench",
+    "fleet": "gateway.fleet:cmd_fleet",
 }
 
 
@@ -155,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="run the benchmarks and print figures")
     p.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
+
+    from gateway.fleet import add_parser as add_fleet_parser  # MQTT fleet view (docs/plant.md)
+    add_fleet_parser(sub)
     return parser
 
 

@@ -1,0 +1,89 @@
+"""`thermal-gateway fleet` against a real Mosquitto: every gateway and cell, offline ones first, then faults."""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from gateway.events import EventLog
+from gateway.fieldbus.mqtt import MqttPublisher
+from gateway.fleet import Fleet, render
+from gateway.profile import Profile
+from gateway.telegram import SafetyState, Telegram
+from tests.conftest import ROOT
+from tests.mosquitto import PASSWORD, USER, Broker
+
+
+@pytest.fixture
+def broker(tmp_path: Path):
+    b = Broker(tmp_path / "broker")
+    b.start()
+    yield b
+    b.stop()
+
+
+def _publisher(broker: Broker, tmp_path: Path, gw: str) -> MqttPublisher:
+    (tmp_path / "pw").write_text(PASSWORD)
+    profile = Profile(data_dir=str(tmp_path / gw), mqtt={
+        "enabled": True, "port": broker.port, "gateway_id": gw, "username": USER,
+        "password_file": str(tmp_path / "pw")})
+    pub = MqttPublisher(profile, None, EventLog(None))  # type: ignore[arg-type]
+    asyncio.run(pub.start())
+    return pub
+
+
+def _wait_sent(pub: MqttPublisher) -> None:
+    deadline = time.monotonic() + 10
+    while pub.stats()["state_messages"] == 0 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert pub.stats()["state_messages"] > 0
+
+
+def test_fleet_once_lists_offline_first_then_faults(broker: Broker, tmp_path: Path) -> None:
+    pubs = {gw: _publisher(broker, tmp_path, gw) for gw in ("gw-a", "gw-b", "gw-c")}
+    try:
+        pubs["gw-a"].publish(Telegram(state=SafetyState.RUN, counter=5, profile_crc=1))
+        pubs["gw-b"].publish(Telegram(state=SafetyState.SLOW, counter=6, profile_crc=2))
+        pubs["gw-c"].publish(Telegram(state=SafetyState.STOP, fault_bits=1 << 9, counter=7, profile_crc=3))
+        for pub in pubs.values():
+            _wait_sent(pub)
+        asyncio.run(pubs["gw-b"].stop())  # gw-b goes away
+        done = subprocess.run([sys.executable, "-m", "gateway", "fleet", "--once", "--host", "127.0.0.1",
+                               "--port", str(broker.tls_port), "--cafile", str(broker.certs["ca"]),
+                               "--username", USER, "--password-file", str(tmp_path / "pw")],
+                              capture_output=True, text=True, timeout=60, cwd=ROOT)
+        assert done.returncode == 0, done.stderr
+        lines = done.stdout.strip().splitlines()
+        assert lines[0].split()[:4] == ["GATEWAY", "CELL", "STATUS", "STATE"]
+        assert [ln.split()[0] for ln in lines[1:4]] == ["gw-b", "gw-c", "gw-a"]
+        assert "offline" in lines[1] and "camera_lost" in lines[2] and "RUN" in lines[3]
+        assert lines[-1] == "3 gateways, 1 offline"
+    finally:
+        for gw, pub in pubs.items():
+            if gw != "gw-b":
+                asyncio.run(pub.stop())
+
+
+def test_fleet_refused_password_is_one_line(broker: Broker, tmp_path: Path) -> None:
+    (tmp_path / "bad").write_text("nope")
+    done = subprocess.run([sys.executable, "-m", "gateway", "fleet", "--once", "--port", str(broker.port),
+                           "--username", USER, "--password-file", str(tmp_path / "bad")],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert done.returncode == 1 and done.stderr.startswith("error: the broker") and "Traceback" not in done.stderr
+
+
+def test_fleet_view_is_pure() -> None:
+    f = Fleet("tg")
+    f.update("tg/x/status", b"online", 100.0)
+    f.update("tg/x/cells/cell1/state", b'{"state": "RUN", "faults": [], "ts": 95}', 100.0)
+    f.update("tg/y/status", b"offline", 100.0)
+    f.update("tg/y/cells/cell1/state", b"not json", 100.0)  # ignored, no crash
+    f.update("other/z/status", b"online", 100.0)  # another prefix
+    text = render(f, 100.0)
+    assert text.splitlines()[1].startswith("y") and "5 s ago" in text.splitlines()[2]
+    assert text.endswith("2 gateways, 1 offline")
