@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import getpass
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -40,7 +41,8 @@ class Broker:
     def __init__(self, directory: Path) -> None:
         self.dir = directory
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.exe = require_tool("mosquitto")
+        self.exe = shutil.which("mosquitto") or ("/usr/sbin/mosquitto" if Path("/usr/sbin/mosquitto").exists()
+                                                 else require_tool("mosquitto"))
         passwd_tool = require_tool("mosquitto_passwd")
         self.port = free_port()
         self.tls_port = free_port()
