@@ -225,7 +225,8 @@ def build_cell_model(frames: np.ndarray, times: np.ndarray, sigma_k: float, high
     library = _grow1(dev).reshape(n, h * w)[:, dyn_index] if dyn_index.size else np.zeros((n, 0), np.float32)
     signature = (flat[:, cells_all[cells]].mean(axis=2) if cells.size
                  else np.zeros((n, 0), np.float32)).astype(np.float32)
-    tiles = _Tiles((h, w), block, cells, dyn_index)
+    cell_hot = (peak.ravel()[cells_all[cells]] > band_hi_k).any(axis=1) if cells.size else np.zeros(0, bool)
+    tiles = _Tiles((h, w), block, cells, dyn_index, cell_hot)
     _check_repeats(flat[:, dyn_index], library, signature, times, high_k, band_hi_k, min_person_px,
                    dyn_index, (h, w), tiles)
     ref = band_pass(median)
@@ -237,6 +238,7 @@ def build_cell_model(frames: np.ndarray, times: np.ndarray, sigma_k: float, high
     return TaughtModel(detector=detector, shape=(h, w), frames=n, duration_s=float(times[-1] - times[0]),
                        arrays={"floor": floor.astype(np.float32), "median": median.astype(np.float32),
                                "dyn_index": dyn_index, "cells": cells, "library": library.astype(np.float32),
+                               "cell_hot": cell_hot,
                                "signature": signature, "ref_band": ref.astype(np.float32),
                                "static": static},
                        info=info)
@@ -264,19 +266,47 @@ class _Tiles:
     separately lets each follow its own phase, so their phases need not repeat together in the teach-in.
     """
 
-    def __init__(self, shape: tuple[int, int], block: int, cells: np.ndarray, dyn_index: np.ndarray) -> None:
+    def __init__(self, shape: tuple[int, int], block: int, cells: np.ndarray, dyn_index: np.ndarray,
+                 hot: np.ndarray | None = None) -> None:
         h, w = shape
         wb = max(1, w // block)
-        tile_of_cell = (cells // wb) // TILE * 1000 + (cells % wb) // TILE
+        hot = np.zeros(cells.size, dtype=bool) if hot is None else np.asarray(hot, dtype=bool)
+        # blocks where parts hotter than any person pass (a conveyor of hot workpieces) form a group of their
+        # own in each tile: their cycle must not decide the match of a robot beside them, nor the reverse
+        tile_of_cell = ((cells // wb) // TILE * 1000 + (cells % wb) // TILE) * 2 + hot
         order = np.argsort(tile_of_cell, kind="stable")
         self.order = order  # signature columns in tile order
         sorted_tiles = tile_of_cell[order]
         uniq, starts = np.unique(sorted_tiles, return_index=True)
         self.starts = starts.astype(np.intp)
         pix_cell = _pixel_cells(shape, block)[dyn_index]
-        pix_tile_code = (pix_cell // wb) // TILE * 1000 + (pix_cell % wb) // TILE
+        pix_hot = hot[np.searchsorted(cells, pix_cell)] if cells.size else np.zeros(pix_cell.size, dtype=bool)
+        pix_tile_code = ((pix_cell // wb) // TILE * 1000 + (pix_cell % wb) // TILE) * 2 + pix_hot
         self.pix_tile = np.searchsorted(uniq, pix_tile_code).astype(np.intp)  # tile number of every pixel
         self.n_tiles = uniq.size
+        # the other group of the same tile (hot <-> not hot), itself when there is none: the pixels of a
+        # tile with both take the envelope over both groups' best frames (a robot arm reaching over a
+        # conveyor of hot parts is explained by the arm's phase, the parts by theirs)
+        # candidates of a group: its own best frames, those of the other group of its tile, and for a hot
+        # group also those of the non-hot groups of the neighbouring tiles (an arm that reaches over the
+        # belt has its phase where the rest of it is)
+        where = {int(c): i for i, c in enumerate(uniq)}
+        cand = []
+        for i, c in enumerate(uniq):
+            c = int(c)
+            tile, is_hot = c >> 1, c & 1
+            ty, tx = divmod(tile, 1000)
+            group = [i]
+            if (c ^ 1) in where:
+                group.append(where[c ^ 1])
+            if is_hot:
+                for dy in (-1, 0, 1):
+                    for dx in (-1, 0, 1):
+                        j = where.get(((ty + dy) * 1000 + (tx + dx)) * 2, -1) if ty + dy >= 0 and tx + dx >= 0 else -1
+                        if j >= 0 and j not in group:
+                            group.append(j)
+            cand.append(np.asarray(group, dtype=np.intp))
+        self.cand = cand
         self.cols = np.arange(dyn_index.size)
 
     def best(self, d: np.ndarray, k: int) -> np.ndarray:
@@ -287,12 +317,21 @@ class _Tiles:
         return np.argpartition(score, k - 1, axis=0)[:k]
 
     def envelope(self, library: np.ndarray, best: np.ndarray) -> np.ndarray:
-        """Per dynamic pixel, the maximum over its tile's best frames."""
-        rows = best[:, self.pix_tile]  # (k, M)
-        return library[rows, self.cols].max(axis=0)
+        """Per dynamic pixel, the maximum over its group's candidate frames (best frames of related groups,
+        each with the taught frames just before and after it)."""
+        out = np.empty(library.shape[1], dtype=np.float32)
+        n = library.shape[0]
+        for g, cand in enumerate(self.cand):
+            pix = np.flatnonzero(self.pix_tile == g)
+            rows = np.clip(best[:, cand].ravel()[:, None] + _NEIGHBOURS, 0, n - 1).ravel()
+            out[pix] = library[np.ix_(rows, pix)].max(axis=0)
+        return out
 
 
 TILE = 3  # blocks per tile side (24 px at 160×120)
+# each best-matching taught frame brings the frames just before and after it into the envelope: a live
+# frame falls between two taught moments, and a real cycle jitters (robot programs are not exact)
+_NEIGHBOURS = np.array([-1, 0, 1], dtype=np.intp)
 
 
 def _check_repeats(raw: np.ndarray, library: np.ndarray, signature: np.ndarray, times: np.ndarray,
@@ -357,7 +396,10 @@ class CellMatcher:
                 or (cells.size and (cells.min() < 0 or cells.max() >= n_cells))):
             raise TeachError("taught model arrays do not fit together: not a usable cell model")
         all_cells = cell_index((h, w), block)
-        tiles = _Tiles((h, w), block, cells, self.dyn_index)
+        cell_hot = np.asarray(a.get("cell_hot", np.zeros(cells.size, dtype=bool)), dtype=bool)
+        if cell_hot.shape != cells.shape:
+            raise TeachError("taught model arrays do not fit together: not a usable cell model")
+        tiles = _Tiles((h, w), block, cells, self.dyn_index, cell_hot)
         # laid out tile by tile (signature columns and pixels), so that a tile's best frames are a contiguous
         # block of the library: a row gather per tile instead of a gather per pixel
         col_order = tiles.order
@@ -369,6 +411,7 @@ class CellMatcher:
         col_tile = np.repeat(np.arange(tiles.n_tiles), np.diff(np.append(tiles.starts, cells.size)))
         self.col_starts = tiles.starts
         self.col_tile = col_tile
+        self.cand = [c if c.size > 1 else None for c in tiles.cand]
         onehot = np.zeros((tiles.n_tiles, cells.size), dtype=np.float32)
         onehot[col_tile, np.arange(cells.size)] = 1.0
         self._tile_sum = onehot  # (tiles, D): the per-tile sum of block mismatches as one small matrix product
@@ -427,7 +470,11 @@ class CellMatcher:
             best = np.argpartition(score, k - 1, axis=1)[:, :k]
         else:
             best = np.broadcast_to(np.arange(score.shape[1])[None, :], score.shape)
+        # with the taught frames just before and after each best one (clipped at the ends of the teach-in)
+        best = np.minimum(np.maximum(best[:, :, None] + _NEIGHBOURS, 0), score.shape[1] - 1).reshape(len(best), -1)
         reduce = np.maximum.reduce
+        cand = self.cand
         for t, (a, b, lib) in enumerate(self.blocks):
-            reduce(lib[best[t]], axis=0, out=out[a:b])
+            c = cand[t]
+            reduce(lib[best[t] if c is None else best[c].ravel()], axis=0, out=out[a:b])
         return out
