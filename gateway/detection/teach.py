@@ -181,6 +181,19 @@ def _grow1(stack: np.ndarray) -> np.ndarray:
     return out
 
 
+def _grown_at(flat: np.ndarray, shape: tuple[int, int], index: np.ndarray) -> np.ndarray:
+    """(N, len(index)): per frame of `flat` (N, H*W), the 3×3 maximum at the pixels `index` only."""
+    h, w = shape
+    ys, xs = np.divmod(index.astype(np.intp), w)
+    out = flat[:, index].copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy or dx:
+                nb = np.clip(ys + dy, 0, h - 1) * w + np.clip(xs + dx, 0, w - 1)
+                np.maximum(out, flat[:, nb], out=out)
+    return out
+
+
 def cell_index(shape: tuple[int, int], block: int) -> np.ndarray:
     """(cells, block²) flat pixel indices of every whole block of the frame, row-major."""
     h, w = shape
@@ -205,14 +218,16 @@ def build_cell_model(frames: np.ndarray, times: np.ndarray, sigma_k: float, high
         raise TeachError(f"the teach-in saw {n} usable frames; at least 16 are needed")
     stack = np.asarray(frames, dtype=np.float32)
     k = max(0, min(n - 1, int(FLOOR_PERCENTILE * n)))
-    floor = np.partition(stack, k, axis=0)[k]
-    median = np.partition(stack, n // 2, axis=0)[n // 2]
-    dev = stack - floor  # (n, h, w) excess over the floor
+    q = min(n - 1, int(0.97 * n))
+    ranks = sorted({k, n // 2, q})
+    part = np.partition(stack, ranks, axis=0)  # one pass for the three percentiles
+    floor, median = part[k].copy(), part[n // 2].copy()
     # moving machinery: clearly above its floor in more than a few frames (noise alone rarely is, even on a
     # noisy sensor: the 97th percentile of the excess, against 5 sigma)
+    peak = part[q] - floor
+    del part
+    dev = stack - floor  # (n, h, w) excess over the floor
     dyn_k = max(0.5 * low_k, 5.0 * sigma_k)
-    q = min(n - 1, int(0.97 * n))
-    peak = np.partition(dev, q, axis=0)[q]
     dynamic = peak > dyn_k
     # grown by a pixel: the edges of the machinery's path are where a slightly different pose shows first
     grown = _grow1(dynamic[None])[0]
@@ -222,26 +237,25 @@ def build_cell_model(frames: np.ndarray, times: np.ndarray, sigma_k: float, high
     pix_cell = _pixel_cells((h, w), block)[dyn_index]
     cells = np.unique(pix_cell).astype(np.int32)
     flat = dev.reshape(n, h * w)
-    library = _grow1(dev).reshape(n, h * w)[:, dyn_index] if dyn_index.size else np.zeros((n, 0), np.float32)
+    library = _grown_at(flat, (h, w), dyn_index)
     signature = (flat[:, cells_all[cells]].mean(axis=2) if cells.size
                  else np.zeros((n, 0), np.float32)).astype(np.float32)
     cell_hot = (peak.ravel()[cells_all[cells]] > band_hi_k).any(axis=1) if cells.size else np.zeros(0, bool)
-    tiles = _Tiles((h, w), block, cells, dyn_index, cell_hot)
-    _check_repeats(flat[:, dyn_index], library, signature, times, high_k, band_hi_k, min_person_px,
-                   dyn_index, (h, w), tiles)
     ref = band_pass(median)
     static = ~_grow1(grown[None])[0]
     ref[~static] = 0.0
     scores = [float(_corr(band_pass(stack[i]) * static, ref)) for i in np.linspace(0, n - 1, 8).astype(int)]
     info = {"sigma_k": float(sigma_k), "block": block, "match_k": MATCH_K, "dynamic_px": int(dyn_index.size),
             "shift_score": float(np.median(scores)), "ambient_c": float(ambient_c)}
-    return TaughtModel(detector=detector, shape=(h, w), frames=n, duration_s=float(times[-1] - times[0]),
+    model = TaughtModel(detector=detector, shape=(h, w), frames=n, duration_s=float(times[-1] - times[0]),
                        arrays={"floor": floor.astype(np.float32), "median": median.astype(np.float32),
                                "dyn_index": dyn_index, "cells": cells, "library": library.astype(np.float32),
                                "cell_hot": cell_hot,
                                "signature": signature, "ref_band": ref.astype(np.float32),
                                "static": static},
                        info=info)
+    _check_repeats(CellMatcher(model), flat, times, high_k, band_hi_k, min_person_px, (h, w))
+    return model
 
 
 def _corr(a: np.ndarray, b: np.ndarray) -> float:
@@ -307,55 +321,36 @@ class _Tiles:
                             group.append(j)
             cand.append(np.asarray(group, dtype=np.intp))
         self.cand = cand
-        self.cols = np.arange(dyn_index.size)
-
-    def best(self, d: np.ndarray, k: int) -> np.ndarray:
-        """(k, tiles): the k taught frames with the smallest summed block mismatch, per tile."""
-        score = np.add.reduceat(d[:, self.order], self.starts, axis=1) if d.shape[1] else d
-        if k >= score.shape[0]:
-            return np.broadcast_to(np.arange(score.shape[0])[:, None], (score.shape[0], score.shape[1]))
-        return np.argpartition(score, k - 1, axis=0)[:k]
-
-    def envelope(self, library: np.ndarray, best: np.ndarray) -> np.ndarray:
-        """Per dynamic pixel, the maximum over its group's candidate frames (best frames of related groups,
-        each with the taught frames just before and after it)."""
-        out = np.empty(library.shape[1], dtype=np.float32)
-        n = library.shape[0]
-        for g, cand in enumerate(self.cand):
-            pix = np.flatnonzero(self.pix_tile == g)
-            rows = np.clip(best[:, cand].ravel()[:, None] + _NEIGHBOURS, 0, n - 1).ravel()
-            out[pix] = library[np.ix_(rows, pix)].max(axis=0)
-        return out
 
 
 TILE = 3  # blocks per tile side (24 px at 160×120)
-# each best-matching taught frame brings the frames just before and after it into the envelope: a live
-# frame falls between two taught moments, and a real cycle jitters (robot programs are not exact)
-_NEIGHBOURS = np.array([-1, 0, 1], dtype=np.intp)
 
 
-def _check_repeats(raw: np.ndarray, library: np.ndarray, signature: np.ndarray, times: np.ndarray,
-                   high_k: float, band_hi_k: float, min_person_px: int, dyn_index: np.ndarray,
-                   shape: tuple[int, int], tiles: _Tiles) -> None:
-    """Every taught frame's warm content must be explained by frames of other cycles (not its neighbours)."""
-    n = raw.shape[0]
-    if raw.shape[1] == 0:
+
+def _check_repeats(matcher: CellMatcher, dev: np.ndarray, times: np.ndarray, high_k: float, band_hi_k: float,
+                   min_person_px: int, shape: tuple[int, int]) -> None:
+    """Every taught frame's warm content must be explained by the frames of other moments of the teach-in
+    (at least 0.6 s away), matched exactly as live frames are; else TeachError naming where and when."""
+    n = dev.shape[0]
+    if matcher.dyn_index.size == 0:
         return
     from scipy import ndimage
 
     sep_s = max(0.6, 4 * float(np.median(np.diff(times))) if n > 1 else 0.6)
     if int(np.count_nonzero(np.abs(times - times[0]) >= sep_s)) < MATCH_K:
         raise TeachError("the teach-in is too short: it must cover at least two cycles of the machinery")
+    sig_t = matcher._sig_t
+    raw_all = dev[:, matcher.dyn_index]
     for i in range(n):
-        d = np.minimum(np.abs(signature - signature[i]), np.float32(SIGNATURE_CLIP_K))
-        d[np.abs(times - times[i]) < sep_s] = np.float32(1e9)  # its own moment does not explain it
-        expect = tiles.envelope(library, tiles.best(d, MATCH_K))
-        resid = raw[i] - expect
-        hot = (resid > high_k) & (raw[i] < band_hi_k)
+        d = np.minimum(np.abs(sig_t - sig_t[:, i:i + 1]), np.float32(SIGNATURE_CLIP_K))
+        d[:, np.abs(times - times[i]) < sep_s] = np.float32(1e9)  # its own moment does not explain it
+        expect = matcher.envelope(d)
+        raw = raw_all[i]
+        hot = ((raw - expect) > high_k) & (raw < band_hi_k)
         if int(np.count_nonzero(hot)) < min_person_px:
             continue
         img = np.zeros(shape[0] * shape[1], dtype=bool)
-        img[dyn_index[hot]] = True
+        img[matcher.dyn_index[hot]] = True
         lab, m = ndimage.label(img.reshape(shape), structure=np.ones((3, 3), dtype=bool))
         sizes = np.bincount(lab.ravel())[1:] if m else np.zeros(0, int)
         if sizes.size and int(sizes.max()) >= min_person_px:
@@ -416,6 +411,12 @@ class CellMatcher:
         onehot[col_tile, np.arange(cells.size)] = 1.0
         self._tile_sum = onehot  # (tiles, D): the per-tile sum of block mismatches as one small matrix product
         pix_bounds = np.searchsorted(pix_tile, np.arange(tiles.n_tiles + 1))
+        # each taught frame with the frames just before and after it, taken once here instead of per match
+        spread = library.copy()
+        if n > 1:
+            np.maximum(spread[1:], library[:-1], out=spread[1:])
+            np.maximum(spread[:-1], library[1:], out=spread[:-1])
+        library = spread
         self.blocks = [(int(pix_bounds[t]), int(pix_bounds[t + 1]),
                         np.ascontiguousarray(library[:, pix_order[pix_bounds[t]:pix_bounds[t + 1]]]))
                        for t in range(tiles.n_tiles)]
@@ -464,14 +465,17 @@ class CellMatcher:
             none_free = np.add.reduceat(free.astype(np.int32), self.col_starts) == 0
             free |= none_free[self.col_tile]
             d[~free] = 0.0
+        return self.envelope(d)
+
+    def envelope(self, d: np.ndarray) -> np.ndarray:
+        """The expectation (M,) from the clipped block mismatches `d` (D, N) of a frame to every taught one."""
+        out = self._out
         score = self._tile_sum @ d  # (tiles, N)
         k = self.k
         if k < score.shape[1]:
             best = np.argpartition(score, k - 1, axis=1)[:, :k]
         else:
             best = np.broadcast_to(np.arange(score.shape[1])[None, :], score.shape)
-        # with the taught frames just before and after each best one (clipped at the ends of the teach-in)
-        best = np.minimum(np.maximum(best[:, :, None] + _NEIGHBOURS, 0), score.shape[1] - 1).reshape(len(best), -1)
         reduce = np.maximum.reduce
         cand = self.cand
         for t, (a, b, lib) in enumerate(self.blocks):
