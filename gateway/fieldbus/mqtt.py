@@ -45,6 +45,7 @@ PASSWORD_ENV = "THERMAL_GATEWAY_MQTT_PASSWORD"
 WINDOW = 64  # events in flight (sent, not yet acknowledged)
 BACKOFF_MIN_S = 0.5
 CONNECT_TIMEOUT_S = 5.0
+SYNC_INTERVAL_S = 0.2  # the outbox's file and acknowledged position reach the disk this often
 STOP_FLUSH_S = 1.5  # at stop: wait this long at most for the final state, events and `offline` to be acked
 
 
@@ -182,7 +183,7 @@ class MqttPublisher:
     # --- worker thread ----------------------------------------------------------------------------------
     def _run(self) -> None:
         next_attempt = 0.0
-        next_state = next_metrics = 0.0
+        next_state = next_metrics = next_sync = 0.0
         last_health = None
         while True:
             stopping = self._stopping.is_set()
@@ -218,7 +219,8 @@ class MqttPublisher:
             if stopping:
                 self._finish()
                 return
-            if self.outbox is not None:
+            if self.outbox is not None and now >= next_sync:
+                next_sync = now + SYNC_INTERVAL_S
                 self.outbox.sync()
             if client is None:
                 self._wake.wait(max(0.0, min(0.5, next_attempt - time.monotonic())))

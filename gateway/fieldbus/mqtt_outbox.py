@@ -41,6 +41,7 @@ class Outbox:
         self.corrupt_lines = 0  # lines of the file that could not be read at start-up
         self._lines_in_file = 0
         self._file = None
+        self._synced: tuple[int, int, int] | None = None
         if self.directory is not None:
             self._load()
 
@@ -88,9 +89,14 @@ class Outbox:
             self.disk_errors += 1
 
     def sync(self) -> None:
-        """Flush appended lines and the acknowledged position to disk (the worker calls it every batch)."""
+        """Flush appended lines and the acknowledged position to disk (the worker calls it every batch;
+        nothing is written when nothing changed)."""
         if self.directory is None or self._file is None:
             return
+        mark = (self.next_seq, self.acked, self.dropped)
+        if mark == self._synced:
+            return
+        self._synced = mark
         try:
             self._file.flush()
             if self._lines_in_file > 2 * self.max_events:

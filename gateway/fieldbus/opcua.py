@@ -1,12 +1,16 @@
 """OPC UA server (asyncua) for line controllers, MES and SCADA: information and convenience commands only,
 never the protective path (docs/plant.md, docs/safety.md).
 
-The server runs in a thread with an event loop of its own, so encryption, session handling and slow clients
-never delay the frame loop. `publish()` (frame loop) stores the newest telegram and pokes the server's loop
-(O(1)); the server's task writes only the values that changed, so a subscription sees every telegram's
-change within its publishing interval. Method calls (Reset, SelectZoneSet, RequestFfc, StartTeachIn,
-CancelTeachIn) run their precondition check and the CommandInbox write on the frame loop, in one step, and
-answer Status + Reason like the web API (the same words as Pipeline.reset_refusal/teach_refusal).
+The server runs in a child process (`python -m gateway.fieldbus.opcua serve FD`, its own interpreter and
+GIL), so encryption, session handling and slow clients never take CPU time from the frame loop's thread (a
+thread did: its GIL hand-overs cost the frame loop milliseconds, benchmarks/bench_plant.py). `publish()`
+writes the telegram as one JSON line into a socketpair, buffered by asyncio, never waiting (O(1)); when the
+process falls behind, telegrams are skipped, not queued. The child writes only the values that changed, so a
+subscription sees every telegram's change within its publishing interval. Method calls (Reset,
+SelectZoneSet, RequestFfc, StartTeachIn, CancelTeachIn) come back over the socket: the precondition check
+and the CommandInbox write run on the frame loop, in one step, and answer Status + Reason like the web API
+(the same words as Pipeline.reset_refusal/teach_refusal). The child ends when the gateway sends `stop` or
+goes away (EOF).
 
 Security: policy None only on a loopback host (profile check); Basic256Sha256 and Aes256Sha256RsaPss with
 SignAndEncrypt using a self-signed application certificate made on first start under opcua.cert_dir
@@ -21,7 +25,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import concurrent.futures
+import contextlib
 import getpass
 import hashlib
 import hmac
@@ -29,7 +33,9 @@ import json
 import logging
 import os
 import secrets
+import signal
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -52,7 +58,7 @@ from gateway.events import EventLog
 from gateway.fieldbus import opcua_model as model
 from gateway.fieldbus import plant
 from gateway.profile import OpcuaConfig, Profile, _is_loopback
-from gateway.telegram import Telegram
+from gateway.telegram import SafetyState, Telegram
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +69,8 @@ POLICIES = {
 }
 LINGER_S = 0.25  # the final STOP reaches a subscription with a publishing interval up to this
 START_TIMEOUT_S = 60.0  # first start makes an RSA key (a second or two on a small CPU)
+MAX_BUFFERED = 256 * 1024  # bytes waiting for the server process; beyond, telegrams are skipped
+LINE_LIMIT = 4 * 1024 * 1024  # one message on the pipe (a profile is the largest)
 SCRYPT_N, SCRYPT_R, SCRYPT_P = 2**14, 8, 1
 
 
@@ -290,7 +298,8 @@ async def _never(parent, *args):
 # --- the publisher ----------------------------------------------------------------------------------------
 
 class OpcuaPublisher:
-    """Serves the gateway's information model over OPC UA from a thread of its own."""
+    """Serves the gateway's information model over OPC UA from a child process (its own interpreter and
+    GIL: encryption, sessions and slow clients cannot take CPU time from the frame loop's thread)."""
 
     name = "opcua"
 
@@ -299,242 +308,143 @@ class OpcuaPublisher:
         self.config = profile.opcua
         self.inbox = inbox
         self.events = events
-        self.ident = plant.identity(profile)
-        self.cell = plant.cell_names(profile)[0]
-        self.camera = plant.camera_names(profile)[0]
         # set by the runtime (Pipeline.reset_refusal / teach_refusal): "" = it would be accepted now
         self.reset_refusal: Callable[[], str] | None = None
         self.teach_refusal: Callable[[], str] | None = None
-        self._main: asyncio.AbstractEventLoop | None = None
-        self._ua_loop: asyncio.AbstractEventLoop | None = None
-        self._thread: threading.Thread | None = None
-        self._kick: asyncio.Event | None = None
-        self._latest: Telegram | None = None
-        self._poked = False
-        self._events: deque[dict] = deque(maxlen=10_000)
-        self._times: deque[float] = deque(maxlen=32)
-        self._stop_ua: asyncio.Event | None = None
-        self._stats = {key: 0 for key in ("telegrams", "value_writes", "events", "method_calls",
-                                          "methods_refused", "methods_bad_arguments")}
-        self._users: _Users | None = None
-        self._validator: _Validator | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._loop_thread = 0
+        self._proc: subprocess.Popen | None = None
+        self._writer: asyncio.StreamWriter | None = None
+        self._reader_task: asyncio.Task | None = None
+        self._child_stats: dict = {}
+        self._stats = {key: 0 for key in ("telegrams", "telegrams_skipped", "events", "method_calls",
+                                          "methods_refused")}
         self.port = 0
 
     # -- runtime interface --
     async def start(self) -> None:
         if not self.config.enabled:
             return
-        self._main = asyncio.get_running_loop()
-        logging.getLogger("asyncua").setLevel(logging.WARNING)  # it logs every node and request at INFO
-        ready: concurrent.futures.Future = concurrent.futures.Future()
-        self._thread = threading.Thread(target=self._thread_main, args=(ready,), name="opcua", daemon=True)
-        self._thread.start()
+        self._loop = asyncio.get_running_loop()
+        self._loop_thread = threading.get_ident()
+        parent, child = socket.socketpair()
         try:
-            await asyncio.wait_for(asyncio.wrap_future(ready), START_TIMEOUT_S)
-        except BaseException:
+            self._proc = subprocess.Popen([sys.executable, "-m", "gateway.fieldbus.opcua", "serve",
+                                           str(child.fileno())], pass_fds=(child.fileno(),), stdin=subprocess.DEVNULL,
+                                          start_new_session=True)
+        finally:
+            child.close()
+        reader, self._writer = await asyncio.open_unix_connection(sock=parent, limit=LINE_LIMIT)
+        self._send({"profile": self.profile.model_dump(mode="json")})
+        try:
+            line = await asyncio.wait_for(reader.readline(), START_TIMEOUT_S)
+            first = json.loads(line) if line else {"error": "the OPC UA server process exited"}
+        except (TimeoutError, ValueError):
+            first = {"error": "the OPC UA server process did not start"}
+        if "ready" not in first:
             await self.stop()
-            raise
+            raise OSError(str(first.get("error", "the OPC UA server did not start")))
+        self.port = int(first["ready"])
+        self._reader_task = asyncio.create_task(self._read(reader))
         if self.events is not None:
             self.events.listeners.append(self._on_event)
-        log.info("opcua: listening on opc.tcp://%s:%d/thermal-gateway/ (policies %s)", self.config.host,
-                 self.config.port, ", ".join(policies(self.config)))
+        log.info("opcua: listening on opc.tcp://%s:%d/thermal-gateway/ (policies %s; server process %d)",
+                 self.config.host, self.port, ", ".join(policies(self.config)), self._proc.pid)
 
     def publish(self, telegram: Telegram) -> None:
-        """Keep the newest telegram and poke the server's loop once (O(1))."""
-        self._latest = telegram
-        self._times.append(time.monotonic())
-        self._stats["telegrams"] += 1
-        self._poke()
-
-    def _poke(self) -> None:
-        loop, kick = self._ua_loop, self._kick
-        if loop is None or kick is None or self._poked:
+        """Hand the telegram to the server process: one buffered write, never a wait (O(1)); when the
+        process is behind, this telegram is skipped (the next one carries the newest state)."""
+        writer = self._writer
+        if writer is None:
             return
-        self._poked = True
-        try:
-            loop.call_soon_threadsafe(kick.set)
-        except RuntimeError:  # the server loop is closing
-            pass
+        if writer.transport.get_write_buffer_size() > MAX_BUFFERED:
+            self._stats["telegrams_skipped"] += 1
+            return
+        self._stats["telegrams"] += 1
+        self._send({"t": _telegram_json(telegram)})
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile  # zone names of the active set follow with the next telegram
-        self._poke()
+        self._send({"profile": profile.model_dump(mode="json")})
 
     def linger_s(self) -> float:
-        return LINGER_S if self._thread is not None else 0.0
+        return LINGER_S if self._writer is not None else 0.0
 
     async def stop(self) -> None:
         if self.events is not None and self._on_event in self.events.listeners:
             self.events.listeners.remove(self._on_event)
-        thread, loop, stop, kick = self._thread, self._ua_loop, self._stop_ua, self._kick
-        if thread is None:
-            return
-        if loop is not None and stop is not None and kick is not None:
+        self._send({"stop": True})
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(writer.drain(), 2.0)
+        proc = self._proc
+        if proc is not None:
             try:
-                loop.call_soon_threadsafe(lambda: (stop.set(), kick.set()))
-            except RuntimeError:
-                pass
-        await asyncio.to_thread(thread.join, 10)
-        self._thread = None
+                await asyncio.wait_for(asyncio.to_thread(proc.wait, 10), 11)
+            except (TimeoutError, subprocess.TimeoutExpired):
+                proc.kill()
+                await asyncio.to_thread(proc.wait, 5)
+            self._proc = None
+        if self._reader_task is not None:
+            self._reader_task.cancel()
+            with contextlib.suppress(BaseException):
+                await self._reader_task
+            self._reader_task = None
+        if writer is not None:
+            with contextlib.suppress(Exception):
+                writer.close()
 
     def stats(self) -> dict:
-        sessions = 0
-        return {**self._stats, "sessions": sessions,
-                "user_refusals": self._users.failures if self._users else 0,
-                "certificates_refused": self._validator.refused if self._validator else 0}
+        return {**self._stats, **self._child_stats}
+
+    # -- the pipe to the server process --
+    def _send(self, message: dict) -> None:
+        if threading.get_ident() != self._loop_thread:  # e.g. an event from the capture thread
+            loop = self._loop
+            if loop is not None and not loop.is_closed():
+                with contextlib.suppress(RuntimeError):
+                    loop.call_soon_threadsafe(self._send, message)
+            return
+        writer = self._writer
+        if writer is None or writer.transport.is_closing():
+            return
+        writer.write(json.dumps(message, default=str, separators=(",", ":")).encode("utf-8") + b"\n")
 
     def _on_event(self, event: dict) -> None:
-        self._events.append(event)
-        self._poke()
+        self._stats["events"] += 1
+        self._send({"e": event})
 
-    # -- the server thread --
-    def _thread_main(self, ready: concurrent.futures.Future) -> None:
-        loop = asyncio.new_event_loop()
-        self._ua_loop = loop
-        try:
-            loop.run_until_complete(self._serve(ready))
-        except BaseException as err:  # noqa: BLE001 - reported to start() or logged
-            if not ready.done():
-                ready.set_exception(err)
-            else:
-                log.exception("opcua: the server thread failed")
-        finally:
-            self._ua_loop = None
-            loop.close()
-
-    async def _serve(self, ready: concurrent.futures.Future) -> None:
-        cfg = self.config
-        self._kick = asyncio.Event()
-        self._stop_ua = asyncio.Event()
-        server = await make_server(self.profile)
-        self._users = server.iserver.user_manager  # type: ignore[assignment]
-        server.iserver.max_subscriptions = cfg.max_subscriptions  # public attribute: BadTooManySubscriptions
-        offered = policies(cfg)
-        if any(p != "None" for p in offered):
-            directory = cert_dir(self.profile)
-            await asyncio.to_thread(_prepare_dirs, directory)
-            key, cert = directory / "server_key.pem", directory / "server_cert.der"
-            await setup_self_signed_certificate(key, cert, application_uri(self.ident), socket.gethostname(),
-                                                [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH],
-                                                {"commonName": f"thermal-gateway {self.ident.serial}",
-                                                 "organizationName": plant.MANUFACTURER})
-            os.chmod(key, 0o600)
-            await server.load_certificate(str(cert))
-            await server.load_private_key(str(key))
-            self._validator = _Validator(directory)
-            await self._validator.load()
-            server.set_certificate_validator(self._validator)  # type: ignore[arg-type]
-        server.set_security_policy([POLICIES[p] for p in offered], permission_ruleset=_Rules())
-        tokens: list[type] = [ua.UserNameIdentityToken]
-        if cfg.anonymous:
-            tokens.insert(0, ua.AnonymousIdentityToken)
-        server.set_identity_tokens(tokens)
-        idx = await server.register_namespace(model.NAMESPACE_URI)
-        nodes, methods, root = await build(server, self.profile, idx)
-        for mpath, (node, m) in methods.items():
-            await node.add_method(ua.NodeId(mpath, idx), ua.QualifiedName(m.name, idx), self._method_handler(m),
-                                  [_argument(a) for a in m.inputs], [_argument(a) for a in model.RESULT_ARGS])
-        etype = await server.create_custom_event_type(
-            idx, model.EVENT_TYPE, ua.ObjectIds.BaseEventType,
-            [(n, ua.VariantType[t]) for n, t, _ in model.EVENT_FIELDS])
-        generator = await server.get_event_generator(etype, server.get_node(root))
-        vtypes = {path: ua.VariantType[v.vtype] for path, v in model.walk(model.model(self.profile)).variables.items()}
-        written: dict[str, object] = {}
-
-        async def write(values: dict[str, object]) -> None:
-            for path, value in values.items():
-                if written.get(path, _MISSING) == value or path not in nodes:
-                    continue
-                written[path] = value
-                await server.write_attribute_value(nodes[path], ua.DataValue(ua.Variant(value, vtypes[path])))
-                self._stats["value_writes"] += 1
-
-        await write(model.identification_values(self.ident))
-        try:
-            await server.start()
-        except OSError as err:
-            raise OSError(f"opcua.port: cannot listen on {cfg.host}:{cfg.port} ({err.strerror or err})") from None
-        self.port = cfg.port
-        ready.set_result(True)
-        try:
-            while not self._stop_ua.is_set():
-                await self._kick.wait()
-                self._kick.clear()
-                self._poked = False
-                t = self._latest
-                if t is not None:
-                    await write(model.telegram_values(t, self.profile, self.cell, self.camera, self._rate()))
-                while self._events:
-                    await self._emit(generator, self._events.popleft())
-                if self._stop_ua.is_set():
-                    break
-        finally:
-            await server.stop()
-
-    def _rate(self) -> float:
-        times = self._times
-        if len(times) < 2 or times[-1] <= times[0]:
-            return 0.0
-        return (len(times) - 1) / (times[-1] - times[0])
-
-    async def _emit(self, generator, event: dict) -> None:
-        kind = str(event.get("kind", ""))
-        ev = generator.event
-        ev.Severity = plant.event_severity(event)
-        ev.Kind = kind
-        ev.Cell = self.cell
-        ev.Data = json.dumps(event, default=str, ensure_ascii=False)
-        detail = event.get("reason") or event.get("fault") or event.get("to") or event.get("source") or ""
-        try:
-            await generator.trigger(message=f"{kind}: {detail}" if detail else kind)
-            self._stats["events"] += 1
-        except Exception:
-            log.exception("opcua: cannot send event %s", kind)
-
-    # -- methods --
-    def _method_handler(self, m: model.MethodDef):
-        async def handler(parent, *args):
-            self._stats["method_calls"] += 1
-            if len(args) != len(m.inputs):
-                self._stats["methods_bad_arguments"] += 1
-                code = ua.StatusCodes.BadArgumentsMissing if len(args) < len(m.inputs) else \
-                    ua.StatusCodes.BadTooManyArguments
-                return ua.CallMethodResult(StatusCode=ua.StatusCode(code))
-            results = [ua.StatusCode() if isinstance(a, ua.Variant) and a.VariantType == ua.VariantType[d.vtype]
-                       and not a.is_array else ua.StatusCode(ua.StatusCodes.BadTypeMismatch)
-                       for a, d in zip(args, m.inputs, strict=True)]
-            if any(not r.is_good() for r in results):
-                self._stats["methods_bad_arguments"] += 1
-                return ua.CallMethodResult(StatusCode=ua.StatusCode(ua.StatusCodes.BadInvalidArgument),
-                                           InputArgumentResults=results)
-            values = [a.Value for a in args]
-            status, reason = await self._on_main(lambda: self._command(m.name, values))
-            if status != ua.StatusCodes.Good:
-                self._stats["methods_refused"] += 1
-            return [ua.Variant(ua.StatusCode(status), ua.VariantType.StatusCode),
-                    ua.Variant(reason, ua.VariantType.String)]
-        return handler
-
-    async def _on_main(self, fn: Callable[[], tuple[int, str]]) -> tuple[int, str]:
-        """Run `fn` on the frame loop (the pipeline's state and the inbox live there) and wait for it."""
-        main = self._main
-        if main is None or main.is_closed():
-            return ua.StatusCodes.BadServerHalted, "the gateway is stopping"
-        done: concurrent.futures.Future = concurrent.futures.Future()
-
-        def run() -> None:
+    async def _read(self, reader: asyncio.StreamReader) -> None:
+        while True:
             try:
-                done.set_result(fn())
-            except BaseException as err:  # noqa: BLE001 - handed back to the caller
-                done.set_exception(err)
-        try:
-            main.call_soon_threadsafe(run)
-        except RuntimeError:
-            return ua.StatusCodes.BadServerHalted, "the gateway is stopping"
-        return await asyncio.wait_for(asyncio.wrap_future(done), 5.0)
+                line = await reader.readline()
+            except (ValueError, ConnectionError):  # a line over the limit, or the process died
+                break
+            if not line:
+                break
+            try:
+                msg = json.loads(line)
+            except ValueError:
+                continue
+            if "m" in msg:
+                self._stats["method_calls"] += 1
+                try:
+                    status, reason = self._command(str(msg.get("name")), list(msg.get("values") or []))
+                except Exception as err:  # a bug in a command must answer, not hang the client
+                    log.exception("opcua: method %s failed", msg.get("name"))
+                    status, reason = ua.StatusCodes.BadInternalError, f"{type(err).__name__}"
+                if status != ua.StatusCodes.Good:
+                    self._stats["methods_refused"] += 1
+                self._send({"r": msg["m"], "status": int(status), "reason": reason})
+            elif "stats" in msg and isinstance(msg["stats"], dict):
+                self._child_stats = {k: v for k, v in msg["stats"].items() if isinstance(v, int | float)}
+        if self._writer is not None:
+            log.error("opcua: the server process ended (exit %s); OPC UA is unavailable",
+                      self._proc.poll() if self._proc else "?")
 
     def _command(self, name: str, values: list) -> tuple[int, str]:
-        """One method on the frame loop: the same preconditions and refusal reasons as Modbus and the web."""
+        """One method, on the frame loop: the same preconditions and refusal reasons as Modbus and the web."""
         source = "opcua"
         if name == "Reset":
             refusal = self.reset_refusal() if callable(self.reset_refusal) else ""
@@ -567,6 +477,235 @@ class OpcuaPublisher:
         return ua.StatusCodes.BadMethodInvalid, f"unknown method {name}"
 
 
+def _telegram_json(t: Telegram) -> dict:
+    return {"state": int(t.state), "zone_clear_bits": t.zone_clear_bits, "fault_bits": t.fault_bits,
+            "counter": t.counter, "people": t.people, "flags": t.flags, "frame_age_ms": t.frame_age_ms,
+            "processing_us": t.processing_us, "profile_crc": t.profile_crc, "zone_people": list(t.zone_people),
+            "reason": t.reason, "t": t.t, "teach_crc": t.teach_crc, "active_zone_set": t.active_zone_set}
+
+
+def _telegram_from(d: dict) -> Telegram:
+    return Telegram(state=SafetyState(int(d.get("state", 0))), zone_clear_bits=int(d["zone_clear_bits"]),
+                    fault_bits=int(d["fault_bits"]), counter=int(d["counter"]), people=int(d["people"]),
+                    flags=int(d["flags"]), frame_age_ms=int(d["frame_age_ms"]),
+                    processing_us=int(d["processing_us"]), profile_crc=int(d["profile_crc"]),
+                    zone_people=tuple(int(z) for z in d["zone_people"]), reason=str(d["reason"]), t=float(d["t"]),
+                    teach_crc=int(d["teach_crc"]), active_zone_set=int(d["active_zone_set"]))
+
+
+class ServerProcess:
+    """The child side: the asyncua server, fed with telegrams, events and profiles over the socket; method
+    calls go back to the gateway process and wait for its answer."""
+
+    def __init__(self, profile: Profile) -> None:
+        self.profile = profile
+        self.config = profile.opcua
+        self.ident = plant.identity(profile)
+        self.cell = plant.cell_names(profile)[0]
+        self.camera = plant.camera_names(profile)[0]
+        self.latest: Telegram | None = None
+        self.events: deque[dict] = deque(maxlen=10_000)
+        self.times: deque[float] = deque(maxlen=32)
+        self.kick = asyncio.Event()
+        self.stopping = False
+        self.pending: dict[int, asyncio.Future] = {}
+        self.next_id = 1
+        self.writer: asyncio.StreamWriter | None = None
+        self.stats = {key: 0 for key in ("value_writes", "events_sent", "methods_bad_arguments")}
+        self.users: _Users | None = None
+        self.validator: _Validator | None = None
+
+    def send(self, message: dict) -> None:
+        if self.writer is not None and not self.writer.transport.is_closing():
+            self.writer.write(json.dumps(message, default=str, separators=(",", ":")).encode("utf-8") + b"\n")
+
+    async def run(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        self.writer = writer
+        try:
+            server, nodes, generator = await self._build()
+        except OSError as err:
+            self.send({"error": str(err)})
+            await writer.drain()
+            return
+        except Exception as err:  # noqa: BLE001 - reported to the gateway, which exits with it
+            log.exception("opcua: the server could not be built")
+            self.send({"error": f"opcua: {type(err).__name__}: {err}"})
+            await writer.drain()
+            return
+        self.send({"ready": self.config.port})
+        feeder = asyncio.create_task(self._feed(reader))
+        vtypes = {path: ua.VariantType[v.vtype] for path, v in model.walk(model.model(self.profile)).variables.items()}
+        written: dict[str, object] = {}
+
+        async def write(values: dict[str, object]) -> None:
+            for path, value in values.items():
+                if written.get(path, _MISSING) == value or path not in nodes:
+                    continue
+                written[path] = value
+                await server.write_attribute_value(nodes[path], ua.DataValue(ua.Variant(value, vtypes[path])))
+                self.stats["value_writes"] += 1
+
+        await write(model.identification_values(self.ident))
+        next_stats = 0.0
+        try:
+            while not self.stopping:
+                try:
+                    await asyncio.wait_for(self.kick.wait(), 1.0)
+                except TimeoutError:
+                    pass
+                self.kick.clear()
+                t, self.latest = self.latest, None
+                if t is not None:
+                    await write(model.telegram_values(t, self.profile, self.cell, self.camera, self._rate()))
+                while self.events:
+                    await self._emit(generator, self.events.popleft())
+                if time.monotonic() >= next_stats:
+                    next_stats = time.monotonic() + 1.0
+                    self.send({"stats": {**self.stats, "user_refusals": self.users.failures if self.users else 0,
+                                         "certificates_refused": self.validator.refused if self.validator else 0}})
+        finally:
+            feeder.cancel()
+            await server.stop()
+
+    async def _feed(self, reader: asyncio.StreamReader) -> None:
+        while True:
+            try:
+                line = await reader.readline()
+            except (ValueError, ConnectionError):
+                line = b""
+            if not line:  # the gateway went away: stop serving
+                self.stopping = True
+                self.kick.set()
+                return
+            msg = json.loads(line)
+            if "t" in msg:
+                self.latest = _telegram_from(msg["t"])
+                self.times.append(time.monotonic())
+            elif "e" in msg:
+                self.events.append(msg["e"])
+            elif "r" in msg:
+                fut = self.pending.pop(int(msg["r"]), None)
+                if fut is not None and not fut.done():
+                    fut.set_result((int(msg["status"]), str(msg["reason"])))
+                continue
+            elif "profile" in msg:
+                self.profile = Profile.model_validate(msg["profile"])
+            elif "stop" in msg:
+                self.stopping = True
+            self.kick.set()
+
+    def _rate(self) -> float:
+        times = self.times
+        if len(times) < 2 or times[-1] <= times[0]:
+            return 0.0
+        return (len(times) - 1) / (times[-1] - times[0])
+
+    async def _build(self):
+        cfg = self.config
+        server = await make_server(self.profile)
+        self.users = server.iserver.user_manager  # type: ignore[assignment]
+        server.iserver.max_subscriptions = cfg.max_subscriptions  # public attribute: BadTooManySubscriptions
+        offered = policies(cfg)
+        if any(p != "None" for p in offered):
+            directory = cert_dir(self.profile)
+            _prepare_dirs(directory)
+            key, cert = directory / "server_key.pem", directory / "server_cert.der"
+            await setup_self_signed_certificate(key, cert, application_uri(self.ident), socket.gethostname(),
+                                                [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH],
+                                                {"commonName": f"thermal-gateway {self.ident.serial}",
+                                                 "organizationName": plant.MANUFACTURER})
+            os.chmod(key, 0o600)
+            await server.load_certificate(str(cert))
+            await server.load_private_key(str(key))
+            self.validator = _Validator(directory)
+            await self.validator.load()
+            server.set_certificate_validator(self.validator)  # type: ignore[arg-type]
+        server.set_security_policy([POLICIES[p] for p in offered], permission_ruleset=_Rules())
+        tokens: list[type] = [ua.UserNameIdentityToken]
+        if cfg.anonymous:
+            tokens.insert(0, ua.AnonymousIdentityToken)
+        server.set_identity_tokens(tokens)
+        idx = await server.register_namespace(model.NAMESPACE_URI)
+        nodes, methods, root = await build(server, self.profile, idx)
+        for mpath, (node, m) in methods.items():
+            await node.add_method(ua.NodeId(mpath, idx), ua.QualifiedName(m.name, idx), self._method_handler(m),
+                                  [_argument(a) for a in m.inputs], [_argument(a) for a in model.RESULT_ARGS])
+        etype = await server.create_custom_event_type(
+            idx, model.EVENT_TYPE, ua.ObjectIds.BaseEventType,
+            [(n, ua.VariantType[t]) for n, t, _ in model.EVENT_FIELDS])
+        generator = await server.get_event_generator(etype, server.get_node(root))
+        try:
+            await server.start()
+        except OSError as err:
+            raise OSError(f"opcua.port: cannot listen on {cfg.host}:{cfg.port} ({err.strerror or err})") from None
+        return server, nodes, generator
+
+    async def _emit(self, generator, event: dict) -> None:
+        kind = str(event.get("kind", ""))
+        ev = generator.event
+        ev.Severity = plant.event_severity(event)
+        ev.Kind = kind
+        ev.Cell = self.cell
+        ev.Data = json.dumps(event, default=str, ensure_ascii=False)
+        detail = event.get("reason") or event.get("fault") or event.get("to") or event.get("source") or ""
+        try:
+            await generator.trigger(message=f"{kind}: {detail}" if detail else kind)
+            self.stats["events_sent"] += 1
+        except Exception:
+            log.exception("opcua: cannot send event %s", kind)
+
+    def _method_handler(self, m: model.MethodDef):
+        async def handler(parent, *args):
+            if len(args) != len(m.inputs):
+                self.stats["methods_bad_arguments"] += 1
+                code = ua.StatusCodes.BadArgumentsMissing if len(args) < len(m.inputs) else \
+                    ua.StatusCodes.BadTooManyArguments
+                return ua.CallMethodResult(StatusCode=ua.StatusCode(code))
+            results = [ua.StatusCode() if isinstance(a, ua.Variant) and a.VariantType == ua.VariantType[d.vtype]
+                       and not a.is_array else ua.StatusCode(ua.StatusCodes.BadTypeMismatch)
+                       for a, d in zip(args, m.inputs, strict=True)]
+            if any(not r.is_good() for r in results):
+                self.stats["methods_bad_arguments"] += 1
+                return ua.CallMethodResult(StatusCode=ua.StatusCode(ua.StatusCodes.BadInvalidArgument),
+                                           InputArgumentResults=results)
+            status, reason = await self._ask(m.name, [a.Value for a in args])
+            return [ua.Variant(ua.StatusCode(status), ua.VariantType.StatusCode),
+                    ua.Variant(reason, ua.VariantType.String)]
+        return handler
+
+    async def _ask(self, name: str, values: list) -> tuple[int, str]:
+        """The gateway process checks and queues the command on its frame loop; wait for its answer."""
+        if self.stopping:
+            return ua.StatusCodes.BadServerHalted, "the gateway is stopping"
+        call_id = self.next_id
+        self.next_id += 1
+        fut = asyncio.get_running_loop().create_future()
+        self.pending[call_id] = fut
+        self.send({"m": call_id, "name": name, "values": values})
+        try:
+            return await asyncio.wait_for(fut, 5.0)
+        except TimeoutError:
+            self.pending.pop(call_id, None)
+            return ua.StatusCodes.BadTimeout, "the gateway did not answer"
+
+
+async def serve_child(fd: int) -> None:
+    """`python -m gateway.fieldbus.opcua serve FD`: the server process (started by OpcuaPublisher)."""
+    sock = socket.socket(fileno=fd)
+    reader, writer = await asyncio.open_unix_connection(sock=sock, limit=LINE_LIMIT)
+    line = await reader.readline()
+    if not line:
+        return
+    profile = Profile.model_validate(json.loads(line)["profile"])
+    logging.basicConfig(level=getattr(logging, profile.logging.level),
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.getLogger("asyncua").setLevel(logging.WARNING)  # it logs every node and request at INFO
+    await ServerProcess(profile).run(reader, writer)
+    with contextlib.suppress(Exception):
+        await writer.drain()
+        writer.close()
+
+
 _MISSING = object()
 
 
@@ -581,7 +720,17 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("hash-password", help="read a password (twice) and print its opcua.users[].password_hash")
     p = sub.add_parser("nodeset", help="write the NodeSet2 XML of the information model")
     p.add_argument("path")
+    p = sub.add_parser("serve", help="(internal) the server process OpcuaPublisher starts")
+    p.add_argument("fd", type=int)
     args = parser.parse_args(argv)
+    if args.cmd == "serve":
+        # the gateway ends us (a "stop" message, or EOF when it dies): signals to the whole group (Ctrl-C,
+        # systemd's SIGTERM) must not cut the final STOP short
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        with contextlib.suppress(KeyboardInterrupt):
+            asyncio.run(serve_child(args.fd))
+        return 0
     if args.cmd == "hash-password":
         if sys.stdin.isatty():
             first, second = getpass.getpass("password: "), getpass.getpass("again: ")

@@ -210,6 +210,6 @@ def telegram_values(t: Telegram, profile: Profile, cell: str, camera: str, frame
     k = f"{ROOT}.Cameras.{camera}"
     values[f"{k}.Health"] = plant.camera_health(t)
     values[f"{k}.FrameAgeMs"] = min(t.frame_age_ms, 0xFFFF)
-    values[f"{k}.FrameRate"] = round(float(frame_rate), 2)
+    values[f"{k}.FrameRate"] = round(float(frame_rate), 1)  # 0.1 fps: no write per telegram
     values[f"{k}.Faults"] = fault_names(t.fault_bits & plant.CAMERA_FAULTS)
     return values

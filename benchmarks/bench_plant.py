@@ -1,0 +1,300 @@
+"""Plant interfaces: OPC UA read and subscription latency, MQTT publish latency and event throughput, and
+the frame -> Modbus latency with OPC UA and MQTT off, on, and on with a hung broker.
+
+    python benchmarks/bench_plant.py [--seconds 15] [--events 5000] [--rounds 2]
+
+Modbus (as in bench_runtime.py): the gateway in this process replays a recording at 100 Hz; a pymodbus
+client in a thread polls every millisecond; capture (Frame.t, CLOCK_MONOTONIC) -> first read of that
+counter. Runs: (1) OPC UA and MQTT off; (2) both on, a Mosquitto broker on 127.0.0.1 and an OPC UA client
+subscribed and reading as fast as it can (in another process); (3) both on, the broker stopped with SIGSTOP
+(TCP still accepts, nothing answers: the worst kind of dead broker).
+OPC UA: the client process (asyncua) subscribes to Cells/cell1/Counter (publishing interval 0 = as fast as
+the server goes) and reads it in a loop; capture -> first notification / first read of each counter value
+(CLOCK_MONOTONIC is the same clock in both processes).
+MQTT: publish() of a changed telegram -> the retained state at a paho subscriber; N events emitted at once
+-> all of them at the subscriber (QoS 1, in order).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+OPCUA_CLIENT = r'''
+import asyncio, json, sys, time
+from asyncua import Client, ua
+async def main(url, seconds, interval_ms):
+    subs, reads = {}, {}
+    class H:
+        def datachange_notification(self, node, val, data):
+            subs.setdefault(int(val), time.monotonic())
+    async with Client(url, timeout=10) as c:
+        idx = await c.get_namespace_index("urn:thermal-gateway:plant")
+        node = await c.nodes.objects.get_child([f"{idx}:ThermalGateway", f"{idx}:Cells", f"{idx}:cell1", f"{idx}:Counter"])
+        sub = await c.create_subscription(interval_ms, H())
+        await sub.subscribe_data_change(node, queuesize=100)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            v = await node.read_value()
+            reads.setdefault(int(v), time.monotonic())
+            await asyncio.sleep(max(0.001, interval_ms / 1000))
+    print(json.dumps({"subs": subs, "reads": reads}))
+asyncio.run(main(sys.argv[1], float(sys.argv[2]), float(sys.argv[3])))
+'''
+
+
+def _pct(values: list[float]) -> str:
+    if not values:
+        return "n/a"
+    a = np.array(values) * 1000
+    return f"p50 {np.percentile(a, 50):6.2f} ms  p99 {np.percentile(a, 99):6.2f} ms  max {a.max():6.2f} ms  (n={len(a)})"
+
+
+def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], *, opcua_client: float | None = None,
+               broker=None, hang_broker: bool = False, quiet: bool = False) -> dict:
+    from pymodbus.client import ModbusTcpClient
+
+    from gateway.profile import load_profile
+    from gateway.runtime import Gateway
+    from tests.conftest import free_port
+
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    port, ua_port = free_port(), free_port()
+    tmp = tempfile.mkdtemp()
+    overrides = [*source, f"modbus.port={port}", "web.enabled=false",
+                 f"logging.event_log={tmp}/events.jsonl", "logging.level=WARNING", f"data_dir={tmp}", *extra]
+    if opcua_client is not None or any(o.startswith("opcua.enabled=true") for o in extra):
+        overrides.append(f"opcua.port={ua_port}")
+    profile = load_profile(ROOT / "profiles" / "demo.yaml", overrides=overrides)
+    capture_t: dict[int, float] = {}
+    modbus_t: dict[int, float] = {}
+    stop = threading.Event()
+
+    def poll() -> None:
+        client = ModbusTcpClient("127.0.0.1", port=port, timeout=1)
+        while not client.connect() and not stop.is_set():
+            time.sleep(0.05)
+        while not stop.is_set():
+            try:
+                rr = client.read_input_registers(0, count=28, device_id=1)
+            except Exception:
+                break
+            if not rr.isError():
+                modbus_t.setdefault(rr.registers[3], time.monotonic())
+            time.sleep(0.001)
+        client.close()
+
+    class Stamp:
+        name = "stamp"
+
+        def __init__(self, gw: Gateway) -> None:
+            self.gw = gw
+
+        async def start(self) -> None: ...
+
+        async def stop(self) -> None: ...
+
+        def stats(self) -> dict:
+            return {}
+
+        def publish(self, telegram) -> None:
+            frame = self.gw.pipeline.last_frame
+            if frame is not None and telegram.counter not in capture_t and not telegram.fault_bits:
+                capture_t[telegram.counter] = frame.t
+
+    client_proc = None
+    publish_us: dict[str, list[float]] = {}
+
+    async def main() -> Gateway:
+        nonlocal client_proc
+        gw = Gateway(profile, max_seconds=seconds + 6)
+        gw.publishers.insert(0, Stamp(gw))
+        task = asyncio.create_task(gw.run())
+        while gw.publisher("opcua") is not None and gw.publisher("opcua").port == 0 and not task.done():
+            await asyncio.sleep(0.05)
+        if hang_broker and broker is not None:
+            await asyncio.sleep(1.0)
+            os.kill(broker.proc.pid, signal.SIGSTOP)
+        for pub in gw.publishers:  # the frame loop's share: how long each plant publisher's publish() takes
+            if pub.name in ("opcua", "mqtt"):
+                pub.publish = _timed(pub.publish, publish_us.setdefault(pub.name, []))
+        if opcua_client is not None:
+            client_proc = subprocess.Popen([sys.executable, "-c", OPCUA_CLIENT,
+                                            f"opc.tcp://127.0.0.1:{ua_port}/thermal-gateway/", str(seconds - 1),
+                                            str(opcua_client)],
+                                           stdout=subprocess.PIPE, text=True)
+        await task
+        return gw
+
+    poller = threading.Thread(target=poll, daemon=True)
+    poller.start()
+    gw = asyncio.run(main())
+    stop.set()
+    poller.join(2)
+    if hang_broker and broker is not None:
+        os.kill(broker.proc.pid, signal.SIGCONT)
+    counters = sorted(capture_t)[20:]
+    mod = [modbus_t[c] - capture_t[c] for c in counters if c in modbus_t]
+    mq = gw.publisher("mqtt")
+    out = {"modbus": mod, "publish_us": publish_us}
+    if not quiet:
+        print(f"{label}: {gw.stats.frames} frames, fps {gw.stats.fps():.1f}, late telegrams {gw.stats.late_telegrams}"
+              + (f", mqtt connected at the end: {mq.stats()['connected']}, pending events "
+                 f"{mq.stats()['events_pending']}" if mq else ""))
+        print(f"  capture -> read by a Modbus client: {_pct(mod)}")
+    for name, us in publish_us.items():
+        if us and not quiet:
+            a = np.array(us)
+            print(f"  {name}.publish() on the frame loop: p50 {np.percentile(a, 50):.1f} us  p99 "
+                  f"{np.percentile(a, 99):.1f} us  max {a.max():.1f} us")
+    if client_proc is not None:
+        stdout, _ = client_proc.communicate(timeout=seconds + 30)
+        data = json.loads(stdout.strip().splitlines()[-1])
+        subs = [float(t) - capture_t[int(c)] for c, t in data["subs"].items() if int(c) in capture_t]
+        reads = [float(t) - capture_t[int(c)] for c, t in data["reads"].items() if int(c) in capture_t]
+        if not quiet:
+            print(f"  capture -> OPC UA data change at the client: {_pct(subs)}")
+            print(f"  capture -> OPC UA read at the client ({opcua_client:g} ms loop): {_pct(reads)}")
+    return out
+
+
+def _timed(fn, sink: list[float]):
+    def wrapper(telegram) -> None:
+        t0 = time.perf_counter()
+        fn(telegram)
+        sink.append((time.perf_counter() - t0) * 1e6)
+    return wrapper
+
+
+def mqtt_run(n_events: int) -> None:
+    import paho.mqtt.client as paho
+
+    from gateway.events import EventLog
+    from gateway.fieldbus.mqtt import MqttPublisher, topics
+    from gateway.profile import Profile
+    from gateway.telegram import SafetyState, Telegram
+    from tests.mosquitto import PASSWORD, USER, Broker
+
+    tmp = Path(tempfile.mkdtemp())
+    broker = Broker(tmp / "broker")
+    broker.start()
+    try:
+        (tmp / "pw").write_text(PASSWORD)
+        events = EventLog(None)
+        profile = Profile(data_dir=str(tmp), mqtt={"enabled": True, "port": broker.port, "gateway_id": "bench",
+                                                   "username": USER, "password_file": str(tmp / "pw"),
+                                                   "outbox_max_events": max(10_000, 2 * n_events)})
+        pub = MqttPublisher(profile, None, events)  # type: ignore[arg-type]
+        top = topics("thermal-gateway", "bench")
+        got_state: dict[int, float] = {}
+        got_events: list[tuple[int, float]] = []
+        ready = threading.Event()
+        sub = paho.Client(paho.CallbackAPIVersion.VERSION2, client_id="bench-sub")
+        sub.username_pw_set(USER, PASSWORD)
+
+        def on_message(c, u, msg) -> None:
+            now = time.monotonic()
+            if msg.topic.endswith("/state"):
+                got_state.setdefault(json.loads(msg.payload)["counter"], now)
+            elif msg.topic == top["events"]:
+                got_events.append((json.loads(msg.payload)["i"], now))
+
+        sub.on_connect = lambda c, u, f, rc, p: (c.subscribe([(top["state"].format(cell="cell1"), 1),
+                                                               (top["events"], 1)]), ready.set())
+        sub.on_message = on_message
+        sub.connect("127.0.0.1", broker.port)
+        sub.loop_start()
+        ready.wait(5)
+        asyncio.run(pub.start())
+        time.sleep(1.0)
+        sent: dict[int, float] = {}
+        for i in range(200):  # a state change every 10 ms (RUN/SLOW alternate)
+            counter = 1000 + i
+            sent[counter] = time.monotonic()
+            pub.publish(Telegram(state=SafetyState.RUN if i % 2 else SafetyState.SLOW, counter=counter))
+            time.sleep(0.01)
+        time.sleep(1.0)
+        lat = [got_state[c] - sent[c] for c in sent if c in got_state]
+        print(f"MQTT state: publish() of a changed telegram -> subscriber: {_pct(lat)} "
+              f"({len(sent) - len(lat)} of {len(sent)} superseded by a newer state before sending)")
+        t0 = time.monotonic()
+        for i in range(n_events):
+            events.emit("bench_event", i=i)
+        emit_s = time.monotonic() - t0
+        deadline = time.monotonic() + 60
+        while len(got_events) < n_events and time.monotonic() < deadline:
+            time.sleep(0.01)
+        order = [i for i, _ in got_events]
+        total = (got_events[-1][1] - t0) if got_events else float("nan")
+        print(f"MQTT events: {n_events} emitted in {emit_s * 1000:.1f} ms ({emit_s / n_events * 1e6:.1f} us each on "
+              f"the caller), {len(set(order))} received in {total:.2f} s = {len(set(order)) / total:.0f} events/s, "
+              f"in order: {order == sorted(order)}")
+        asyncio.run(pub.stop())
+        sub.loop_stop()
+        sub.disconnect()
+    finally:
+        broker.stop()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=15.0)
+    parser.add_argument("--events", type=int, default=5000)
+    parser.add_argument("--rounds", type=int, default=2)
+    args = parser.parse_args()
+    from bench_runtime import _make_recording
+
+    from tests.mosquitto import PASSWORD, USER, Broker
+
+    rec = Path(tempfile.mkdtemp()) / "rec100"
+    _make_recording(rec)
+    mqtt_run(args.events)
+    tmp = Path(tempfile.mkdtemp())
+    broker = Broker(tmp / "broker")
+    broker.start()
+    (tmp / "pw").write_text(PASSWORD)
+    on = ["opcua.enabled=true", "mqtt.enabled=true", f"mqtt.port={broker.port}", f"mqtt.username={USER}",
+          f"mqtt.password_file={tmp / 'pw'}", "mqtt.gateway_id=bench-gw"]
+    sources = {"replay at 100 Hz": ["source.kind=replay", f"source.replay.path={rec}", "source.replay.speed=1",
+                                    "source.replay.fps=100", "source.replay.loop=true"],
+               "synthetic camera at 8.7 Hz": ["source.synthetic.speed=1"]}
+    try:
+        for name, source in sources.items():
+            modbus_run(f"{name}, OPC UA and MQTT on, an OPC UA client as fast as it goes (0 ms subscription, "
+                       "1 ms reads)", source, args.seconds, on, opcua_client=0)
+            pooled: dict[str, list[float]] = {"off": [], "on": [], "hung": []}
+            for _ in range(args.rounds):  # interleaved, so a change in the machine's load hits all three
+                pooled["off"] += modbus_run("off", source, args.seconds, [], quiet=True)["modbus"]
+                pooled["on"] += modbus_run("on", source, args.seconds, on, opcua_client=100, quiet=True)["modbus"]
+                pooled["hung"] += modbus_run("hung", source, args.seconds, on, broker=broker, hang_broker=True,
+                                             quiet=True)["modbus"]
+            p99 = {k: float(np.percentile(v, 99)) * 1000 for k, v in pooled.items() if v}
+            p50 = {k: float(np.percentile(v, 50)) * 1000 for k, v in pooled.items() if v}
+            print(f"{name}, frame -> Modbus ({args.rounds} interleaved rounds of {args.seconds:g} s each; on = an OPC "
+                  "UA client subscribed at 100 ms and reading every 100 ms + MQTT to a live broker; hung = the "
+                  "broker stopped with SIGSTOP): "
+                  + ", ".join(f"{k} p50 {p50[k]:.2f} / p99 {p99[k]:.2f} ms (n={len(pooled[k])})" for k in p99)
+                  + f"; p99 on - off = {p99['on'] - p99['off']:+.2f} ms, hung - off = {p99['hung'] - p99['off']:+.2f} ms"
+                  " (target: <= +0.5 ms)")
+    finally:
+        broker.stop()
+
+
+if __name__ == "__main__":
+    main()
