@@ -407,9 +407,6 @@ class CellMatcher:
         self.col_starts = tiles.starts
         self.col_tile = col_tile
         self.cand = [c if c.size > 1 else None for c in tiles.cand]
-        onehot = np.zeros((tiles.n_tiles, cells.size), dtype=np.float32)
-        onehot[col_tile, np.arange(cells.size)] = 1.0
-        self._tile_sum = onehot  # (tiles, D): the per-tile sum of block mismatches as one small matrix product
         pix_bounds = np.searchsorted(pix_tile, np.arange(tiles.n_tiles + 1))
         # each taught frame with the frames just before and after it, taken once here instead of per match
         spread = library.copy()
@@ -470,7 +467,7 @@ class CellMatcher:
     def envelope(self, d: np.ndarray) -> np.ndarray:
         """The expectation (M,) from the clipped block mismatches `d` (D, N) of a frame to every taught one."""
         out = self._out
-        score = self._tile_sum @ d  # (tiles, N)
+        score = np.add.reduceat(d, self.col_starts, axis=0)  # (tiles, N): rows are in tile order
         k = self.k
         if k < score.shape[1]:
             best = np.argpartition(score, k - 1, axis=1)[:, :k]
