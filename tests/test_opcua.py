@@ -184,3 +184,18 @@ def test_passwords_and_policies() -> None:
     with pytest.raises(ValueError):
         OpcuaConfig(users=[{"name": "a", "password_hash": "plain"}])
     assert ProfileError
+
+
+def test_docs_name_every_node_method_and_topic() -> None:
+    """docs/plant.md is checked against the model (one place for each fact)."""
+    from gateway.fieldbus.mqtt import topics
+    from gateway.profile import Profile
+
+    doc = (ROOT / "docs" / "plant.md").read_text()
+    walk = opcua_model.walk(opcua_model.model(Profile()))
+    names = {path.rsplit(".", 1)[-1] for path in walk.variables} | {p.rsplit(".", 1)[-1] for p in walk.methods}
+    fault_names = {name for _, name, _ in __import__("gateway.fieldbus.plant", fromlist=["x"]).fault_table()}
+    missing = sorted(n for n in names - fault_names if f"`{n}`" not in doc and n not in doc)
+    assert not missing, f"docs/plant.md does not name {missing}"
+    for topic in topics("<p>", "<gw>").values():
+        assert f"`{topic.format(cell='<cell>', camera='<camera>')}`" in doc, topic

@@ -4,8 +4,8 @@ never the protective path (docs/plant.md, docs/safety.md).
 The server runs in a child process (`python -m gateway.fieldbus.opcua serve FD`, its own interpreter and
 GIL), so encryption, session handling and slow clients never take CPU time from the frame loop's thread (a
 thread did: its GIL hand-overs cost the frame loop milliseconds, benchmarks/bench_plant.py). `publish()`
-writes the telegram as one JSON line into a socketpair, buffered by asyncio, never waiting (O(1)); when the
-process falls behind, telegrams are skipped, not queued. The child writes only the values that changed, so a
+only stores the telegram and wakes a sender thread (O(1), no system call on the frame loop), which writes
+JSON lines into a socketpair to the child; when it falls behind, telegrams are coalesced (the newest wins). The child writes only the values that changed, so a
 subscription sees every telegram's change within its publishing interval. Method calls (Reset,
 SelectZoneSet, RequestFfc, StartTeachIn, CancelTeachIn) come back over the socket: the precondition check
 and the CommandInbox write run on the frame loop, in one step, and answer Status + Reason like the web API
@@ -69,7 +69,7 @@ POLICIES = {
 }
 LINGER_S = 0.25  # the final STOP reaches a subscription with a publishing interval up to this
 START_TIMEOUT_S = 60.0  # first start makes an RSA key (a second or two on a small CPU)
-MAX_BUFFERED = 256 * 1024  # bytes waiting for the server process; beyond, telegrams are skipped
+MAX_QUEUED = 10_000  # events/answers waiting for the sender thread; beyond, dropped and counted
 LINE_LIMIT = 4 * 1024 * 1024  # one message on the pipe (a profile is the largest)
 SCRYPT_N, SCRYPT_R, SCRYPT_P = 2**14, 8, 1
 
@@ -312,13 +312,19 @@ class OpcuaPublisher:
         self.reset_refusal: Callable[[], str] | None = None
         self.teach_refusal: Callable[[], str] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._loop_thread = 0
         self._proc: subprocess.Popen | None = None
-        self._writer: asyncio.StreamWriter | None = None
+        self._out: socket.socket | None = None
+        self._reader_writer: asyncio.StreamWriter | None = None
         self._reader_task: asyncio.Task | None = None
+        self._sender: threading.Thread | None = None
+        self._outq: deque[dict] = deque()
+        self._latest: Telegram | None = None
+        self._wake = threading.Event()
+        self._running = False
+        self._closing = False
         self._child_stats: dict = {}
         self._stats = {key: 0 for key in ("telegrams", "telegrams_skipped", "events", "method_calls",
-                                          "methods_refused")}
+                                          "methods_refused", "messages_dropped")}
         self.port = 0
 
     # -- runtime interface --
@@ -326,15 +332,20 @@ class OpcuaPublisher:
         if not self.config.enabled:
             return
         self._loop = asyncio.get_running_loop()
-        self._loop_thread = threading.get_ident()
-        parent, child = socket.socketpair()
+        to_child, child_in = socket.socketpair()  # gateway -> server: written by the sender thread only
+        from_child, child_out = socket.socketpair()  # server -> gateway: read on the frame loop
+        fds = (child_in.fileno(), child_out.fileno())
         try:
-            self._proc = subprocess.Popen([sys.executable, "-m", "gateway.fieldbus.opcua", "serve",
-                                           str(child.fileno())], pass_fds=(child.fileno(),), stdin=subprocess.DEVNULL,
-                                          start_new_session=True)
+            self._proc = subprocess.Popen([sys.executable, "-m", "gateway.fieldbus.opcua", "serve", *map(str, fds)],
+                                          pass_fds=fds, stdin=subprocess.DEVNULL, start_new_session=True)
         finally:
-            child.close()
-        reader, self._writer = await asyncio.open_unix_connection(sock=parent, limit=LINE_LIMIT)
+            child_in.close()
+            child_out.close()
+        self._out = to_child
+        self._sender = threading.Thread(target=self._send_loop, name="opcua-sender", daemon=True)
+        self._sender.start()
+        reader, writer = await asyncio.open_unix_connection(sock=from_child, limit=LINE_LIMIT)
+        self._reader_writer = writer
         self._send({"profile": self.profile.model_dump(mode="json")})
         try:
             line = await asyncio.wait_for(reader.readline(), START_TIMEOUT_S)
@@ -345,6 +356,7 @@ class OpcuaPublisher:
             await self.stop()
             raise OSError(str(first.get("error", "the OPC UA server did not start")))
         self.port = int(first["ready"])
+        self._running = True
         self._reader_task = asyncio.create_task(self._read(reader))
         if self.events is not None:
             self.events.listeners.append(self._on_event)
@@ -352,32 +364,33 @@ class OpcuaPublisher:
                  self.config.host, self.port, ", ".join(policies(self.config)), self._proc.pid)
 
     def publish(self, telegram: Telegram) -> None:
-        """Hand the telegram to the server process: one buffered write, never a wait (O(1)); when the
-        process is behind, this telegram is skipped (the next one carries the newest state)."""
-        writer = self._writer
-        if writer is None:
+        """Keep the newest telegram and wake the sender thread (O(1), no system call on the frame loop: a
+        socket write there would hand the GIL to other threads for up to a switch interval)."""
+        if not self._running:
             return
-        if writer.transport.get_write_buffer_size() > MAX_BUFFERED:
-            self._stats["telegrams_skipped"] += 1
-            return
+        if self._latest is not None:
+            self._stats["telegrams_skipped"] += 1  # the sender had not taken the previous one yet
+        self._latest = telegram
         self._stats["telegrams"] += 1
-        self._send({"t": _telegram_json(telegram)})
+        self._wake.set()
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile  # zone names of the active set follow with the next telegram
         self._send({"profile": profile.model_dump(mode="json")})
 
     def linger_s(self) -> float:
-        return LINGER_S if self._writer is not None else 0.0
+        return LINGER_S if self._running else 0.0
 
     async def stop(self) -> None:
         if self.events is not None and self._on_event in self.events.listeners:
             self.events.listeners.remove(self._on_event)
+        self._running = False
         self._send({"stop": True})
-        writer, self._writer = self._writer, None
-        if writer is not None:
-            with contextlib.suppress(Exception):
-                await asyncio.wait_for(writer.drain(), 2.0)
+        self._closing = True
+        self._wake.set()
+        if self._sender is not None:
+            await asyncio.to_thread(self._sender.join, 3.0)
+            self._sender = None
         proc = self._proc
         if proc is not None:
             try:
@@ -391,25 +404,42 @@ class OpcuaPublisher:
             with contextlib.suppress(BaseException):
                 await self._reader_task
             self._reader_task = None
-        if writer is not None:
-            with contextlib.suppress(Exception):
-                writer.close()
+        for closable in (self._reader_writer, self._out):
+            if closable is not None:
+                with contextlib.suppress(Exception):
+                    closable.close()
+        self._reader_writer = self._out = None
 
     def stats(self) -> dict:
         return {**self._stats, **self._child_stats}
 
     # -- the pipe to the server process --
     def _send(self, message: dict) -> None:
-        if threading.get_ident() != self._loop_thread:  # e.g. an event from the capture thread
-            loop = self._loop
-            if loop is not None and not loop.is_closed():
-                with contextlib.suppress(RuntimeError):
-                    loop.call_soon_threadsafe(self._send, message)
+        """Queue a message for the server process (any thread; the sender thread writes it)."""
+        if len(self._outq) >= MAX_QUEUED:
+            self._stats["messages_dropped"] += 1
             return
-        writer = self._writer
-        if writer is None or writer.transport.is_closing():
-            return
-        writer.write(json.dumps(message, default=str, separators=(",", ":")).encode("utf-8") + b"\n")
+        self._outq.append(message)
+        self._wake.set()
+
+    def _send_loop(self) -> None:
+        sock = self._out
+        while sock is not None:
+            self._wake.wait(1.0)
+            self._wake.clear()
+            lines = []
+            while self._outq:
+                lines.append(json.dumps(self._outq.popleft(), default=str, separators=(",", ":")))
+            t, self._latest = self._latest, None
+            if t is not None:
+                lines.append(json.dumps({"t": _telegram_json(t)}, separators=(",", ":")))
+            if lines:
+                try:
+                    sock.sendall(("\n".join(lines) + "\n").encode("utf-8"))
+                except OSError:
+                    return  # the server process is gone; _read logs it
+            if self._closing and not self._outq:
+                return
 
     def _on_event(self, event: dict) -> None:
         self._stats["events"] += 1
@@ -439,7 +469,7 @@ class OpcuaPublisher:
                 self._send({"r": msg["m"], "status": int(status), "reason": reason})
             elif "stats" in msg and isinstance(msg["stats"], dict):
                 self._child_stats = {k: v for k, v in msg["stats"].items() if isinstance(v, int | float)}
-        if self._writer is not None:
+        if self._running:
             log.error("opcua: the server process ended (exit %s); OPC UA is unavailable",
                       self._proc.poll() if self._proc else "?")
 
@@ -689,10 +719,11 @@ class ServerProcess:
             return ua.StatusCodes.BadTimeout, "the gateway did not answer"
 
 
-async def serve_child(fd: int) -> None:
-    """`python -m gateway.fieldbus.opcua serve FD`: the server process (started by OpcuaPublisher)."""
-    sock = socket.socket(fileno=fd)
-    reader, writer = await asyncio.open_unix_connection(sock=sock, limit=LINE_LIMIT)
+async def serve_child(fd_in: int, fd_out: int) -> None:
+    """`python -m gateway.fieldbus.opcua serve FD_IN FD_OUT`: the server process (started by OpcuaPublisher)."""
+    # keep all four: a StreamWriter that is garbage-collected closes its socket
+    reader, in_writer = await asyncio.open_unix_connection(sock=socket.socket(fileno=fd_in), limit=LINE_LIMIT)
+    out_reader, writer = await asyncio.open_unix_connection(sock=socket.socket(fileno=fd_out), limit=LINE_LIMIT)
     line = await reader.readline()
     if not line:
         return
@@ -704,6 +735,8 @@ async def serve_child(fd: int) -> None:
     with contextlib.suppress(Exception):
         await writer.drain()
         writer.close()
+        in_writer.close()
+    del out_reader
 
 
 _MISSING = object()
@@ -721,7 +754,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("nodeset", help="write the NodeSet2 XML of the information model")
     p.add_argument("path")
     p = sub.add_parser("serve", help="(internal) the server process OpcuaPublisher starts")
-    p.add_argument("fd", type=int)
+    p.add_argument("fd_in", type=int)
+    p.add_argument("fd_out", type=int)
     args = parser.parse_args(argv)
     if args.cmd == "serve":
         # the gateway ends us (a "stop" message, or EOF when it dies): signals to the whole group (Ctrl-C,
@@ -729,7 +763,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         with contextlib.suppress(KeyboardInterrupt):
-            asyncio.run(serve_child(args.fd))
+            asyncio.run(serve_child(args.fd_in, args.fd_out))
         return 0
     if args.cmd == "hash-password":
         if sys.stdin.isatty():
