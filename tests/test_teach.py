@@ -182,3 +182,10 @@ def test_a_frame_size_change_during_the_teach_in_refuses_it():
 def test_taught_model_file_is_small(tmp_path, cobot_model):
     size = cobot_model.save(tmp_path / "m.npz").stat().st_size
     assert size < 8 * 1024 * 1024
+
+
+def test_people_in_a_taught_cell_are_no_scene_shift():
+    det, _, frames = taught_detector("cobot-approach")
+    out = [det.detect(f) for f in frames]
+    assert not any(d.scene_shift for d in out)
+    assert sum(d.present for d in out) > 500  # the people were there, and seen
