@@ -140,15 +140,14 @@ class MqttPublisher:
                  self.client_id, self.config.topic_prefix, self.ident.gateway_id)
 
     def publish(self, telegram: Telegram) -> None:
-        """Keep the newest telegram and wake the worker: O(1), never waits for the broker."""
+        """Keep the newest telegram for the worker: O(1), never waits for the broker."""
         self._latest = telegram
         self._stats["telegrams"] += 1
         self._telegram_times.append(time.monotonic())
         sig = plant.state_signature(telegram)
-        if sig != self._signature:
-            self._signature = sig
+        if sig != self._signature:  # the worker sees it within its 20 ms network loop (no Event.set here:
+            self._signature = sig   # its lock hand-over to a waiting thread can cost the frame loop ms)
             self._state_dirty = True
-            self._wake.set()
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile

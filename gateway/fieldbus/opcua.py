@@ -4,7 +4,7 @@ never the protective path (docs/plant.md, docs/safety.md).
 The server runs in a child process (`python -m gateway.fieldbus.opcua serve FD`, its own interpreter and
 GIL), so encryption, session handling and slow clients never take CPU time from the frame loop's thread (a
 thread did: its GIL hand-overs cost the frame loop milliseconds, benchmarks/bench_plant.py). `publish()`
-only stores the telegram and wakes a sender thread (O(1), no system call on the frame loop), which writes
+only stores the telegram (O(1): no system call, no lock); a sender thread looks for it every 5 ms and writes
 JSON lines into a socketpair to the child; when it falls behind, telegrams are coalesced (the newest wins). The child writes only the values that changed, so a
 subscription sees every telegram's change within its publishing interval. Method calls (Reset,
 SelectZoneSet, RequestFfc, StartTeachIn, CancelTeachIn) come back over the socket: the precondition check
@@ -69,6 +69,7 @@ POLICIES = {
 }
 LINGER_S = 0.25  # the final STOP reaches a subscription with a publishing interval up to this
 START_TIMEOUT_S = 60.0  # first start makes an RSA key (a second or two on a small CPU)
+SENDER_POLL_S = 0.005  # the sender thread looks for a new telegram this often (well within one frame)
 MAX_QUEUED = 10_000  # events/answers waiting for the sender thread; beyond, dropped and counted
 LINE_LIMIT = 4 * 1024 * 1024  # one message on the pipe (a profile is the largest)
 SCRYPT_N, SCRYPT_R, SCRYPT_P = 2**14, 8, 1
@@ -370,9 +371,8 @@ class OpcuaPublisher:
             return
         if self._latest is not None:
             self._stats["telegrams_skipped"] += 1  # the sender had not taken the previous one yet
-        self._latest = telegram
+        self._latest = telegram  # the sender thread polls (no Event.set: its lock hand-over cost up to 3 ms)
         self._stats["telegrams"] += 1
-        self._wake.set()
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile  # zone names of the active set follow with the next telegram
@@ -419,14 +419,13 @@ class OpcuaPublisher:
         if len(self._outq) >= MAX_QUEUED:
             self._stats["messages_dropped"] += 1
             return
-        self._outq.append(message)
-        self._wake.set()
+        self._outq.append(message)  # deque.append is atomic; the sender thread polls
 
     def _send_loop(self) -> None:
         sock = self._out
         while sock is not None:
-            self._wake.wait(1.0)
-            self._wake.clear()
+            if self._wake.wait(SENDER_POLL_S):  # set only by stop()
+                self._wake.clear()
             lines = []
             while self._outq:
                 lines.append(json.dumps(self._outq.popleft(), default=str, separators=(",", ":")))
