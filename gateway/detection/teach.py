@@ -219,16 +219,18 @@ def build_cell_model(frames: np.ndarray, times: np.ndarray, sigma_k: float, high
     stack = np.asarray(frames, dtype=np.float32)
     k = max(0, min(n - 1, int(FLOOR_PERCENTILE * n)))
     q = min(n - 1, int(0.97 * n))
-    ranks = sorted({k, n // 2, q})
-    part = np.partition(stack, ranks, axis=0)  # one pass for the three percentiles
+    ranks = sorted({k, n // 2, q, n - 1})
+    part = np.partition(stack, ranks, axis=0)  # one pass for the percentiles and the maximum
     floor, median = part[k].copy(), part[n // 2].copy()
     # moving machinery: clearly above its floor in more than a few frames (noise alone rarely is, even on a
-    # noisy sensor: the 97th percentile of the excess, against 5 sigma)
+    # noisy sensor: the 97th percentile of the excess, against 5 sigma), or far above it at least once (a
+    # fast part that crosses a pixel in a frame or two per cycle; noise stays below 8 sigma)
     peak = part[q] - floor
+    top = part[n - 1] - floor
     del part
     dev = stack - floor  # (n, h, w) excess over the floor
     dyn_k = max(0.5 * low_k, 5.0 * sigma_k)
-    dynamic = peak > dyn_k
+    dynamic = (peak > dyn_k) | (top > max(high_k, 8.0 * sigma_k))
     # grown by a pixel: the edges of the machinery's path are where a slightly different pose shows first
     grown = _grow1(dynamic[None])[0]
     dyn_index = np.flatnonzero(grown.ravel()).astype(np.int32)
