@@ -125,7 +125,11 @@ def test_page_loads_offline_shows_the_live_image_and_is_read_only_without_token(
             page.click("#ev-refresh")
             page.wait_for_function("document.getElementById('ev-page').textContent.startsWith('1–50 of ')")
             assert page.eval_on_selector_all("#ev-table tbody tr", "rs => rs.length") == 50
-            assert page.text_content("#ev-table tbody tr td:nth-child(3)") == "robot"  # the zone column
+            # the zone column (the running demo may log other kinds in between: look at the zone entries)
+            cells = page.eval_on_selector_all(
+                "#ev-table tbody tr", "rs => rs.map(r => [r.children[1].textContent, r.children[2].textContent])")
+            entries = [zone for kind, zone in cells if kind == "zone_entry"]
+            assert entries and set(entries) == {"robot"}
             page.click("#ev-older")
             page.wait_for_function("document.getElementById('ev-page').textContent.startsWith('51–100 of ')")
             page.select_option("#ev-kind", "startup")
