@@ -115,3 +115,53 @@ def test_reset_starts_ids_at_one_again():
     tr.update([blob(10, 10), blob(80, 80, 2)])
     tr.reset()
     assert tr.update([blob(10, 10)])[0].track_id == 1
+
+
+# --- the tracker's own optimal assignment (no scipy.optimize in the runtime) ---------------------------
+
+def test_assignment_matches_scipy_on_random_cost_matrices():
+    """Same total cost as scipy's linear_sum_assignment always; the same pairs where the optimum is unique."""
+    from scipy.optimize import linear_sum_assignment as scipy_lsa
+
+    from gateway.detection.assignment import linear_sum_assignment
+
+    rng = np.random.default_rng(13)
+    for k in range(3000):
+        n, m = (int(v) for v in rng.integers(1, 10, 2))
+        if k % 3 == 0:  # many ties: only the minimal cost is defined
+            cost = rng.integers(0, 4, (n, m)).astype(np.float64)
+        else:
+            cost = rng.random((n, m)) * float(rng.choice([1.0, 100.0, 1e6]))
+            if k % 5 == 0:  # the tracker's gated cost: far pairs are a large constant minus an age bonus
+                cost = np.where(cost > 0.5 * cost.max(), 1e6, cost) - rng.random((n, 1)) * 1e-3
+        r_ref, c_ref = scipy_lsa(cost)
+        rows, cols = linear_sum_assignment(cost)
+        assert len(rows) == len(r_ref) == min(n, m)
+        assert list(rows) == sorted(set(rows.tolist())) and len(set(cols.tolist())) == len(cols)
+        assert cost[rows, cols].sum() == pytest.approx(cost[r_ref, c_ref].sum(), rel=1e-12, abs=1e-9)
+        if k % 3:
+            assert rows.tolist() == r_ref.tolist() and cols.tolist() == c_ref.tolist()
+
+
+def test_assignment_edge_cases():
+    from gateway.detection.assignment import linear_sum_assignment
+
+    rows, cols = linear_sum_assignment(np.zeros((0, 3)))
+    assert rows.size == 0 and cols.size == 0
+    rows, cols = linear_sum_assignment([[5.0]])
+    assert rows.tolist() == [0] and cols.tolist() == [0]
+    rows, cols = linear_sum_assignment([[1.0, 2.0], [3.0, 4.0], [0.0, 9.0]])  # more rows than columns
+    assert rows.tolist() == [0, 2] and cols.tolist() == [1, 0]
+    with pytest.raises(ValueError):
+        linear_sum_assignment([[np.nan, 1.0]])
+    with pytest.raises(ValueError):
+        linear_sum_assignment(np.zeros((2, 2, 2)))
+
+
+def test_tracking_does_not_import_scipy_optimize():
+    import subprocess
+
+    code = ("import sys, gateway.detection.presence, gateway.detection.tracking; "
+            "print(any(m == 'scipy.optimize' or m.startswith('scipy.optimize.') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

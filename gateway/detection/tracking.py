@@ -1,6 +1,6 @@
 """Tracking: stable ids for blobs across frames (Blob.track_id), so fences can count crossings by direction.
 
-Nearest-neighbour assignment (Hungarian, scipy.optimize.linear_sum_assignment) of blobs to the tracks'
+Nearest-neighbour assignment (Hungarian, gateway.detection.assignment: no scipy.optimize) of blobs to the tracks'
 constant-velocity predictions, gated by a maximum distance. A track that finds no blob coasts for
 `max_missed` frames; while its prediction lies inside a blob that another track holds (two people merged
 into one blob) it coasts on its own course inside that blob for up to `max_merged` frames, and the track
@@ -14,10 +14,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-import numpy as np
-from scipy.optimize import linear_sum_assignment
-
 from gateway.detection import Blob
+from gateway.detection.assignment import assign
 
 HISTORY = 32  # centroids kept per track (fences look at the last few)
 
@@ -69,14 +67,11 @@ class Tracker:
                 pairs = [min(((dist[r][c], r, c) for r in range(n_t) for c in range(n_b)),
                              key=lambda e: (e[0] - min(tracks[e[1]].age, 50) * 1e-3))]
             else:
-                d = np.asarray(dist)
                 big = gate * 1e3 + 1e6
-                cost = np.where(d <= gate, d, big)
                 # older tracks win ties: a small bonus per frame of age keeps the established id on a merge
-                ages = np.array([t.age for t in tracks], dtype=np.float64)
-                cost = cost - np.minimum(ages, 50.0)[:, None] * 1e-3
-                rows, cols = linear_sum_assignment(cost)
-                pairs = [(dist[r][c], int(r), int(c)) for r, c in zip(rows, cols, strict=True)]
+                cost = [[(dd if dd <= gate else big) - min(t.age, 50) * 1e-3 for dd in row]
+                        for row, t in zip(dist, tracks, strict=True)]
+                pairs = [(dist[r][c], r, c) for r, c in assign(cost)]
             for dd, r, c in pairs:
                 if dd <= gate:
                     assigned_track[c] = r
