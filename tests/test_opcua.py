@@ -199,3 +199,29 @@ def test_docs_name_every_node_method_and_topic() -> None:
     assert not missing, f"docs/plant.md does not name {missing}"
     for topic in topics("<p>", "<gw>").values():
         assert f"`{topic.format(cell='<cell>', camera='<camera>')}`" in doc, topic
+
+
+def test_method_commands_use_the_pipeline_refusals_and_the_inbox() -> None:
+    """The frame-loop side of the methods: an accepted Reset goes into the inbox, a refused one does not and
+    answers the pipeline's words; an unknown zone set is refused AND forwarded (CONFIG_ERROR)."""
+    from asyncua import ua
+
+    from gateway.commands import CommandInbox
+    from gateway.fieldbus.opcua import OpcuaPublisher
+    from gateway.profile import Profile
+
+    inbox = CommandInbox()
+    pub = OpcuaPublisher(Profile(), inbox)
+    refusal = ["fault active: camera_lost"]
+    pub.reset_refusal = lambda: refusal[0]
+    pub.teach_refusal = lambda: ""
+    assert pub._command("Reset", []) == (ua.StatusCodes.BadInvalidState, "fault active: camera_lost")
+    assert not inbox.take().reset
+    refusal[0] = ""
+    assert pub._command("Reset", []) == (ua.StatusCodes.Good, "")
+    cmds = inbox.take()
+    assert cmds.reset and cmds.reset_source == "opcua"
+    assert pub._command("SelectZoneSet", [3])[0] == ua.StatusCodes.BadOutOfRange
+    assert inbox.take().zone_set == 3
+    assert pub._command("StartTeachIn", [True]) == (ua.StatusCodes.Good, "")
+    assert inbox.take().teach == "start"
