@@ -122,6 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kelvin-per-count", type=float, default=None, help="scale for raw14 recordings")
     p.add_argument("--teach-frames", type=int, default=0, metavar="N",
                    help="teach the cell on frames [0, N) of each input (live teach-in path); not scored")
+    p.add_argument("--no-scenario-mounting", action="store_true",
+                   help="do not give synthetic inputs their scene's mounting geometry when the profile has none")
 
     p = sub.add_parser("record", help="record frames (and synthetic ground truth) to a recording folder")
     _add_profile_args(p)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 import time
@@ -37,7 +38,7 @@ import numpy as np
 
 from gateway.detection import DETECTORS, Detector, make_detector
 from gateway.frame import Frame
-from gateway.profile import Profile, ProfileError, load_profile
+from gateway.profile import MountingConfig, Profile, ProfileError, load_profile
 from gateway.recording import Recording, RecordingError, load_recording
 
 EXIT_OK = 0
@@ -328,7 +329,7 @@ def _build_detectors(kinds: Sequence[str], profile: Profile) -> list[Detector]:
 def evaluate(inputs: Sequence[str | Path | EvalInput], detector_kinds: Sequence[str],
              profile: Profile | None = None, kelvin_per_count: float | None = None,
              progress: Progress | None = None, teach_frames: int = 0,
-             notes: list[str] | None = None) -> list[DetectorScore]:
+             notes: list[str] | None = None, scenario_mounting: bool = True) -> list[DetectorScore]:
     """Run every detector on every input (fresh detectors per input, the same frames for all).
 
     `teach_frames` N > 0: detectors with a teach-in learn the cell on frames [0, N) of each input through
@@ -339,6 +340,12 @@ def evaluate(inputs: Sequence[str | Path | EvalInput], detector_kinds: Sequence[
 
     `profile` gives the detector settings (and the synthetic source's settings); default: built-in
     defaults. `kelvin_per_count` scales raw14 recordings (default: profile.source.replay.kelvin_per_count).
+
+    Mounting geometry: the profile's `mounting` is given to every detector that takes one
+    (configure_mounting). When the profile has none and `scenario_mounting` is true, a synthetic input's
+    detectors get the mounting the scene was rendered with (scenario_mounting_config: its height, looking
+    straight down, the source's field of view), as an integrator would enter it for that camera; a note says
+    so. Recordings carry no mounting: without a profile `mounting` they are evaluated without geometry.
     """
     profile = profile or load_profile(None)
     kinds = list(dict.fromkeys(k.strip() for k in detector_kinds if k.strip()))
@@ -361,9 +368,19 @@ def evaluate(inputs: Sequence[str | Path | EvalInput], detector_kinds: Sequence[
             if not hasattr(det, "teach_start"):
                 notes.append(f"{det.name}: has no teach-in; it ignores --teach-frames (the first "
                              f"{teach_frames} frames of each input are not scored for it either)")
+    use_scene = scenario_mounting and getattr(profile, "mounting", None) is None
+    if any(inp.kind == "synthetic" for inp in resolved):
+        if getattr(profile, "mounting", None) is not None:
+            notes.append("mounting geometry from the profile for every input")
+        elif use_scene:
+            notes.append("synthetic inputs: the scene's own mounting geometry (its height, looking straight down, "
+                         "the source's field of view) is given to the detectors, as the profile has none "
+                         "(--no-scenario-mounting: without geometry)")
+        else:
+            notes.append("no mounting geometry (--no-scenario-mounting and none in the profile)")
     scores = [DetectorScore(detector=k, settings=_settings(profile, k)) for k in kinds]
     for inp in resolved:
-        results = _evaluate_input(inp, kinds, profile, kpc, progress, teach_frames, notes)
+        results = _evaluate_input(inp, kinds, profile, kpc, progress, teach_frames, notes, use_scene)
         for score, result in zip(scores, results, strict=True):
             score.recordings.append(result)
     return scores
@@ -394,9 +411,24 @@ def _finish_teach(det: Detector, now: float, name: str, notes: list[str]) -> str
     return f"taught on {model.frames} frames ({model.duration_s:.1f} s, {det.name})"
 
 
+def scenario_mounting_config(target: str, profile: Profile) -> MountingConfig:
+    """The mounting a synthetic scenario is rendered with, as a profile `mounting` would give it.
+
+    The synthetic camera looks straight down from the scenario's `mounting_height_m` (else the source's) with
+    the source's horizontal field of view and square pixels: vfov = 2 atan(tan(hfov / 2) × H / W).
+    """
+    from gateway.scenario import load_scenario
+
+    syn = profile.source.synthetic
+    scenario = load_scenario(target)
+    height = scenario.mounting_height_m if scenario.mounting_height_m is not None else syn.mounting_height_m
+    vfov = math.degrees(2 * math.atan(math.tan(math.radians(syn.hfov_deg) / 2) * syn.height / syn.width))
+    return MountingConfig(height_m=height, tilt_deg=0.0, hfov_deg=syn.hfov_deg, vfov_deg=vfov)
+
+
 def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: float,
                     progress: Progress | None, teach_frames: int = 0,
-                    notes: list[str] | None = None) -> list[InputScore]:
+                    notes: list[str] | None = None, scenario_mounting: bool = False) -> list[InputScore]:
     note = ""
     notes = notes if notes is not None else []
     total: int | None = None
@@ -413,6 +445,8 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
         frames = _synthetic_frames(inp.target, profile)
     detectors = _build_detectors(kinds, profile)
     mounting = getattr(profile, "mounting", None)
+    if mounting is None and scenario_mounting and inp.kind == "synthetic":
+        mounting = scenario_mounting_config(inp.target, profile)
     for det in detectors:
         if mounting is not None and hasattr(det, "configure_mounting"):
             det.configure_mounting(mounting)  # type: ignore[attr-defined]
@@ -659,7 +693,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         inputs = resolve_inputs(args.inputs)
         notes: list[str] = []
         scores = evaluate(inputs, kinds, profile, kelvin_per_count=args.kelvin_per_count, progress=progress,
-                          teach_frames=getattr(args, "teach_frames", 0) or 0, notes=notes)
+                          teach_frames=getattr(args, "teach_frames", 0) or 0, notes=notes,
+                          scenario_mounting=not getattr(args, "no_scenario_mounting", False))
     except EvaluationError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_USAGE

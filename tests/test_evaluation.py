@@ -270,7 +270,8 @@ def test_eval_teach_frames_uses_the_live_teach_in_path_and_skips_those_frames():
     assert presence.confusion.frames == hybrid.confusion.frames == 1044 - 261
     assert presence.unscored.get("teach-in") == 261
     assert "taught on 261 frames" in presence.note
-    assert any("hybrid: has no teach-in" in n for n in notes) and len(notes) == 1
+    assert any("hybrid: has no teach-in" in n for n in notes)
+    assert len([n for n in notes if "teach" in n]) == 1  # said once; the other note is the mounting
     assert presence.confusion.fpr <= 0.02  # the arm is explained
     (untaught,) = evaluate(["synthetic:cobot-empty"], ["presence"])
     assert untaught.recordings[0].confusion.fpr > 0.5  # without the teach-in the arm is a person

@@ -59,7 +59,31 @@ def test_with_geometry_a_small_warm_thing_is_not_a_person_but_a_far_person_is():
     assert score.recordings[0].confusion.recall >= 0.995
     low = load_profile(None, overrides=["mounting.height_m=2.5"])
     (cat,) = evaluate(["synthetic:small-warm-object"], ["presence"], low)
-    (no_geometry,) = evaluate(["synthetic:small-warm-object"], ["presence"])
+    (no_geometry,) = evaluate(["synthetic:small-warm-object"], ["presence"], scenario_mounting=False)
     # under a 2.5 m mount the 218 px cat is far below any person (2176 px): not reported; without the
     # geometry it is (a small, warm, moving thing in a guarded area: the safe side of the error)
     assert cat.recordings[0].confusion.fpr <= 0.05 < no_geometry.recordings[0].confusion.fpr
+
+
+def test_eval_gives_synthetic_inputs_their_scenes_mounting_when_the_profile_has_none():
+    from gateway.evaluation import evaluate, scenario_mounting_config
+    from gateway.profile import load_profile
+
+    profile = load_profile(None)
+    m = scenario_mounting_config("far-person", profile)
+    assert (m.height_m, m.tilt_deg, m.hfov_deg) == (7.0, 0.0, 57.0)
+    assert scenario_mounting_config("small-warm-object", profile).height_m == 3.0
+    # square pixels like the synthetic camera: the same scale along x and y
+    assert person_area_px(m, SHAPE, 80, 60) == pytest.approx(person_area_px(
+        MountingConfig(height_m=7.0, vfov_deg=m.vfov_deg), SHAPE, 80, 60))
+    notes: list[str] = []
+    scores = evaluate(["synthetic:small-warm-object", "synthetic:small-person", "synthetic:far-person"],
+                      ["presence"], notes=notes)
+    assert any("scene's own mounting geometry" in n for n in notes)
+    cat, small, far = scores[0].recordings
+    # the 218 px cat under the scene's 3 m mount is below a third of the smallest adult there (1015 px):
+    # only frames of its entry and exit through the image edge are reported (an edge sliver; leaving across
+    # the top-right corner it shows a person's shoulder width along the two edges)
+    assert cat.confusion.fpr <= 0.02
+    # the high-mount people are measured with their own geometry (5 m, 7 m) and all of them are seen
+    assert small.confusion.recall >= 0.995 and far.confusion.recall >= 0.995

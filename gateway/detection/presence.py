@@ -69,10 +69,15 @@ _ALIVE_SHARE = 0.02  # share of a blob's pixels that must change for it to count
 _BLIND_SPREAD_K = 0.05  # a frame whose pixels all lie within this is uniform: not an image of a scene
 _SPLIT_SHARE = 0.25  # share of a new blob's pixels in a person blob last frame that makes it a split-off
 _STARTUP_SEED_K = 2.0  # first frame: a warm body is at least this much above the room (see _first_frame)
-_SAMPLE_TARGET = 1024
-# with mounting geometry, a small blob in a guarded zone is dropped only below this share of the smallest
-# person anywhere in view (a child, a crouching or half-hidden person is well above it)
-_SMALL_SHARE_WITH_GEOMETRY = 0.15  # pixels used for the robust medians (a strided view of the frame)
+_SAMPLE_TARGET = 1024  # pixels used for the robust medians (a strided view of the frame)
+# With mounting geometry, a small blob wholly in view (not cut by the frame edge) inside a guarded zone is
+# dropped below this share of the smallest person anywhere in view: a standing adult seen from above
+# (gateway.geometry.PERSON_TOP_M2, 0.115 m², shoulders and head) is the smallest an adult looks from any
+# posture; a slight adult (5th-percentile shoulder breadth) shows about 0.6 of it, and a blob loses up to
+# a third of that to the cool rim below the growing threshold (heavy clothing): 0.6 x 2/3 = 0.4 > 0.3.
+# A cat (218 px under a 3 m mount, against 1015 px for the standing adult) is below it. Children below
+# about 14 (the population of ISO 13855/13857's body data) can be smaller: see docs/detection.md.
+_SMALL_SHARE_WITH_GEOMETRY = 0.3
 
 
 def _median(values: np.ndarray) -> float:
@@ -146,6 +151,7 @@ class PresenceDetector:
         self._last_pos: dict[int, tuple[float, float]] = {}
         self._lost: list[tuple[float, float, float]] = []
         self._max_area: dict[int, int] = {}
+        self._person_parts: set[int] = set()  # tracks that split off a person or took up a lost one
         self._low = 0.0
         self._cum_offset = 0.0
         self._matcher: CellMatcher | None = None
@@ -472,18 +478,21 @@ class PresenceDetector:
                                 "min_blob_px": self._min_px, "candidates": len(self._candidates)})
 
     def _edge_cut(self, labels: np.ndarray, b: Blob) -> int:
-        """How many of the blob's pixels lie on the frame edge it touches most (0 = inside the frame)."""
+        """How many of the blob's pixels lie on the frame edges (0 = inside the frame).
+
+        Summed over the edges it touches: someone entering across a corner shows their width on two edges.
+        """
         h, w = labels.shape
         x0, y0, x1, y1 = b.bbox
         cut = 0
         if x0 == 0:
-            cut = max(cut, int(np.count_nonzero(labels[y0:y1, 0] == b.label)))
+            cut += int(np.count_nonzero(labels[y0:y1, 0] == b.label))
         if x1 == w:
-            cut = max(cut, int(np.count_nonzero(labels[y0:y1, w - 1] == b.label)))
+            cut += int(np.count_nonzero(labels[y0:y1, w - 1] == b.label))
         if y0 == 0:
-            cut = max(cut, int(np.count_nonzero(labels[0, x0:x1] == b.label)))
+            cut += int(np.count_nonzero(labels[0, x0:x1] == b.label))
         if y1 == h:
-            cut = max(cut, int(np.count_nonzero(labels[h - 1, x0:x1] == b.label)))
+            cut += int(np.count_nonzero(labels[h - 1, x0:x1] == b.label))
         return cut
 
     def _is_person(self, b: Blob) -> bool:
@@ -495,15 +504,20 @@ class PresenceDetector:
         """
         area = max(b.area, self._max_area.get(b.track_id, 0))
         person_min = self._person_min_px
+        edge_cut_px = self._edge_cut_px
         if self._person_map is not None:  # mounting geometry: the expected size of a person right here
             cx = min(self._shape[1] - 1, max(0, int(b.centroid[0])))  # type: ignore[index]
             cy = min(self._shape[0] - 1, max(0, int(b.centroid[1])))  # type: ignore[index]
             person_min = max(self._min_px, self.config.person_min_fraction * float(self._person_map[cy, cx]))
-        big = area >= person_min
+            # a person crossing the edge shows their shoulders' width along it: that of the top view, whose
+            # smallest in this view is the floor (the map's larger values at the image edges are the side
+            # view, which lies across the edge, not along it)
+            edge_cut_px = max(1.0, 0.4 * math.sqrt(self._person_floor))
+        big = area >= person_min or b.track_id in self._person_parts
         cut = self._edge_cut(self._labels_now, b)
         # the first frames of an entry show a sliver that nothing tells from a cat's nose: report it;
         # from the third frame on a person shows a person's width along the edge, a cat does not
-        at_edge = cut >= self._edge_cut_px or (cut > 0 and self._ages.get(b.track_id, 1) <= _SLIVER_FRAMES)
+        at_edge = cut >= edge_cut_px or (cut > 0 and self._ages.get(b.track_id, 1) <= _SLIVER_FRAMES)
         cand = self._candidates.get(b.track_id)
         if cand is not None and cand.startup:
             return b.area >= 0.5 * self._person_px  # held until resolved; small ones are not people
@@ -515,7 +529,9 @@ class PresenceDetector:
         if big or at_edge:
             return True
         if self._person_map is not None and area < _SMALL_SHARE_WITH_GEOMETRY * self._person_floor:
-            return False  # mounting known: smaller than any person anywhere in this view could be
+            # mounting known: smaller than any person anywhere in this view could be, and not part of one
+            # (a person half out of view shows a person's width along the edge: at_edge above)
+            return False
         return self._in_guard(b) and not self._hot_rim(b)
 
     def _hot_rim(self, b: Blob) -> bool:
@@ -578,6 +594,7 @@ class PresenceDetector:
                 if self._split_off(labels, b) or any(
                         math.hypot(b.centroid[0] - x, b.centroid[1] - y) <= 2 * move_px for x, y, _ in self._lost):
                     self._confirmed.add(tid)
+                    self._person_parts.add(tid)  # a part of a person (an arm, the last of them leaving)
                     self._last_pos[tid] = b.centroid
                     continue
                 index, values = self._snapshot(labels, b, contrast)
@@ -627,6 +644,7 @@ class PresenceDetector:
             self._confirmed.discard(tid)
         for tid in [k for k in self._max_area if k not in live]:
             del self._max_area[tid]
+        self._person_parts &= live
         self._lost = [e for e in self._lost if t - e[2] <= c.person_hold_s]
         if not learned:
             return blobs, labels, gradual
