@@ -333,3 +333,33 @@ def test_reopening_after_a_disconnect_continues_the_scene():
     items = frames_until(src, 38)
     resumed = next(f for f in items if not isinstance(f, SourceError) and f is not None)
     assert resumed.meta["scenario_t"] == pytest.approx(37.0, abs=0.2) and resumed.meta["loop"] == 0
+
+
+def test_truth_counts_a_person_only_where_they_change_a_pixel_visibly():
+    """Ground truth: a person is in view from a pixel they cover by half AND change by VISIBLE_K (0.5 K).
+
+    The first frames of an entry in heavy clothing show only partial pixels of the cool rim (0.2-0.4 K):
+    within what a real Lepton 3.5's edge pixels step by on their own, so not yet "person".
+    """
+    import numpy as np
+
+    from gateway.scenario import load_scenario
+    from gateway.sources.scene import VISIBLE_K, SceneRenderer
+
+    sc = load_scenario("heavy-clothing")
+    with_people = SceneRenderer(sc, 160, 120, 3.0, 57.0, 1)
+    empty = SceneRenderer(sc.model_copy(update={"people": []}), 160, 120, 3.0, 57.0, 1)
+    entries = 0
+    before = False
+    for k in range(255, 300):  # the first entry through the top edge (t = 30 s on)
+        t = k / 8.7
+        img, truth = with_people.render(t, sc.ambient_c)
+        bg, _ = empty.render(t, sc.ambient_c)
+        shown = float(np.abs(img - bg).max())
+        if truth.human_present:
+            assert shown >= VISIBLE_K
+        elif shown > 0.05:
+            assert shown < VISIBLE_K + 0.5  # only a faint rim sliver is in view
+            entries += 1
+        before = before or truth.human_present
+    assert before and entries >= 1  # the entry was seen, after at least one faint-sliver frame

@@ -46,6 +46,13 @@ _SIT = (
     (0.02, 0.00, 0.100, 0.090, 0.72, "skin", 0.0, 0.0),
 )
 POSES = {"stand": _STAND, "sit": _SIT}
+# A pixel shows a person when they cover at least half of it AND change its reading by at least this much.
+# The partial pixels at the rim of a person entering the view show coverage x rim contrast: in heavy
+# clothing 0.2-0.6 K. The real Lepton 3.5 (../shared/data/lepton-background, nobody in view) steps from one
+# frame to the next by up to 0.46 K (p99.9; max 0.75 K) in its outermost column, 0.32 K (max 0.51 K) in its
+# top row and 0.20 K inside: a change below 0.5 K (10x the Lepton's 50 mK NETD) in one pixel is not a person
+# that sensor can show. See docs/synthetic.md (ground truth).
+VISIBLE_K = 0.5
 EDGE_COOLING_K = 1.5  # a body part's rim reads cooler than its centre (view angle, folds)
 STRIDE_M = 1.4
 HEADING_STEP = math.radians(5)  # bodies are drawn once per 5° of heading, 1/4 pixel and arm-swing step
@@ -445,9 +452,12 @@ class SceneRenderer:
         local = (slice(sy0, sy0 + region[0].stop - region[0].start),
                  slice(sx0, sx0 + region[1].stop - region[1].start))
         view = img[region]
-        view *= keep[local]
-        view += add[local]
-        body = mask[local]
+        k_loc, a_loc = keep[local], add[local]
+        # what the person changes each pixel by: a pixel half covered by their cool rim shows little of them
+        shown = a_loc - (1.0 - k_loc) * view
+        view *= k_loc
+        view += a_loc
+        body = mask[local] & (np.abs(shown) >= np.float32(VISIBLE_K))
         if robots is not None:  # the arm hides what it covers (by at least half)
             body = body & (robots[0][region] < 0.5)
         if not body.any():
