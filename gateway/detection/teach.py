@@ -424,7 +424,17 @@ class CellMatcher:
         self.k = min(MATCH_K, n)
         self.shift_score = float(model.info.get("shift_score", 0.0))
         self._sig_t = np.ascontiguousarray(self.signature.T)  # (D, N): one block's taught values in a row
-        self._d = np.empty_like(self._sig_t)
+        # the same, padded per tile to (tiles, P, N) with zero blocks (live 0, taught 0: no mismatch), so a
+        # frame's per-tile sums are one sum over a middle axis (np.add.reduceat along rows costs twice that)
+        counts = np.diff(np.append(tiles.starts, cells.size)).astype(np.intp)
+        per = int(counts.max()) if counts.size else 1
+        self._pad_pos = (np.repeat(np.arange(tiles.n_tiles) * per, counts)
+                         + np.arange(cells.size) - np.repeat(tiles.starts, counts)).astype(np.intp)
+        sig_pad = np.zeros((tiles.n_tiles * per, n), dtype=np.float32)
+        sig_pad[self._pad_pos] = self._sig_t
+        self._sig_pad = sig_pad.reshape(tiles.n_tiles, per, n)
+        self._d_pad = np.empty_like(self._sig_pad)
+        self._live_pad = np.zeros((tiles.n_tiles * per, 1), dtype=np.float32)
         self._out = np.zeros(m, dtype=np.float32)
         # the signature blocks as (row, column) of the block grid, for the blob boxes of the last frame
         wb = max(1, w // block)
@@ -454,22 +464,28 @@ class CellMatcher:
         out = self._out
         if out.size == 0:
             return out
-        live = diff.ravel()[self.cell_pix].mean(axis=1)
-        d = self._d
-        np.subtract(self._sig_t, live[:, None], out=d)
-        np.abs(d, out=d)
-        np.minimum(d, np.float32(SIGNATURE_CLIP_K), out=d)
+        live_pad = self._live_pad
+        live_pad[self._pad_pos, 0] = diff.ravel()[self.cell_pix].mean(axis=1)
+        d = self._d_pad
+        t, per, n = d.shape
+        flat = d.reshape(t * per, n)
+        np.subtract(self._sig_pad.reshape(t * per, n), live_pad, out=flat)
+        np.abs(flat, out=flat)
+        np.minimum(flat, np.float32(SIGNATURE_CLIP_K), out=flat)
         if busy is not None and busy.any():
             free = ~busy
             none_free = np.add.reduceat(free.astype(np.int32), self.col_starts) == 0
             free |= none_free[self.col_tile]
-            d[~free] = 0.0
-        return self.envelope(d)
+            flat[self._pad_pos[~free]] = 0.0
+        return self._from_scores(d.sum(axis=1))
 
     def envelope(self, d: np.ndarray) -> np.ndarray:
         """The expectation (M,) from the clipped block mismatches `d` (D, N) of a frame to every taught one."""
+        return self._from_scores(np.add.reduceat(d, self.col_starts, axis=0))  # (tiles, N), tile order
+
+    def _from_scores(self, score: np.ndarray) -> np.ndarray:
+        """The expectation (M,) from each tile's summed mismatch `score` (tiles, N) to every taught frame."""
         out = self._out
-        score = np.add.reduceat(d, self.col_starts, axis=0)  # (tiles, N): rows are in tile order
         k = self.k
         if k < score.shape[1]:
             best = np.argpartition(score, k - 1, axis=1)[:, :k]
