@@ -378,7 +378,7 @@ def test_synthetic_scenario_meets_the_targets(scenario):
 
     (score,) = evaluate([f"synthetic:{scenario}"], ["presence"])
     c = score.recordings[0].confusion
-    # heavy clothing: the first frame of each of the two entries shows only the cool rim of the sleeve,
-    # under the detection margin (2 of 375 frames: docs/detection.md shows the shortfall)
-    assert c.recall is None or c.recall >= (0.99 if scenario == "heavy-clothing" else 0.995)
+    # heavy clothing too: the entry slivers of partial rim pixels below 0.5 K are not "in view" (the ground
+    # truth of the synthetic scene, docs/synthetic.md); the first frame that shows the person is detected
+    assert c.recall is None or c.recall >= 0.995
     assert c.fpr is None or c.fp <= max(1, 0.02 * (c.fp + c.tn))  # one frame: a last sliver at the edge
