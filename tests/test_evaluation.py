@@ -275,3 +275,29 @@ def test_eval_teach_frames_uses_the_live_teach_in_path_and_skips_those_frames():
     assert presence.confusion.fpr <= 0.02  # the arm is explained
     (untaught,) = evaluate(["synthetic:cobot-empty"], ["presence"])
     assert untaught.recordings[0].confusion.fpr > 0.5  # without the teach-in the arm is a person
+
+
+def test_the_presence_comparison_table_is_a_fresh_run():
+    """Rows of docs/detection.md's comparison (presence:compare) against a fresh run of the same command."""
+    pytest.importorskip("cv2")  # mog2
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "detection.md").read_text()
+    block = doc.split("<!-- presence:compare -->")[1].split("<!-- /presence:compare -->")[0]
+    rows = {cells[0]: cells[1:] for cells in
+            ([c.strip() for c in line.strip("|").split("|")] for line in block.splitlines()
+             if line.startswith("| synthetic:"))}
+    names = ["synthetic:heavy-clothing", "synthetic:small-warm-object", "synthetic:far-person"]
+
+    def pct(r):
+        c = r.confusion
+        f = lambda x: "n/a" if x is None else f"{100 * x:.1f}%"  # noqa: E731
+        return f"{f(c.recall)} / {f(c.fpr)}"
+
+    taught = evaluate(names, ["presence", "hybrid", "mog2"], teach_frames=261)
+    (no_geometry,) = evaluate(names, ["presence"], teach_frames=261, scenario_mounting=False)
+    for i, name in enumerate(names):
+        frames, with_geo, without_geo, hybrid, mog2 = rows[name][:5]
+        assert int(frames) == taught[0].recordings[i].confusion.frames, name
+        assert [with_geo, without_geo, hybrid, mog2] == [
+            pct(taught[0].recordings[i]), pct(no_geometry.recordings[i]),
+            pct(taught[1].recordings[i]), pct(taught[2].recordings[i])], \
+            f"docs/detection.md's comparison is stale for {name}: re-run the command it shows"
