@@ -189,3 +189,17 @@ def test_people_in_a_taught_cell_are_no_scene_shift():
     out = [det.detect(f) for f in frames]
     assert not any(d.scene_shift for d in out)
     assert sum(d.present for d in out) > 500  # the people were there, and seen
+
+
+def test_band_pass_is_the_difference_of_box_means_with_repeated_edges():
+    from scipy.ndimage import uniform_filter
+
+    from gateway.detection.teach import band_pass
+
+    rng = np.random.default_rng(5)
+    for shape in [(120, 160), (38, 160), (60, 80), (12, 16), (3, 5), (1, 7)]:
+        a = (rng.random(shape) * 8 + 21).astype(np.float32)
+        ref = uniform_filter(a, 3, mode="nearest") - uniform_filter(a, 9, mode="nearest")
+        out = band_pass(a)
+        assert out.shape == shape and out.dtype == np.float32
+        assert np.abs(out - ref).max() < 3e-6
