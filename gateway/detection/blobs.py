@@ -92,10 +92,10 @@ def find_blobs(pixels: np.ndarray, low: np.ndarray, seeds: np.ndarray, min_px: i
     cols = np.flatnonzero(low[rows[0]:rows[-1] + 1].any(axis=0))
     win = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
     low_w = low[win]
+    if not np.logical_and(seeds[win], low_w).any():
+        return labels, []  # specks below the seed threshold only (noise, the rim of taught machinery)
     sub, n = label8(np.ascontiguousarray(low_w))
     if n == 1:  # the common case, one blob whose box is the window: no per-label bookkeeping
-        if not (seeds[win] & low_w).any():
-            return labels, []
         values = pixels[win][low_w]
         a = int(values.size)
         peak = float(values.max())
