@@ -89,6 +89,7 @@ class Pipeline:
         self.profile = profile
         self._detector_problem = ""
         self.detector = detector if detector is not None else self._make_detector(profile)
+        self._configure_mounting(profile)
         self.health = StreamHealth(profile.safety)
         self.zone_map = self._make_zone_map(profile)
         set_list = profile.zone_set_list()
@@ -323,6 +324,13 @@ class Pipeline:
             self._detector_problem = f"detector {profile.detector.kind!r} cannot be built: {err}"
             log.exception("detector %r cannot be built", profile.detector.kind)
             return None
+
+    def _configure_mounting(self, profile: Profile) -> None:
+        """The camera's mounting gives the detector the expected person size per pixel (None = unknown:
+        no size rule, every small warm mover in a guarded zone counts)."""
+        configure = getattr(self.detector, "configure_mounting", None)
+        if callable(configure):
+            configure(profile.mounting)
 
     @staticmethod
     def _make_zone_map(profile: Profile) -> ZoneMap:
@@ -594,6 +602,8 @@ class Pipeline:
             self.detector = self._make_detector(profile)
             self.ready = False
             self._zones_key = None
+        if profile.detector != old.detector or profile.mounting != old.mounting:
+            self._configure_mounting(profile)
         if profile.safety != old.safety:
             self.health = StreamHealth(profile.safety)
         if (profile.detector != old.detector or profile.data_dir != old.data_dir or profile.name != old.name):

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gateway.layout import blanking_mask, zone_map_for
-from gateway.profile import Profile
+from gateway.profile import MountingConfig, Profile
 from gateway.zones import Zone, polygon_mask
 
 
@@ -150,4 +150,14 @@ def protection_changes(old: Profile, new: Profile, shape: tuple[int, int]) -> Pr
         diff.protective_changed = True
     if old.detector != new.detector:
         diff.protective_changed = True  # a new detector (or mask) re-learns: it is not what was validated
+    if old.mounting != new.mounting:
+        # the mounting sets the smallest person the detector reports (a smaller warm blob is dropped):
+        # a new one changes what is detected, like a new detector
+        diff.protective_changed = True
+        diff.lost.append(f"mounting geometry changed ({_mounting_text(old.mounting)} -> "
+                         f"{_mounting_text(new.mounting)}): the smallest person reported changes")
     return diff
+
+
+def _mounting_text(m: MountingConfig | None) -> str:
+    return "none" if m is None else f"{m.height_m:g} m, tilt {m.tilt_deg:g} deg"

@@ -747,3 +747,20 @@ def test_every_event_kind_the_pipeline_and_safety_logic_emit_is_documented():
         kinds |= set(re.findall(r'_?emit\(\s*"([a-z_]+)"', (root / name).read_text()))
     kinds |= {"teach_cancelled", "teach_failed"}  # chosen at run time in _teach_abort
     assert kinds and kinds <= set(EVENT_KINDS), kinds - set(EVENT_KINDS)
+
+
+def test_the_profiles_mounting_reaches_the_detector_and_a_change_of_it_is_a_protective_change() -> None:
+    from gateway.profile import profile_from_dict
+    from gateway.protection import protection_changes
+
+    base = {"source": {"kind": "synthetic"}, "safety": {"restart": "auto"},
+            "zones": [{"name": "robot", "role": "protective", "rect": [40, 30, 120, 90]}]}
+    p = Pipeline(profile_from_dict({**base, "mounting": {"height_m": 3.0}}))
+    assert p.detector.mounting is not None and p.detector.mounting.height_m == 3.0
+    moved = profile_from_dict({**base, "mounting": {"height_m": 6.0}})
+    diff = protection_changes(p.profile, moved, (120, 160))
+    assert diff.protective_changed and any("mounting" in line for line in diff.lost)
+    p.apply_profile(moved, 10.0)
+    assert p.detector.mounting.height_m == 6.0
+    p.apply_profile(profile_from_dict(base), 20.0)
+    assert p.detector.mounting is None

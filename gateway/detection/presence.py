@@ -274,6 +274,11 @@ class PresenceDetector:
             self._keep_sample = self._keep[self._sample]
             self._guard = self._guarded if self._guarded is not None and self._guarded.shape == shape else None
 
+    @property
+    def mounting(self) -> object | None:
+        """The mounting geometry in use (None = unknown: no person-size rule)."""
+        return self._mounting
+
     def configure_mounting(self, mounting: object | None) -> None:
         """Optional camera mounting (profile `mounting`): the expected size of a person at each pixel."""
         self._mounting = mounting
