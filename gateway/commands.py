@@ -21,6 +21,7 @@ class Commands:
     zone_set: int | None = None  # requested zone set index, None = no change requested
     zone_set_source: str = ""
     ffc_request: bool = False
+    ffc_source: str = ""
     plc_lifesign: int | None = None  # latest PLC life-sign value, None = never written
     plc_lifesign_changed_t: float | None = None  # time of the last change of that value
     external_faults: int = 0  # fault bits raised by a publisher (e.g. CAN heartbeat consumer)
@@ -38,6 +39,7 @@ class CommandInbox:
     _zone_set: int | None = None
     _zone_set_source: str = ""
     _ffc: bool = False
+    _ffc_source: str = ""
     _lifesign: int | None = None
     _lifesign_t: float | None = None
     _external: dict[str, int] = field(default_factory=dict)
@@ -57,6 +59,7 @@ class CommandInbox:
     def request_ffc(self, source: str) -> None:
         with self._lock:
             self._ffc = True
+            self._ffc_source = source
 
     def request_teach(self, action: str, source: str) -> None:
         """A teach-in `start` (the requester confirms: the cell is empty, the machinery runs its normal cycle)
@@ -86,7 +89,7 @@ class CommandInbox:
             cmds = Commands(
                 reset=self._reset, reset_source=self._reset_source,
                 zone_set=self._zone_set, zone_set_source=self._zone_set_source,
-                ffc_request=self._ffc,
+                ffc_request=self._ffc, ffc_source=self._ffc_source,
                 plc_lifesign=self._lifesign, plc_lifesign_changed_t=self._lifesign_t,
                 external_faults=external,
                 teach=self._teach, teach_source=self._teach_source,

@@ -371,7 +371,8 @@ class Pipeline:
         if commands is None or not commands.ffc_request:
             return
         if self.events is not None:
-            self.events.emit("ffc_requested", t=round(now, 3), source="plc", forwarded=self.request_ffc is not None)
+            self.events.emit("ffc_requested", t=round(now, 3), source=commands.ffc_source or "plc",
+                             forwarded=self.request_ffc is not None)
         if self.request_ffc is not None:
             try:
                 self.request_ffc()

@@ -474,8 +474,7 @@ def test_ffc_request_carries_its_canopen_source(cell):
     cell.node.sdo[0x2012].raw = 1
     cmds = cell.child.take()
     assert cmds["ffc_request"]
-    if "ffc_source" in cmds:  # Commands.ffc_source: the pipeline logs ffc_requested with it
-        assert cmds["ffc_source"] == "canopen sdo"
+    assert cmds["ffc_source"] == "canopen sdo"  # the pipeline logs ffc_requested with it
     command = [e for e in cell.child.call("events") if e["kind"] == "command" and e["command"] == "ffc"]
     assert command and command[-1]["source"] == "canopen sdo"
 

@@ -241,9 +241,11 @@ def test_an_ffc_request_from_the_plc_is_passed_to_the_source():
     rig = Rig()
     rig.frame(commands=Commands(ffc_request=True))
     assert rig.ffc_requests == 1
-    rig.pipe.tick(Commands(ffc_request=True), rig.now + 0.01)
+    rig.pipe.tick(Commands(ffc_request=True, ffc_source="canopen sdo"), rig.now + 0.01)
     assert rig.ffc_requests == 2
     assert rig.kinds().count("ffc_requested") == 2
+    sources = [e["source"] for e in rig.events.recent if e["kind"] == "ffc_requested"]
+    assert sources == ["plc", "canopen sdo"]  # the requester, as the publisher named it
 
 
 def test_camera_lost_from_the_source_stops_until_frames_come_back_for_fault_clear_s():
