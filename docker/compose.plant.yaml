@@ -12,7 +12,9 @@ x-gateway: &gateway
   build:
     context: ..
     dockerfile: docker/Dockerfile
-  image: thermal-gateway:0.1.0
+    args:
+      EXTRAS: plant   # OPC UA and MQTT are the plant extra (the default image has neither)
+  image: thermal-gateway:0.1.0-plant
   restart: unless-stopped
   environment:
     THERMAL_GATEWAY_PROFILE: /etc/thermal-gateway/profiles/demo.yaml

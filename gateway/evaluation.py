@@ -603,7 +603,10 @@ _PRIORITY = ("fn", "fp", "tp", "tn", "none")  # what a column shows when it cove
 
 def plot_decisions(scores: Sequence[DetectorScore], path: str | Path, width: int = 1200) -> Path:
     """A PNG: per input, the ground truth and each detector's decision over time, coloured by outcome."""
-    from PIL import Image, ImageDraw
+    try:
+        from PIL import Image, ImageDraw
+    except ImportError:  # Pillow is the `tools` extra, not in the gateway image
+        raise EvaluationError("plotting needs Pillow: pip install 'thermal-gateway[tools]'") from None
 
     if not scores or not scores[0].recordings:
         raise EvaluationError("nothing to plot")

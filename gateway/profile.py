@@ -7,6 +7,7 @@ or raises `ProfileError` whose message names the dotted key path and what is all
 
 from __future__ import annotations
 
+import importlib.util
 import ipaddress
 import json
 import re
@@ -376,6 +377,7 @@ class OpcuaConfig(Section):
     def _none_on_loopback(self) -> OpcuaConfig:
         if self.security is not None and "None" in self.security and not _is_loopback(self.host):
             raise ValueError("security: 'None' is allowed only when opcua.host is a loopback address")
+        _plant_extra_installed(self.enabled, "asyncua", "the OPC UA server")
         return self
 
 
@@ -405,6 +407,18 @@ class MqttConfig(Section):
     outbox_dir: str = ""  # events not yet acknowledged by the broker; "" = <data_dir>/mqtt
     outbox_max_events: int = Field(10000, ge=10, le=1_000_000)  # more: the oldest are dropped (counted)
     reconnect_max_s: float = Field(30.0, ge=0.5, le=600)  # exponential back-off from 0.5 s up to this
+
+    @model_validator(mode="after")
+    def _library_installed(self) -> MqttConfig:
+        _plant_extra_installed(self.enabled, "paho", "MQTT")
+        return self
+
+
+def _plant_extra_installed(enabled: bool, module: str, what: str) -> None:
+    """OPC UA and MQTT are the `plant` extra: enabling one without it is a profile error, not a traceback."""
+    if enabled and importlib.util.find_spec(module) is None:
+        raise ValueError(f"enabled: {what} needs the plant extra (pip install 'thermal-gateway[plant]'; "
+                         "the image: --build-arg EXTRAS=plant)")
 
 
 class WebConfig(Section):

@@ -141,8 +141,8 @@ def load_recording(path: str | Path, units: str | None = None, kelvin_per_count:
 def _read_images(images: list[Path]) -> np.ndarray:
     try:
         from PIL import Image
-    except ImportError:  # pragma: no cover - Pillow is a dependency
-        raise RecordingError("reading PNG/TIFF sequences needs Pillow") from None
+    except ImportError:  # Pillow is the `tools` extra, not in the gateway image
+        raise RecordingError("reading PNG/TIFF sequences needs Pillow: pip install 'thermal-gateway[tools]'") from None
     out = []
     for img_path in images:
         with Image.open(img_path) as im:

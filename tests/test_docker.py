@@ -15,6 +15,7 @@ import time
 import tomllib
 from pathlib import Path
 
+import pytest
 import yaml
 
 from tests.conftest import ROOT, free_port, missing
@@ -82,19 +83,38 @@ def test_dockerignore_keeps_local_state_out_of_the_context() -> None:
         assert needed in entries, needed
 
 
-def test_every_runtime_dependency_is_pinned_in_the_image() -> None:
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+def _pins(path: Path) -> dict[str, str]:
     pins = {}
-    for line in (DOCKER / "requirements.txt").read_text().splitlines():
+    for line in path.read_text().splitlines():
         if line.strip() and not line.startswith("#"):
             name, _, version = line.partition("==")
             assert version, f"{line!r} is not pinned with =="
             pins[name.lower().replace("_", "-")] = version
-    for dep in project["dependencies"]:
-        name = re.split(r"[<>=!~ ]", dep, maxsplit=1)[0].lower().replace("_", "-")
-        assert name in pins, f"{name} is not pinned in docker/requirements.txt"
+    return pins
+
+
+@pytest.mark.parametrize(("deps", "files"), [
+    ("dependencies", ["requirements.txt"]),
+    ("plant", ["requirements.txt", "requirements-plant.txt"]),  # --build-arg EXTRAS=plant
+])
+def test_every_runtime_dependency_is_pinned_in_the_image(deps: str, files: list[str]) -> None:
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    wanted = project["dependencies"] if deps == "dependencies" else project["optional-dependencies"][deps]
+    pins: dict[str, str] = {}
+    for f in files:
+        pins.update(_pins(DOCKER / f))
+    for dep in wanted:
+        name = re.split(r"[<>=!~ \[]", dep, maxsplit=1)[0].lower().replace("_", "-")
+        assert name in pins, f"{name} is not pinned in docker/{files[-1]}"
         if "==" in dep:  # the protocol libraries: the image runs exactly what the tests ran
-            assert pins[name] == dep.split("==")[1], f"{name}: image {pins[name]} != pyproject {dep}"
+            assert pins[name] == dep.split("==")[1].split()[0], f"{name}: image {pins[name]} != pyproject {dep}"
+
+
+def test_the_plant_compose_file_builds_the_plant_extra_and_the_default_image_has_none() -> None:
+    gw = yaml.safe_load((DOCKER / "compose.plant.yaml").read_text())["x-gateway"]
+    assert gw["build"]["args"]["EXTRAS"] == "plant"
+    core = _pins(DOCKER / "requirements.txt")
+    assert not {"asyncua", "paho-mqtt", "pillow"} & core.keys()  # plant and tools extras stay out
 
 
 def _volume_targets(volumes: list) -> list[str]:
