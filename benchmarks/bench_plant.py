@@ -36,6 +36,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from bench_runtime import latency_text  # noqa: E402  (the same figures as the runtime bench)
+
 OPCUA_CLIENT = r'''
 import asyncio, json, sys, time
 from asyncua import Client, ua
@@ -59,16 +61,9 @@ asyncio.run(main(sys.argv[1], float(sys.argv[2]), float(sys.argv[3])))
 '''
 
 
-def _pct(values: list[float]) -> str:
-    if not values:
-        return "n/a"
-    a = np.array(values) * 1000
-    return f"p50 {np.percentile(a, 50):6.2f} ms  p99 {np.percentile(a, 99):6.2f} ms  max {a.max():6.2f} ms  (n={len(a)})"
-
-
 def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], *, opcua_client: float | None = None,
                broker=None, hang_broker: bool = False, quiet: bool = False) -> dict:
-    from pymodbus.client import ModbusTcpClient
+    from bench_runtime import CaptureStamp, poll_counters
 
     from gateway.profile import load_profile
     from gateway.runtime import Gateway
@@ -86,45 +81,13 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
     modbus_t: dict[int, float] = {}
     stop = threading.Event()
 
-    def poll() -> None:
-        client = ModbusTcpClient("127.0.0.1", port=port, timeout=1)
-        while not client.connect() and not stop.is_set():
-            time.sleep(0.05)
-        while not stop.is_set():
-            try:
-                rr = client.read_input_registers(0, count=28, device_id=1)
-            except Exception:
-                break
-            if not rr.isError():
-                modbus_t.setdefault(rr.registers[3], time.monotonic())
-            time.sleep(0.001)
-        client.close()
-
-    class Stamp:
-        name = "stamp"
-
-        def __init__(self, gw: Gateway) -> None:
-            self.gw = gw
-
-        async def start(self) -> None: ...
-
-        async def stop(self) -> None: ...
-
-        def stats(self) -> dict:
-            return {}
-
-        def publish(self, telegram) -> None:
-            frame = self.gw.pipeline.last_frame
-            if frame is not None and telegram.counter not in capture_t and not telegram.fault_bits:
-                capture_t[telegram.counter] = frame.t
-
     client_proc = None
     publish_us: dict[str, list[float]] = {}
 
     async def main() -> Gateway:
         nonlocal client_proc
         gw = Gateway(profile, max_seconds=seconds + 6)
-        gw.publishers.insert(0, Stamp(gw))
+        gw.publishers.insert(0, CaptureStamp(gw, capture_t))
         task = asyncio.create_task(gw.run())
         while gw.publisher("opcua") is not None and gw.publisher("opcua").port == 0 and not task.done():
             await asyncio.sleep(0.05)
@@ -142,7 +105,7 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
         await task
         return gw
 
-    poller = threading.Thread(target=poll, daemon=True)
+    poller = threading.Thread(target=poll_counters, args=(port, modbus_t, stop), daemon=True)
     poller.start()
     gw = asyncio.run(main())
     stop.set()
@@ -157,7 +120,7 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
         print(f"{label}: {gw.stats.frames} frames, fps {gw.stats.fps():.1f}, late telegrams {gw.stats.late_telegrams}"
               + (f", mqtt connected at the end: {mq.stats()['connected']}, pending events "
                  f"{mq.stats()['events_pending']}" if mq else ""))
-        print(f"  capture -> read by a Modbus client: {_pct(mod)}")
+        print(f"  capture -> read by a Modbus client: {latency_text(mod)}")
     for name, us in publish_us.items():
         if us and not quiet:
             a = np.array(us)
@@ -169,8 +132,8 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
         subs = [float(t) - capture_t[int(c)] for c, t in data["subs"].items() if int(c) in capture_t]
         reads = [float(t) - capture_t[int(c)] for c, t in data["reads"].items() if int(c) in capture_t]
         if not quiet:
-            print(f"  capture -> OPC UA data change at the client: {_pct(subs)}")
-            print(f"  capture -> OPC UA read at the client ({opcua_client:g} ms loop): {_pct(reads)}")
+            print(f"  capture -> OPC UA data change at the client: {latency_text(subs)}")
+            print(f"  capture -> OPC UA read at the client ({opcua_client:g} ms loop): {latency_text(reads)}")
     return out
 
 
@@ -231,7 +194,7 @@ def mqtt_run(n_events: int) -> None:
             time.sleep(0.01)
         time.sleep(1.0)
         lat = [got_state[c] - sent[c] for c in sent if c in got_state]
-        print(f"MQTT state: publish() of a changed telegram -> subscriber: {_pct(lat)} "
+        print(f"MQTT state: publish() of a changed telegram -> subscriber: {latency_text(lat)} "
               f"({len(sent) - len(lat)} of {len(sent)} superseded by a newer state before sending)")
         t0 = time.monotonic()
         for i in range(n_events):

@@ -34,17 +34,57 @@ sys.path.insert(0, str(ROOT))
 NODE_ID = 0x20
 
 
-def _pct(values: list[float]) -> str:
+def latency_text(values: list[float]) -> str:
     if not values:
         return "n/a"
     a = np.array(values) * 1000
     return f"p50 {np.percentile(a, 50):6.2f} ms  p99 {np.percentile(a, 99):6.2f} ms  max {a.max():6.2f} ms  (n={len(a)})"
 
 
+def poll_counters(port: int, first_seen: dict[int, float], stop: threading.Event) -> None:
+    """Polls the status block every millisecond; the first time each counter value was read."""
+    from pymodbus.client import ModbusTcpClient
+
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=1)
+    while not client.connect() and not stop.is_set():
+        time.sleep(0.05)
+    while not stop.is_set():
+        try:
+            rr = client.read_input_registers(0, count=28, device_id=1)
+        except Exception:
+            break
+        if not rr.isError():
+            first_seen.setdefault(rr.registers[3], time.monotonic())
+        time.sleep(0.001)
+    client.close()
+
+
+class CaptureStamp:
+    """A publisher that notes, per telegram counter, its frame's capture time (and when it was published)."""
+
+    name = "stamp"
+
+    def __init__(self, gw, capture_t: dict[int, float], published_t: dict[int, float] | None = None) -> None:
+        self.gw, self.capture_t, self.published_t = gw, capture_t, published_t
+
+    async def start(self) -> None: ...
+
+    async def stop(self) -> None: ...
+
+    def stats(self) -> dict:
+        return {}
+
+    def publish(self, telegram) -> None:
+        frame = self.gw.pipeline.last_frame
+        if frame is not None and telegram.counter not in self.capture_t and not telegram.fault_bits:
+            self.capture_t[telegram.counter] = frame.t
+            if self.published_t is not None:
+                self.published_t[telegram.counter] = time.monotonic()
+
+
 def latency_run(label: str, overrides: list[str], seconds: float) -> None:
     import can
     import canopen
-    from pymodbus.client import ModbusTcpClient
 
     from gateway.fieldbus import pdo
     from gateway.fieldbus.canopen import eds_path
@@ -75,49 +115,16 @@ def latency_run(label: str, overrides: list[str], seconds: float) -> None:
     notifier = can.Notifier(master, [on_can])
     stop = threading.Event()
 
-    def poll() -> None:
-        client = ModbusTcpClient("127.0.0.1", port=port, timeout=1)
-        while not client.connect() and not stop.is_set():
-            time.sleep(0.05)
-        while not stop.is_set():
-            try:
-                rr = client.read_input_registers(0, count=28, device_id=1)
-            except Exception:
-                break
-            if not rr.isError():
-                modbus_t.setdefault(rr.registers[3], time.monotonic())
-            time.sleep(0.001)
-        client.close()
-
-    class Stamp:
-        name = "stamp"
-
-        def __init__(self, gw: Gateway) -> None:
-            self.gw = gw
-
-        async def start(self) -> None: ...
-
-        async def stop(self) -> None: ...
-
-        def stats(self) -> dict:
-            return {}
-
-        def publish(self, telegram) -> None:
-            frame = self.gw.pipeline.last_frame
-            if frame is not None and telegram.counter not in capture_t and not telegram.fault_bits:
-                capture_t[telegram.counter] = frame.t
-                published_t[telegram.counter] = time.monotonic()
-
     async def main() -> Gateway:
         gw = Gateway(profile, max_seconds=seconds)
-        gw.publishers.append(Stamp(gw))
+        gw.publishers.append(CaptureStamp(gw, capture_t, published_t))
         task = asyncio.create_task(gw.run())
         await asyncio.sleep(0.3)
         master.send(can.Message(arbitration_id=0, data=[0x01, NODE_ID], is_extended_id=False))
         await task
         return gw
 
-    poller = threading.Thread(target=poll, daemon=True)
+    poller = threading.Thread(target=poll_counters, args=(port, modbus_t, stop), daemon=True)
     poller.start()
     gw = asyncio.run(main())
     stop.set()
@@ -130,10 +137,10 @@ def latency_run(label: str, overrides: list[str], seconds: float) -> None:
     cn = [can_t[c] - capture_t[c] for c in counters if c in can_t]
     print(f"{label}: {gw.stats.frames} frames, {gw.slot.dropped} dropped, fps {gw.stats.fps():.1f}, "
           f"late telegrams {gw.stats.late_telegrams} (RuntimeStats.late_telegrams, docs/safety.md)")
-    print(f"  capture -> published (block readable): {_pct(pub)}")
-    print(f"  capture -> read by a Modbus client:    {_pct(mod)}   ({len(counters) - len(mod)} telegrams not seen "
+    print(f"  capture -> published (block readable): {latency_text(pub)}")
+    print(f"  capture -> read by a Modbus client:    {latency_text(mod)}   ({len(counters) - len(mod)} telegrams not seen "
           "by the 1 ms poller)")
-    print(f"  capture -> TPDO1 on the CAN bus:       {_pct(cn)}   ({len(counters) - len(cn)} without a TPDO1 "
+    print(f"  capture -> TPDO1 on the CAN bus:       {latency_text(cn)}   ({len(counters) - len(cn)} without a TPDO1 "
           "of their own: on-change PDOs coalesce identical telegrams)")
 
 

@@ -15,7 +15,6 @@ import sys
 import threading
 import time
 import uuid
-from collections.abc import Callable
 
 import can
 import canopen
@@ -31,6 +30,7 @@ from gateway.fieldbus import emcy, pdo, srdo
 from gateway.fieldbus.canopen import CanopenPublisher, decode_tpdo, eds_path
 from gateway.profile import Profile, profile_from_dict
 from gateway.telegram import SafetyState, Telegram
+from tests.canbus import Recorder as CanRecorder
 from tests.conftest import ROOT, can_remote_server
 
 NODE_ID = 0x20
@@ -59,30 +59,8 @@ def virtual_bus() -> dict:
     return {"interface": "virtual", "channel": f"test-{uuid.uuid4().hex}"}
 
 
-class Recorder(can.Listener):
-    """Every frame the master sees, with the bus timestamp."""
-
-    def __init__(self) -> None:
-        self.frames: list[can.Message] = []
-        self.lock = threading.Lock()
-
-    def on_message_received(self, msg: can.Message) -> None:
-        with self.lock:
-            self.frames.append(msg)
-
-    def of(self, cob_id: int, since: float = 0.0) -> list[can.Message]:
-        with self.lock:
-            return [m for m in self.frames if m.arbitration_id == cob_id and m.timestamp >= since]
-
-    def wait(self, cob_id: int, predicate: Callable[[can.Message], bool] = lambda m: True,
-             since: float = 0.0, timeout: float = TIMEOUT) -> can.Message:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for m in self.of(cob_id, since):
-                if predicate(m):
-                    return m
-            time.sleep(0.005)
-        raise AssertionError(f"no frame 0x{cob_id:03X} matching within {timeout} s")
+def Recorder() -> CanRecorder:  # noqa: N802  (reads like the class it makes)
+    return CanRecorder(timeout=TIMEOUT)
 
 
 class Harness:

@@ -12,7 +12,6 @@ import json
 import struct
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -26,6 +25,7 @@ from canopen.sdo import SdoAbortedError
 from gateway.faults import Fault
 from gateway.fieldbus import emcy, lss, stored_params
 from gateway.fieldbus.canopen import decode_tpdo, eds_path, machine_serial
+from tests.canbus import Recorder as CanRecorder
 from tests.conftest import ROOT, can_remote_server
 
 NODE_ID = 0x20
@@ -106,30 +106,8 @@ asyncio.run(main())
 '''
 
 
-class Recorder(can.Listener):
-    """Every frame the master sees."""
-
-    def __init__(self) -> None:
-        self.frames: list[can.Message] = []
-        self.lock = threading.Lock()
-
-    def on_message_received(self, msg: can.Message) -> None:
-        with self.lock:
-            self.frames.append(msg)
-
-    def of(self, cob_id: int, since: float = 0.0) -> list[can.Message]:
-        with self.lock:
-            return [m for m in self.frames if m.arbitration_id == cob_id and m.timestamp >= since]
-
-    def wait(self, cob_id: int, predicate: Callable[[can.Message], bool] = lambda m: True,
-             since: float = 0.0, timeout: float = TIMEOUT) -> can.Message:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for m in self.of(cob_id, since):
-                if predicate(m):
-                    return m
-            time.sleep(0.005)
-        raise AssertionError(f"no frame 0x{cob_id:03X} matching within {timeout} s")
+def Recorder() -> CanRecorder:  # noqa: N802  (reads like the class it makes)
+    return CanRecorder(timeout=TIMEOUT)
 
 
 class ChildNode:
