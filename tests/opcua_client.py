@@ -164,6 +164,29 @@ async def scenario_login(url: str, user: str | None, password: str | None) -> di
         return {"login": code_name(err), "text": str(err)[:200]}
 
 
+async def scenario_reset(url: str, user: str | None, password: str | None) -> dict:
+    """Manual restart on an empty cell: wait for 'waiting for reset' (flag bit 0), call Reset, see the release."""
+    client = Client(url, timeout=10)
+    client.set_user(user or "")
+    client.set_password(password or "")
+    async with client:
+        idx = await client.get_namespace_index(NS)
+        cell = await client.nodes.objects.get_child([f"{idx}:ThermalGateway", f"{idx}:Cells", f"{idx}:cell1"])
+        flags = await cell.get_child(f"{idx}:Flags")
+        state = await cell.get_child(f"{idx}:StateName")
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not int(await flags.read_value()) & 1:
+            await asyncio.sleep(0.1)
+        before = await state.read_value()
+        reset = await call(cell, idx, "Reset")
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and await state.read_value() == "STOP":
+            await asyncio.sleep(0.1)
+        after = await state.read_value()
+        again = await call(cell, idx, "Reset")  # released, no longer waiting: refused with the reason
+        return {"before": before, "reset": reset, "after": after, "again": again}
+
+
 async def scenario_endpoints(url: str) -> dict:
     client = Client(url, timeout=10)
     eps = await client.connect_and_get_server_endpoints()
@@ -178,6 +201,8 @@ def main() -> None:
         out = asyncio.run(scenario_main(url, user, password))
     elif scenario == "secure":
         out = asyncio.run(scenario_secure(url, user, password, sys.argv[5], sys.argv[6]))
+    elif scenario == "reset":
+        out = asyncio.run(scenario_reset(url, user, password))
     elif scenario == "login":
         out = asyncio.run(scenario_login(url, user, password))
     else:

@@ -201,6 +201,36 @@ def test_docs_name_every_node_method_and_topic() -> None:
         assert f"`{topic.format(cell='<cell>', camera='<camera>')}`" in doc, topic
 
 
+def test_an_accepted_reset_over_opc_ua_releases_the_manual_interlock(tmp_path: Path) -> None:
+    """Across the process boundary: Reset accepted while waiting for reset, then refused as not waiting."""
+    port = free_port()
+    profile = yaml.safe_load((ROOT / "profiles" / "demo.yaml").read_text())
+    profile["source"]["synthetic"]["scenario"] = "empty"
+    profile["safety"]["restart"] = "manual"
+    profile["modbus"]["port"] = free_port()
+    profile["web"] = {"enabled": False}
+    profile["data_dir"] = str(tmp_path)
+    profile["logging"] = {"event_log": str(tmp_path / "events.jsonl")}
+    profile["opcua"] = {"enabled": True, "port": port,
+                        "users": [{"name": USER, "password_hash": hash_password(PASSWORD)}]}
+    path = tmp_path / "profile.yaml"
+    path.write_text(yaml.safe_dump(profile))
+    proc = subprocess.Popen([sys.executable, "-m", "gateway", "run", "--profile", str(path)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait_port(port, proc)
+        r = _client(f"opc.tcp://127.0.0.1:{port}/thermal-gateway/", "reset", USER, PASSWORD)
+    finally:
+        proc.terminate()
+        proc.wait(15)
+    assert r["before"] == "STOP"
+    assert r["reset"] == {"call": "Good", "status": "Good", "reason": ""}
+    assert r["after"] == "RUN"  # the empty cell, released by the reset
+    assert r["again"]["status"] == "BadInvalidState" and r["again"]["reason"] == "not waiting for a reset"
+    kinds = [e["kind"] for e in read_events(tmp_path / "events.jsonl")]
+    assert "reset_accepted" in kinds
+
+
 def test_method_commands_use_the_pipeline_refusals_and_the_inbox() -> None:
     """The frame-loop side of the methods: an accepted Reset goes into the inbox, a refused one does not and
     answers the pipeline's words; an unknown zone set is refused AND forwarded (CONFIG_ERROR)."""
