@@ -428,7 +428,6 @@ class CanopenPublisher:
             value = self._commands.get(("sdo", index), 0)
         return value
 
-    _value_of = value_of  # the web page's TPDO view still asks by the old name
 
     def _tpdo_enabled(self, n: int) -> bool:
         return not self._param(TPDO_COMM[n], 1) & PDO_INVALID

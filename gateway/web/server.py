@@ -1171,7 +1171,7 @@ def canopen_map(gateway: Any, od_cache: dict | None = None) -> dict:
             cache[node_id] = (od, tuple(pdo.read_map(od, f"TPDO{n + 1}", co.TPDO_COMM[n], co.TPDO_MAP[n])
                                         for n in range(len(co.TPDO_COMM))))
         od, maps = cache[node_id]
-    value_of = getattr(pub, "_value_of", None)  # the node's current object values
+    value_of = getattr(pub, "value_of", None)  # the node's current object values (public API)
     tpdos = []
     for m in maps:
         payload = pdo.pack(m, value_of, node_id) if value_of is not None else None
