@@ -27,14 +27,12 @@ SIZES = [(160, 120), (80, 60), (32, 24), (16, 12)]
 TARGET_P99_US = 200.0
 
 
-def synthetic_frames(width: int, height: int, n: int) -> tuple[list[Frame], str]:
-    """n frames of the demo scenario at this size, or a constructed walking-person scene without it."""
-    try:
-        from gateway.sources import EndOfStream
-        from gateway.sources.synthetic import SyntheticSource
-    except ImportError:
-        return constructed_frames(width, height, n), "constructed scene (synthetic source unavailable)"
-    source = SyntheticSource(SyntheticConfig(scenario="demo", width=width, height=height, speed=0, loop=True))
+def source_frames(config: SyntheticConfig, n: int) -> list[Frame]:
+    """Up to n valid frames of the synthetic source with this configuration (fewer if it ends first)."""
+    from gateway.sources import EndOfStream
+    from gateway.sources.synthetic import SyntheticSource
+
+    source = SyntheticSource(config)
     source.open()
     frames: list[Frame] = []
     try:
@@ -43,11 +41,21 @@ def synthetic_frames(width: int, height: int, n: int) -> tuple[list[Frame], str]
                 f = source.read(0.0)
             except EndOfStream:
                 break
-            if f is not None and f.pixels.shape == (height, width) and np.isfinite(f.pixels).all():
+            if f is not None and f.pixels.shape == (config.height, config.width) and np.isfinite(f.pixels).all():
                 frames.append(f)
     finally:
         source.close()
-    return frames, "synthetic demo scenario"
+    return frames
+
+
+def synthetic_frames(width: int, height: int, n: int) -> tuple[list[Frame], str]:
+    """n frames of the demo scenario at this size, or a constructed walking-person scene without it."""
+    try:
+        import gateway.sources.synthetic  # noqa: F401
+    except ImportError:
+        return constructed_frames(width, height, n), "constructed scene (synthetic source unavailable)"
+    config = SyntheticConfig(scenario="demo", width=width, height=height, speed=0, loop=True)
+    return source_frames(config, n), "synthetic demo scenario"
 
 
 def constructed_frames(width: int, height: int, n: int) -> list[Frame]:

@@ -18,6 +18,7 @@ import platform
 import time
 
 import numpy as np
+from bench_detectors import source_frames  # the same frames the detector bench reads
 
 from gateway.detection import make_detector
 from gateway.frame import Frame
@@ -45,8 +46,8 @@ def demo_frames(width: int, height: int, n: int) -> list[Frame]:
     return frames
 
 
-def time_detector(kind: str, frames: list[Frame]) -> dict[str, float]:
-    det = make_detector(DetectorConfig(kind=kind))
+def timed_detect(det, frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, float]:
+    """Wall and CPU time of det.detect per frame (µs) after WARMUP frames, and the wall time of those frames (s)."""
     wall, cpu = [], []
     start = time.perf_counter_ns()
     for i, f in enumerate(frames):
@@ -58,9 +59,11 @@ def time_detector(kind: str, frames: list[Frame]) -> dict[str, float]:
             cpu.append(c1 - c0)
         if i == WARMUP - 1:
             start = time.perf_counter_ns()
-    total_s = (time.perf_counter_ns() - start) / 1e9
-    w = np.asarray(wall) / 1000.0
-    c = np.asarray(cpu) / 1000.0
+    return np.asarray(wall) / 1000.0, np.asarray(cpu) / 1000.0, (time.perf_counter_ns() - start) / 1e9
+
+
+def time_detector(kind: str, frames: list[Frame]) -> dict[str, float]:
+    w, c, total_s = timed_detect(make_detector(DetectorConfig(kind=kind)), frames)
     return {"frames": float(len(w)), "wall_p50": float(np.percentile(w, 50)), "wall_p99": float(np.percentile(w, 99)),
             "wall_max": float(w.max()), "cpu_p50": float(np.percentile(c, 50)),
             "cpu_p99": float(np.percentile(c, 99)), "cpu_max": float(c.max()), "fps": len(w) / total_s}
@@ -68,23 +71,7 @@ def time_detector(kind: str, frames: list[Frame]) -> dict[str, float]:
 
 def scenario_frames(name: str, n: int) -> list[Frame]:
     """The first n valid 160×120 frames of a built-in scenario (not looping past its end)."""
-    from gateway.sources import EndOfStream
-    from gateway.sources.synthetic import SyntheticSource
-
-    source = SyntheticSource(SyntheticConfig(scenario=name, speed=0, loop=False))
-    source.open()
-    frames: list[Frame] = []
-    try:
-        while len(frames) < n:
-            try:
-                f = source.read(0.0)
-            except EndOfStream:
-                break
-            if f is not None and np.isfinite(f.pixels).all():
-                frames.append(f)
-    finally:
-        source.close()
-    return frames
+    return source_frames(SyntheticConfig(scenario=name, speed=0, loop=False), n)
 
 
 def taught_run(n_timed: int) -> None:
@@ -115,15 +102,7 @@ def taught_run(n_timed: int) -> None:
     det.load_taught(det.teach_finish(teach[n_default - 1].t))  # type: ignore[attr-defined]
     frames = scenario_frames("cobot-approach", 1044)
     frames = (frames * (1 + (n_timed + WARMUP) // len(frames)))[:n_timed + WARMUP]
-    wall, cpu = [], []
-    for i, f in enumerate(frames):
-        w0, c0n = time.perf_counter_ns(), time.thread_time_ns()
-        det.detect(f)
-        c1, w1 = time.thread_time_ns(), time.perf_counter_ns()
-        if i >= WARMUP:
-            wall.append(w1 - w0)
-            cpu.append(c1 - c0n)
-    w, c = np.asarray(wall) / 1000.0, np.asarray(cpu) / 1000.0
+    w, c, _ = timed_detect(det, frames)
     p99 = float(np.percentile(w, 99))
     print(f"{'taught':9s} {'160x120':>8s} {np.percentile(w, 50):9.0f} {p99:9.0f} {w.max():9.0f} "
           f"{np.percentile(c, 50):8.0f} {np.percentile(c, 99):8.0f} {c.max():8.0f} {len(w) / (w.sum() / 1e6):7.0f}"
