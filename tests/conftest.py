@@ -55,6 +55,21 @@ def port() -> int:
     return free_port()
 
 
+async def modbus_client(port: int, *, attempts: int = 200, **options):
+    """A pymodbus AsyncModbusTcpClient on 127.0.0.1:port, connected as soon as the server is up: `attempts`
+    tries 50 ms apart; after the last one the client is returned unconnected, and the caller's read fails."""
+    import asyncio
+
+    from pymodbus.client import AsyncModbusTcpClient
+
+    client = AsyncModbusTcpClient("127.0.0.1", port=port, **options)
+    for _ in range(attempts):
+        if await client.connect():
+            break
+        await asyncio.sleep(0.05)
+    return client
+
+
 @contextlib.contextmanager
 def can_remote_server(channel: str, timeout: float = 15.0) -> Iterator[str]:
     """A python-can-remote server (`python -m can_remote`) on a virtual bus, bound to 127.0.0.1 only.

@@ -26,7 +26,7 @@ import can
 import canopen
 import pytest
 import yaml
-from pymodbus.client import AsyncModbusTcpClient, ModbusTcpClient
+from pymodbus.client import ModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
 from gateway.events import read_events
@@ -36,7 +36,7 @@ from gateway.fieldbus.canopen import eds_path
 from gateway.profile import load_profile
 from gateway.runtime import Gateway
 from gateway.telegram import SafetyState, decode
-from tests.conftest import ROOT, can_remote_server, free_port, require_tool
+from tests.conftest import ROOT, can_remote_server, free_port, modbus_client, require_tool
 
 NODE_ID = 0x20
 
@@ -102,11 +102,7 @@ class Recorder:
 
 
 async def poll_modbus(port: int, blocks: dict[int, tuple[list[int], float]], stop: asyncio.Event) -> None:
-    client = AsyncModbusTcpClient("127.0.0.1", port=port, timeout=2)
-    for _ in range(100):
-        if await client.connect():
-            break
-        await asyncio.sleep(0.05)
+    client = await modbus_client(port, attempts=100, timeout=2)
     try:
         while not stop.is_set():
             try:
@@ -296,7 +292,6 @@ def test_sigterm_publishes_a_final_stop_and_exits_0(tmp_path: Path) -> None:
 
 def test_a_canopen_threshold_write_changes_the_profile_crc_and_the_modbus_read_back(tmp_path: Path) -> None:
     """One profile change, seen everywhere: SDO 0x2040 sub 1 (clear_time_s) → pipeline, CRC, Modbus."""
-    from pymodbus.client import AsyncModbusTcpClient as Client
 
     scenario = write_scenario(tmp_path, duration_s=20, people=[])
     channel = f"e2e-{uuid.uuid4().hex[:8]}"
@@ -308,11 +303,7 @@ def test_a_canopen_threshold_write_changes_the_profile_crc_and_the_modbus_read_b
     async def main() -> tuple[list[int], list[int], list[int], list[int], Gateway]:
         gw = Gateway(profile, max_seconds=8)
         run = asyncio.create_task(gw.run())
-        client = Client("127.0.0.1", port=profile.modbus.port, timeout=2)
-        for _ in range(100):
-            if await client.connect():
-                break
-            await asyncio.sleep(0.05)
+        client = await modbus_client(profile.modbus.port, attempts=100, timeout=2)
         await asyncio.sleep(1.0)
         before = (await client.read_input_registers(0, count=28, device_id=1)).registers
         hold_before = (await client.read_holding_registers(0, count=19, device_id=1)).registers
@@ -450,11 +441,7 @@ def test_demo_manual_profile_validates_and_shows_the_interlock_and_the_lifesign_
     async def scenario() -> None:
         gw = Gateway(profile, max_seconds=60)
         run = asyncio.create_task(gw.run())
-        client = AsyncModbusTcpClient("127.0.0.1", port=profile.modbus.port, timeout=2)
-        for _ in range(200):
-            if await client.connect():
-                break
-            await asyncio.sleep(0.05)
+        client = await modbus_client(profile.modbus.port, timeout=2)
         try:
             async def block():
                 return decode((await client.read_input_registers(0, count=28, device_id=1)).registers)
@@ -501,11 +488,7 @@ def test_a_teach_in_started_by_coil_2_is_stop_with_the_teaching_flag_then_change
     async def scenario_run() -> None:
         gw = Gateway(profile, max_seconds=90)
         run = asyncio.create_task(gw.run())
-        client = AsyncModbusTcpClient("127.0.0.1", port=profile.modbus.port, timeout=2)
-        for _ in range(200):
-            if await client.connect():
-                break
-            await asyncio.sleep(0.05)
+        client = await modbus_client(profile.modbus.port, timeout=2)
         try:
             async def regs(address: int, count: int) -> list[int]:
                 return (await client.read_input_registers(address, count=count, device_id=1)).registers

@@ -24,7 +24,7 @@ from gateway.faults import Fault
 from gateway.profile import load_profile
 from gateway.runtime import Gateway
 from gateway.telegram import SafetyState, decode
-from tests.conftest import free_port
+from tests.conftest import free_port, modbus_client
 from tests.test_modbus import mbap, read_answer, run, serving
 
 ATTACKER = "127.0.0.2"
@@ -47,11 +47,7 @@ def gateway_profile(tmp_path: Path, *extra: str):
 async def running(profile):
     gw = Gateway(profile)
     task = asyncio.create_task(gw.run())
-    client = AsyncModbusTcpClient("127.0.0.1", port=profile.modbus.port, timeout=3, retries=0)
-    for _ in range(400):
-        if await client.connect():
-            break
-        await asyncio.sleep(0.05)
+    client = await modbus_client(profile.modbus.port, attempts=400, timeout=3, retries=0)
     try:
         yield gw, client
     finally:
