@@ -1,4 +1,4 @@
-"""An asyncua client run as a separate process by tests/test_opcua.py: it browses, reads, subscribes, calls
+"""An asyncua client run as a separate process by tests/fieldbus/test_opcua.py: it browses, reads, subscribes, calls
 methods and sends bad requests against a running gateway, and prints one JSON object with what it saw.
 
     python tests/opcua_client.py URL SCENARIO [USER PASSWORD] [CERT KEY]

@@ -5,7 +5,7 @@ a matrix with no more rows than columns (else every column) is assigned to a dis
 summed cost is minimal; rows ascending. Shortest augmenting paths with row and column potentials (the
 Hungarian method in the Jonker-Volgenant form), O(n² m) on plain Python floats: for the 2-10 tracks and
 blobs of a frame that is a few microseconds, and it keeps scipy.optimize (which drags in scipy.linalg,
-sparse, spatial and OpenBLAS) out of the runtime. tests/test_tracking.py checks it against scipy.
+sparse, spatial and OpenBLAS) out of the runtime. tests/detection/test_tracking.py checks it against scipy.
 """
 
 from __future__ import annotations

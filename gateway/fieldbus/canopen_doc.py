@@ -2,7 +2,7 @@
 
 Everything comes from the one source each: CanopenConfig, the EDS written from gateway/fieldbus/od.py, and
 the fault table. `python -m gateway.fieldbus.canopen --write-doc docs/canopen.md` rewrites the blocks;
-tests/test_canopen_eds.py fails when the file drifts.
+tests/fieldbus/test_canopen_eds.py fails when the file drifts.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 `OBJECTS` below is the one source of truth: `render_eds()` writes the shipped EDS from it
 (`python -m gateway.fieldbus.od --write-eds`), the node loads that EDS through canopen's public
 `import_od` (so the node serves exactly what a master configures), docs/canopen.md's object table is
-generated from the same EDS, and tests/test_canopen_eds.py fails when the shipped file and `OBJECTS` drift.
+generated from the same EDS, and tests/fieldbus/test_canopen_eds.py fails when the shipped file and `OBJECTS` drift.
 """
 
 from __future__ import annotations

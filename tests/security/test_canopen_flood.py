@@ -17,7 +17,7 @@ import time
 
 from gateway.faults import Fault
 from gateway.fieldbus import emcy
-from tests.test_canopen_cia301 import CONTROLLER_ID, NODE_ID, Cell, url  # noqa: F401 (url is a fixture)
+from tests.fieldbus.test_canopen_cia301 import CONTROLLER_ID, NODE_ID, Cell, url  # noqa: F401 (url is a fixture)
 
 FLOOD_S = float(os.environ.get("CANOPEN_FLOOD_S", "3"))
 OWN_COB_IDS = (0x600 + NODE_ID, 0x200 + NODE_ID, 0x080, 0x7E5, 0x700 + CONTROLLER_ID, 0x000)

@@ -25,7 +25,7 @@ from gateway.profile import load_profile
 from gateway.runtime import Gateway
 from gateway.telegram import SafetyState, decode
 from tests.conftest import free_port, modbus_client
-from tests.test_modbus import mbap, read_answer, run, serving
+from tests.fieldbus.test_modbus import mbap, read_answer, run, serving
 
 ATTACKER = "127.0.0.2"
 

@@ -16,11 +16,11 @@ import threading
 import time
 
 import pytest
-from test_web import GatewayThread, http, idle_profile, replay_profile
 
 from gateway.profile import ProfileError
 from gateway.runtime import Gateway
 from gateway.web.server import MAX_POLYGON_POINTS, MAX_PROPOSALS, MAX_SEND_BUFFER, csv_safe
+from tests.web.test_web import GatewayThread, http, idle_profile, replay_profile
 
 SECRET = "s3cret-token-value"
 SHA = hashlib.sha256(SECRET.encode()).hexdigest()

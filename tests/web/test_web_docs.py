@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import re
 
-from test_web import ROOT, idle_profile
-
 from gateway.runtime import Gateway
+from tests.web.test_web import ROOT, idle_profile
 
 DOC = ROOT / "docs" / "web.md"
 

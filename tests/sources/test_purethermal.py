@@ -374,7 +374,7 @@ def test_ffc_request_without_a_stream_is_refused_not_raised(tmp_path):
 # --- into the safety core: the source's frames through the real pipeline with the purethermal profile ---
 
 def pipeline_for(source: PureThermalSource) -> Pipeline:
-    profile = load_profile(Path(__file__).resolve().parent.parent / "profiles" / "purethermal.yaml")
+    profile = load_profile(Path(__file__).resolve().parents[2] / "profiles" / "purethermal.yaml")
     return Pipeline(profile, EventLog(), request_ffc=source.request_ffc)
 
 

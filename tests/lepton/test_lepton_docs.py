@@ -8,7 +8,7 @@ from pathlib import Path
 from gateway.lepton import telemetry, uvc
 from gateway.profile import PureThermalConfig
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 DOC = (ROOT / "docs" / "hardware.md").read_text(encoding="utf-8")
 
 

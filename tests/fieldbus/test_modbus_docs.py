@@ -19,7 +19,7 @@ from gateway.fieldbus.modbus import SUPPORTED_FUNCTIONS, ModbusPublisher
 from gateway.profile import DetectorConfig, ModbusConfig, SafetyConfig
 from gateway.telegram import REGISTER_COUNT, STATUS_BLOCK
 from tests.conftest import ROOT, require_tool
-from tests.test_modbus import make_profile, run, serving, telegram
+from tests.fieldbus.test_modbus import make_profile, run, serving, telegram
 
 DOC = ROOT / "docs" / "modbus.md"
 

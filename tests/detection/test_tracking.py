@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,9 +11,7 @@ from gateway.detection import Blob
 from gateway.detection.presence import PresenceDetector
 from gateway.detection.tracking import Tracker
 from gateway.profile import DetectorConfig
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_presence import Scene  # noqa: E402  (the same little work cell)
+from tests.detection.test_presence import Scene  # noqa: E402  (the same little work cell)
 
 FENCE_X = 80.0
 

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -12,9 +9,7 @@ from gateway.detection import make_detector
 from gateway.detection.mog2 import Mog2Detector
 from gateway.frame import Frame
 from gateway.profile import DetectorConfig
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_presence import Scene  # noqa: E402
+from tests.detection.test_presence import Scene  # noqa: E402
 
 
 def warmed(shape=(120, 160)):

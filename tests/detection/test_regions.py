@@ -106,7 +106,7 @@ def test_non_finite_frame_is_not_ready():
 def test_the_documented_defaults_are_the_schemas():
     from pathlib import Path
 
-    doc = (Path(__file__).resolve().parent.parent / "docs" / "detection.md").read_text()
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "detection.md").read_text()
     config = DetectorConfig()
     for section in ("motion", "regions"):
         for key, value in getattr(config, section).model_dump().items():

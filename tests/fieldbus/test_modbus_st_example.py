@@ -16,7 +16,7 @@ from pymodbus.client import AsyncModbusTcpClient
 
 from gateway.telegram import SafetyState, Telegram, next_counter
 from tests.conftest import ROOT
-from tests.test_modbus import run, serving
+from tests.fieldbus.test_modbus import run, serving
 
 DOC = ROOT / "docs" / "modbus.md"
 CYCLE_S = 0.010  # the PLC cycle

@@ -7,7 +7,7 @@ import re
 
 from gateway.telegram import SafetyState, decode, next_counter
 from tests.conftest import require_tool
-from tests.test_modbus import run, serving, telegram
+from tests.fieldbus.test_modbus import run, serving, telegram
 
 VALUE_LINE = re.compile(r"^\[(\d+)\]:\s+(-?\d+)", re.MULTILINE)
 

@@ -14,9 +14,9 @@ from urllib.parse import urlparse
 
 import pytest
 from conftest import free_port, missing, require_tool
-from test_web import ROOT, GatewayThread, http, replay_profile
 
 from gateway.profile import load_profile
+from tests.web.test_web import ROOT, GatewayThread, http, replay_profile
 
 ARTIFACTS = ROOT / "artifacts"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

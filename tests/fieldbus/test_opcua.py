@@ -24,7 +24,7 @@ from gateway.fieldbus.opcua import export_nodeset, hash_password, policies, veri
 from gateway.profile import OpcuaConfig, ProfileError, load_profile
 from tests.conftest import ROOT, free_port
 
-CLIENT = Path(__file__).parent / "opcua_client.py"
+CLIENT = Path(__file__).parents[1] / "opcua_client.py"
 USER, PASSWORD = "line", "opcua-pass-1"
 NODESET = ROOT / "gateway" / "data" / "thermal-gateway.NodeSet2.xml"
 

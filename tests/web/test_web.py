@@ -33,7 +33,7 @@ from gateway.web.server import (
     zone_outlines,
 )
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 class GatewayThread:

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from gateway.fieldbus.modbus import check_request
 from gateway.telegram import decode, next_counter
-from tests.test_modbus import client, mbap, run, serving, telegram
+from tests.fieldbus.test_modbus import client, mbap, run, serving, telegram
 
 TOTAL_ADUS = 100_000
 FUZZERS = 6
