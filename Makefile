@@ -42,6 +42,8 @@ bench: $(TEST_STAMP)
 
 lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check gateway tests benchmarks
+	$(PY) -m mypy
+	$(VENV)/bin/lint-imports
 
 # Builds docker/Dockerfile with podman and runs docker/compose.demo.yaml's configuration for real (root;
 # installs podman, buildah, runc, debootstrap when missing; the base image is cached, see scripts/image-test).

@@ -1,0 +1,171 @@
+"""What a publisher may see of the running gateway and what it may ask of it.
+
+A publisher (Modbus, CANopen, web, OPC UA, MQTT) gets one `PublisherContext`: the profile, the event log,
+a read-only `GatewayView` whose `snapshot()` returns immutable dataclasses, and `GatewayCommands`, the
+explicit command callables. Nothing else of the runtime is reachable from a publisher: no attribute
+reflection, no private member of another class. The snapshot is built on the runtime's loop, cheaply
+(no copies of frames: the pixels of `frame` must be treated as read-only).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
+
+from gateway.commands import CommandInbox
+from gateway.profile import Profile, ProfileError
+
+if TYPE_CHECKING:
+    from gateway.frame import Frame
+    from gateway.telegram import Telegram
+
+
+@dataclass(frozen=True, slots=True)
+class PublisherStats:
+    """Base of every publisher's counters (each publisher subclasses it with its own fields)."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True, slots=True)
+class ProfileIdentity:
+    """Which configuration is in force: what the PLC sees in registers 8-9 and the teach-in model."""
+
+    name: str
+    crc32: int  # Profile.crc32()
+    teach_crc: int  # CRC-32 of the taught cell model's sha256, 0 = none
+    teach_sha256: str | None
+    path: str | None  # where the zone editor saves; None = in memory only
+
+
+@dataclass(frozen=True, slots=True)
+class ZoneView:
+    """One zone of the active set, placed on the frame (telegram bit order)."""
+
+    index: int
+    name: str
+    role: str  # protective / warning / monitor
+    points: tuple[tuple[float, float], ...]  # pixel polygon
+
+
+@dataclass(frozen=True, slots=True)
+class BlobView:
+    """One tracked warm blob of the last detection."""
+
+    track_id: int
+    x: float
+    y: float
+    bbox: tuple[int, int, int, int]
+    peak_c: float
+    people: int
+
+
+@dataclass(frozen=True, slots=True)
+class TeachView:
+    """Teach-in: the taught model in use and a run in progress."""
+
+    running: bool
+    started_t: float | None  # safety-clock time the running teach-in started
+    duration_s: float  # detector.presence.teach_duration_s
+    elapsed_s: float
+    info: Mapping[str, Any]  # Pipeline.teach_info(): mode, sha256, crc32, frames, duration_s, taught_at, path, problem
+
+
+@dataclass(frozen=True, slots=True)
+class LoopStats:
+    """Counters and rates of the running loop."""
+
+    frames: int = 0
+    telegrams: int = 0
+    captured: int = 0
+    dropped: int = 0
+    watchdog_stops: int = 0
+    late_telegrams: int = 0
+    source_errors: int = 0
+    fps: float = 0.0
+    uptime_s: float = 0.0
+    processing_p99_us: float = 0.0
+    last_publish: float | None = None  # monotonic time of the last telegram, None = none yet
+
+
+@dataclass(frozen=True, slots=True)
+class GatewaySnapshot:
+    """Everything a publisher may read, taken at one instant."""
+
+    now: float  # the safety clock
+    telegram: Telegram | None
+    profile: Profile
+    identity: ProfileIdentity
+    shape: tuple[int, int]  # (height, width) of the frames the zones are placed on
+    frame: Frame | None  # the last frame (read-only)
+    active_zone_set: int
+    zones: tuple[ZoneView, ...]  # of the active set
+    blobs: tuple[BlobView, ...]
+    teach: TeachView
+    stats: LoopStats
+    publishers: Mapping[str, PublisherStats] = field(default_factory=dict)
+
+
+class GatewayView(Protocol):
+    """Read-only access to the running gateway."""
+
+    def snapshot(self) -> GatewaySnapshot: ...
+
+
+def _unsupported_profile(new: Profile, origin: str) -> None:
+    raise ProfileError("profile changes are not supported here (no running gateway)")
+
+
+def _no_refusal() -> str:
+    return ""
+
+
+class GatewayCommands:
+    """Everything a publisher may ask of the gateway.
+
+    The request methods have the names of `CommandInbox`'s, so a publisher treats this as its inbox; the
+    safety logic decides at the next step. `reset_refusal()` / `teach_refusal()` say at once why a reset or
+    a teach-in would be refused now ('' = it would be accepted), for protocols that answer a command
+    synchronously (an SDO abort, an OPC UA status code). `apply_profile(new, origin)` makes a changed
+    profile take effect everywhere (raises ProfileError when it is refused).
+    """
+
+    def __init__(self, inbox: CommandInbox | None = None, *,
+                 apply_profile: Callable[[Profile, str], None] | None = None,
+                 reset_refusal: Callable[[], str] | None = None,
+                 teach_refusal: Callable[[], str] | None = None) -> None:
+        self.inbox = inbox if inbox is not None else CommandInbox()
+        self._apply_profile = apply_profile or _unsupported_profile
+        self._reset_refusal = reset_refusal or _no_refusal
+        self._teach_refusal = teach_refusal or _no_refusal
+
+    # --- requests, acted on at the next safety step ---
+    def request_reset(self, source: str) -> None:
+        self.inbox.request_reset(source)
+
+    def select_zone_set(self, index: int, source: str) -> None:
+        self.inbox.select_zone_set(index, source)
+
+    def request_ffc(self, source: str) -> None:
+        self.inbox.request_ffc(source)
+
+    def request_teach(self, action: str, source: str) -> None:
+        self.inbox.request_teach(action, source)
+
+    def set_lifesign(self, value: int, now: float) -> None:
+        self.inbox.set_lifesign(value, now)
+
+    def set_external_fault(self, source: str, bits: int) -> None:
+        self.inbox.set_external_fault(source, bits)
+
+    # --- answered at once ---
+    def reset_refusal(self) -> str:
+        return self._reset_refusal()
+
+    def teach_refusal(self) -> str:
+        return self._teach_refusal()
+
+    def apply_profile(self, new: Profile, origin: str) -> None:
+        self._apply_profile(new, origin)
