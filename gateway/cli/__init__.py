@@ -1,18 +1,18 @@
 """Command line: `thermal-gateway` (also `python -m gateway`).
 
-Each subcommand lives in the module of the concept it serves; this file only declares the arguments and
-turns a bad profile into exit status 2 before anything opens a port.
+Each subcommand is a module of this package (gateway/cli/<command>.py, loaded only when it runs); this
+file only declares the arguments and turns a bad profile into exit status 2 before anything opens a port.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import sys
 from pathlib import Path
 
 from gateway import __version__
+from gateway.plugins import lookup
 from gateway.profile import Profile, ProfileError, dump_yaml, load_profile
 
 EXIT_OK = 0
@@ -75,8 +75,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     return status
 
 
-# subcommand -> "module:function" taking the parsed args and returning an exit status
-HANDLERS = {
+# subcommand -> "module:function" taking the parsed args and returning an exit status (gateway.plugins)
+HANDLERS: dict[str, str] = {
     "run": "gateway.runtime:cmd_run",
     "eval": "gateway.evaluation:cmd_eval",
     "record": "gateway.record:cmd_record",
@@ -169,8 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     handler = getattr(args, "handler", None)
     if handler is None:
-        module_name, func_name = HANDLERS[args.command].split(":")
-        handler = getattr(importlib.import_module(module_name), func_name)
+        handler = lookup(HANDLERS, args.command, "command")
     try:
         return int(handler(args) or 0)
     except ProfileError as err:
