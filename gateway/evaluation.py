@@ -1,6 +1,6 @@
 """Evaluation: detectors against ground truth, frame by frame, as the paper measures them.
 
-`thermal-gateway eval DIR... --detector NAMES` feeds the same frames to every named detector (each input
+`thermal-gateway eval DIR... --detector NAMES` (gateway/cli/eval.py) feeds the same frames to every named detector (each input
 starts with a fresh detector) and counts, per detector and per input, the paper's confusion matrix
 (TP, FP, TN, FN; a "positive" is a frame with a person), accuracy by the paper's Eq. 1
 ((TP + TN) / (TP + TN + FP + FN)), recall (TP / (TP + FN)), false-positive rate (FP / (FP + TN)), and the
@@ -24,10 +24,8 @@ The reusable API: `evaluate(inputs, detector_kinds, profile) -> list[DetectorSco
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -38,12 +36,8 @@ import numpy as np
 
 from gateway.detection import DETECTORS, Detector, make_detector
 from gateway.frame import Frame
-from gateway.profile import MountingConfig, Profile, ProfileError, load_profile
+from gateway.profile import MountingConfig, Profile, load_profile
 from gateway.recording import Recording, RecordingError, load_recording
-
-EXIT_OK = 0
-EXIT_FAIL = 1
-EXIT_USAGE = 2
 
 SYNTHETIC_PREFIX = "synthetic:"
 # A synthetic source that keeps returning nothing (a scripted stall) is given up after this many reads.
@@ -656,61 +650,3 @@ def _truth_outcomes(truth: np.ndarray) -> list[str]:
 def _outcomes(decisions: np.ndarray, truth: np.ndarray) -> list[str]:
     names = {(1, 1): "tp", (0, 1): "fn", (1, 0): "fp", (0, 0): "tn"}
     return [names.get((int(d), int(t)), "none") for d, t in zip(decisions.tolist(), truth.tolist(), strict=True)]
-
-
-# --- command line -------------------------------------------------------------------------------------
-
-class _ProgressBar:
-    """A one-line progress bar on stderr (only used when stderr is a terminal)."""
-
-    def __init__(self, stream=sys.stderr) -> None:
-        self.stream = stream
-
-    def __call__(self, name: str, done: int, total: int | None) -> None:
-        if total:
-            filled = int(30 * done / total)
-            bar = "#" * filled + "." * (30 - filled)
-            text = f"\r{name[-40:]:<40} [{bar}] {done}/{total}"
-        else:
-            text = f"\r{name[-40:]:<40} {done} frames"
-        self.stream.write(text)
-        if total and done >= total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
-def cmd_eval(args: argparse.Namespace) -> int:
-    """`thermal-gateway eval`: print the report; --json and --plot write files."""
-    try:
-        profile = load_profile(args.profile, overrides=args.set or ())
-    except ProfileError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    kinds = [k for k in str(args.detector).split(",") if k.strip()]
-    for out in (args.json, args.plot):
-        if out is not None and not Path(out).parent.is_dir():
-            print(f"error: {out}: the folder {Path(out).parent} does not exist", file=sys.stderr)
-            return EXIT_USAGE
-    progress = _ProgressBar() if sys.stderr.isatty() else None
-    try:
-        inputs = resolve_inputs(args.inputs)
-        notes: list[str] = []
-        scores = evaluate(inputs, kinds, profile, kelvin_per_count=args.kelvin_per_count, progress=progress,
-                          teach_frames=getattr(args, "teach_frames", 0) or 0, notes=notes,
-                          scenario_mounting=not getattr(args, "no_scenario_mounting", False))
-    except EvaluationError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    where = args.profile if args.profile else "built-in defaults"
-    print(f"# thermal-gateway eval: detector settings from {where}"
-          + (f" with --set {' '.join(args.set)}" if args.set else ""))
-    for line in notes:
-        print(f"# note: {line}")
-    print(format_report(scores))
-    if args.json:
-        args.json.write_text(json.dumps(scores_to_json(scores), indent=2) + "\n")
-        print(f"# wrote {args.json}")
-    if args.plot:
-        plot_decisions(scores, args.plot)
-        print(f"# wrote {args.plot}")
-    return EXIT_OK

@@ -11,12 +11,11 @@ duplicates none; write errors are counted (`write_errors`, `persist_ok`) and rep
 the disk takes writes again. A truncated last line (power cut, kill -9) is skipped when reading and does
 not disturb the lines written after it.
 
-`thermal-gateway events [--file F | --profile P] [--since T] [--csv]` prints the log (`cmd_events`).
+`thermal-gateway events [--file F | --profile P] [--since T] [--csv]` prints the log (gateway/cli/events.py).
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import heapq
 import json
@@ -25,7 +24,6 @@ import math
 import os
 import re
 import stat
-import sys
 import threading
 import time
 from collections import deque
@@ -476,41 +474,6 @@ def write_csv(events: list[dict], out) -> None:
             v = e.get(k, "")
             row.append(csv_cell(v) if isinstance(v, str) else json.dumps(v, ensure_ascii=False))
         writer.writerow(row)
-
-
-def cmd_events(args: argparse.Namespace) -> int:
-    """`thermal-gateway events`: print the event log (text or --csv), optionally only --since T."""
-    path = getattr(args, "file", None)
-    if path is None:
-        from gateway.cli import resolve_profile
-        profile = resolve_profile(args)
-        if not profile.logging.event_log:
-            print("error: the profile disables the event log (logging.event_log is empty); use --file",
-                  file=sys.stderr)
-            return 2
-        path = Path(profile.logging.event_log)
-    path = Path(path)
-    since = None
-    if getattr(args, "since", None):
-        try:
-            since = parse_since(args.since)
-        except ValueError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-    if not any(p.exists() for p in (path, rotated(path), safety_path(path), rotated(safety_path(path)))):
-        print(f"error: no event log at {path}", file=sys.stderr)
-        return 1
-    try:
-        events = list(read_events(path, since, strict=True))
-    except EventLogError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    if getattr(args, "csv", False):
-        write_csv(events, sys.stdout)
-    else:
-        for e in events:
-            print(format_event(e))
-    return 0
 
 
 def kinds_table_markdown() -> str:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from gateway import bench, cli
+from gateway import cli
+from gateway.cli import bench
 
 
 def test_every_benchmark_script_has_a_main():

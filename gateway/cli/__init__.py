@@ -13,7 +13,7 @@ from pathlib import Path
 
 from gateway import __version__
 from gateway.plugins import lookup
-from gateway.profile import Profile, ProfileError, dump_yaml, load_profile
+from gateway.profile import Profile, ProfileError, load_profile
 
 EXIT_OK = 0
 EXIT_FAIL = 1
@@ -57,35 +57,18 @@ def _add_profile_args(p: argparse.ArgumentParser) -> None:
                    help="override a profile key by its dotted path, e.g. --set modbus.port=15020")
 
 
-def cmd_check(args: argparse.Namespace) -> int:
-    status = EXIT_OK
-    for path in args.profiles:
-        try:
-            profile = checked_layout(load_profile(path, overrides=args.set), str(path))
-        except ProfileError as err:
-            print(f"error: {err}", file=sys.stderr)
-            status = EXIT_USAGE
-            continue
-        if args.quiet:
-            print(f"{path}: ok, CRC-32 {profile.crc32():#010x}")
-        else:
-            print(f"# {path}: valid; resolved configuration (defaults filled in)")
-            print(dump_yaml(profile), end="")
-            print(f"# CRC-32: {profile.crc32():#010x}")
-    return status
-
-
 # subcommand -> "module:function" taking the parsed args and returning an exit status (gateway.plugins)
 HANDLERS: dict[str, str] = {
     "run": "gateway.runtime:cmd_run",
-    "eval": "gateway.evaluation:cmd_eval",
-    "record": "gateway.record:cmd_record",
+    "check": "gateway.cli.check:cmd_check",
+    "eval": "gateway.cli.eval:cmd_eval",
+    "record": "gateway.cli.record:cmd_record",
     "eds": "gateway.fieldbus.canopen:cmd_eds",
-    "events": "gateway.events:cmd_events",
+    "events": "gateway.cli.events:cmd_events",
     "devices": "gateway.sources.purethermal:cmd_devices",
     "health": "gateway.web.server:cmd_health",
     "teach": "gateway.web.client:cmd_teach",
-    "bench": "gateway.bench:cmd_bench",
+    "bench": "gateway.cli.bench:cmd_bench",
     "fleet": "gateway.fleet:cmd_fleet",
 }
 
@@ -108,7 +91,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("profiles", nargs="+", type=Path)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--quiet", "-q", action="store_true", help="one line per profile")
-    p.set_defaults(handler=cmd_check)
 
     p = sub.add_parser("eval", help="measure detectors on labelled recordings or synthetic scenarios")
     p.add_argument("inputs", nargs="+", metavar="DIR",

@@ -13,14 +13,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-EXIT_OK = 0
-EXIT_FAIL = 1
-EXIT_USAGE = 2
+from gateway.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 
 def benchmarks_dir() -> Path | None:
     """The benchmarks/ folder: next to the package (a source checkout), else in the working directory."""
-    for candidate in (Path(__file__).resolve().parent.parent / "benchmarks", Path.cwd() / "benchmarks"):
+    for candidate in (Path(__file__).resolve().parents[2] / "benchmarks", Path.cwd() / "benchmarks"):
         if candidate.is_dir():
             return candidate
     return None
@@ -45,6 +43,7 @@ def select(names: list[str], scripts: dict[str, Path]) -> list[Path]:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    """`thermal-gateway bench [NAME...]`: run the named benchmark scripts (all when none is named)."""
     folder = benchmarks_dir()
     if folder is None:
         print("error: no benchmarks/ folder here (benchmarks ship with a source checkout, not the package)",

@@ -1,0 +1,75 @@
+"""`thermal-gateway eval`: detectors against ground truth on recordings or synthetic scenarios (gateway.evaluation)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from gateway.cli import EXIT_OK, EXIT_USAGE
+from gateway.evaluation import (
+    EvaluationError,
+    evaluate,
+    format_report,
+    plot_decisions,
+    resolve_inputs,
+    scores_to_json,
+)
+from gateway.profile import ProfileError, load_profile
+
+
+class _ProgressBar:
+    """A one-line progress bar on stderr (only used when stderr is a terminal)."""
+
+    def __init__(self, stream=sys.stderr) -> None:
+        self.stream = stream
+
+    def __call__(self, name: str, done: int, total: int | None) -> None:
+        if total:
+            filled = int(30 * done / total)
+            bar = "#" * filled + "." * (30 - filled)
+            text = f"\r{name[-40:]:<40} [{bar}] {done}/{total}"
+        else:
+            text = f"\r{name[-40:]:<40} {done} frames"
+        self.stream.write(text)
+        if total and done >= total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """`thermal-gateway eval`: print the report; --json and --plot write files."""
+    try:
+        profile = load_profile(args.profile, overrides=args.set or ())
+    except ProfileError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    kinds = [k for k in str(args.detector).split(",") if k.strip()]
+    for out in (args.json, args.plot):
+        if out is not None and not Path(out).parent.is_dir():
+            print(f"error: {out}: the folder {Path(out).parent} does not exist", file=sys.stderr)
+            return EXIT_USAGE
+    progress = _ProgressBar() if sys.stderr.isatty() else None
+    try:
+        inputs = resolve_inputs(args.inputs)
+        notes: list[str] = []
+        scores = evaluate(inputs, kinds, profile, kelvin_per_count=args.kelvin_per_count, progress=progress,
+                          teach_frames=getattr(args, "teach_frames", 0) or 0, notes=notes,
+                          scenario_mounting=not getattr(args, "no_scenario_mounting", False))
+    except EvaluationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    where = args.profile if args.profile else "built-in defaults"
+    print(f"# thermal-gateway eval: detector settings from {where}"
+          + (f" with --set {' '.join(args.set)}" if args.set else ""))
+    for line in notes:
+        print(f"# note: {line}")
+    print(format_report(scores))
+    if args.json:
+        args.json.write_text(json.dumps(scores_to_json(scores), indent=2) + "\n")
+        print(f"# wrote {args.json}")
+    if args.plot:
+        plot_decisions(scores, args.plot)
+        print(f"# wrote {args.plot}")
+    return EXIT_OK
