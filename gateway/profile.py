@@ -527,13 +527,17 @@ class Profile(Section):
         return zlib.crc32(canonical_json(self.resolved()).encode()) & 0xFFFFFFFF
 
 
-def _is_loopback(host: str) -> bool:
+def is_loopback(host: str) -> bool:
+    """A loopback name or address ('localhost', 127.0.0.0/8, ::1)."""
     if host == "localhost":
         return True
     try:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+_is_loopback = is_loopback  # the former private name, still used inside this module
 
 
 def _check_unique(names: list[str], where: str) -> None:
