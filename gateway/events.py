@@ -27,75 +27,119 @@ import stat
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
 from datetime import UTC, datetime
+from enum import StrEnum
 from pathlib import Path
+from types import MappingProxyType
+from typing import Any
 
 log = logging.getLogger(__name__)
 
-# kind -> what it records; docs/events.md is checked against this table by tests/test_events.py
-EVENT_KINDS: dict[str, str] = {
-    "startup": "the gateway started (profile, version)",
-    "profile_loaded": "a profile took effect (profile, crc32); also after the zone editor applied one",
-    "state_change": "safety state changed (from, to, reason)",
-    "zone_entry": "something entered a zone of the active set (zone, role, set, position, people)",
-    "zone_exit": "a zone of the active set became free (zone, role, set, position last seen inside)",
-    "fence_crossed": "a tracked person crossed a fence (fence, direction in/out, track, position)",
-    "fault_raised": "a fault bit was raised (fault, bit, message)",
-    "fault_cleared": "a fault bit cleared after its condition was gone for safety.fault_clear_s (fault, bit)",
-    "detector_error": "the detector raised an exception on a frame (error, traceback)",
-    "reset_requested": "a reset request arrived (source)",
-    "reset_accepted": "the reset released the restart interlock (source)",
-    "reset_refused": "a reset was refused (source, reason)",
-    "zone_set_switched": "the active zone set changed (from, to, name, source)",
-    "zone_set_refused": "a zone set that does not exist was selected: CONFIG_ERROR (requested, source, reason)",
-    "ffc_requested": "a flat-field correction was requested (source)",
-    "teach_started": "a teach-in of the cell started: STOP with the teaching flag (source, duration_s)",
-    "teach_in": "a teach-in finished: the cell model is stored and in use (source, duration_s, frames, sha256, path, identity)",
-    "teach_refused": "a teach-in request was refused (source, reason)",
-    "teach_cancelled": "a running teach-in was cancelled; the previous model stays (source, reason, frames)",
-    "teach_failed": "a teach-in could not finish; the previous model stays (source, reason, frames)",
-    "client_connected": "a fieldbus or web client connected (protocol, peer)",
-    "client_disconnected": "a fieldbus or web client went away (protocol, peer)",
-    "client_dropped": "the Modbus server closed or refused a connection (peer, reason, count; one per host, reason and 10 s)",
-    "write_refused": "a Modbus write was refused (peer, table, address, reason, count; one per host, reason and 10 s)",
-    "web_client": "a live-view client connected or disconnected (action, peer)",
-    "profile_changed": "the zone editor saved a new profile (source, previous_crc32, ...)",
-    "command": "a command arrived over CANopen (command, value, via)",
-    "parameter": "a parameter was written over CANopen SDO (key, value, object)",
-    "nmt_state": "the CANopen NMT state changed (state, previous, reason)",
-    "emcy": "a CANopen EMCY message was sent (code, register, ...)",
-    "canopen_heartbeat": "the watched controller heartbeat changed (node_id, status)",
-    "source_opened": "the frame source opened after being absent at start-up (source)",
-    "camera_found": "a PureThermal board was found (serial, firmware, bus_path)",
-    "camera_info": "the Lepton's serial number, part number and software version (or the error reading them)",
-    "camera_firmware_warning": "the board's firmware is not the tested one (serial, firmware)",
-    "camera_stream": "the camera stream started (node, format)",
-    "camera_telemetry_unavailable": "the camera gives no telemetry rows (node, format)",
-    "camera_control_unavailable": "the camera's control interface is not reachable (node, error)",
-    "camera_error": "the camera failed (node, error, gone)",
-    "camera_recovery": "a step of the camera recovery ladder (step, attempt, result)",
-    "camera_ffc": "a requested FFC started, failed or was refused (result, reason)",
-    "end_of_stream": "a finite recording ended",
-    "signal": "the process received a signal",
-    "shutdown": "the gateway stopped (final STOP telegram sent)",
-    "event_log_write_failed": "the event log could not be written (path, error); events are kept in memory",
-    "event_log_recovered": "the event log is written again (failed_writes, dropped_events, outage_s)",
-}
+
+class EventKind(StrEnum):
+    """Every kind of event the gateway emits, with what it records (docs/events.md's table is generated
+    from here). `EventLog.emit` refuses any other kind, so a typo fails the first test that reaches it.
+    Emitters pass the member or its string value; a new kind is one new member here (and in SAFETY_KINDS
+    or FLUSH_NOW when an investigation needs it)."""
+
+    doc: str
+
+    def __new__(cls, value: str, doc: str = "") -> EventKind:
+        member = str.__new__(cls, value)
+        member._value_ = value
+        member.doc = doc
+        return member
+
+    STARTUP = "startup", "the gateway started (profile, version)"
+    PROFILE_LOADED = ("profile_loaded",
+        "a profile took effect (profile, crc32); also after the zone editor applied one")
+    STATE_CHANGE = "state_change", "safety state changed (from, to, reason)"
+    ZONE_ENTRY = ("zone_entry",
+        "something entered a zone of the active set (zone, role, set, position, people)")
+    ZONE_EXIT = ("zone_exit",
+        "a zone of the active set became free (zone, role, set, position last seen inside)")
+    FENCE_CROSSED = ("fence_crossed",
+        "a tracked person crossed a fence (fence, direction in/out, track, position)")
+    FAULT_RAISED = "fault_raised", "a fault bit was raised (fault, bit, message)"
+    FAULT_CLEARED = ("fault_cleared",
+        "a fault bit cleared after its condition was gone for safety.fault_clear_s (fault, bit)")
+    DETECTOR_ERROR = "detector_error", "the detector raised an exception on a frame (error, traceback)"
+    RESET_REQUESTED = "reset_requested", "a reset request arrived (source)"
+    RESET_ACCEPTED = "reset_accepted", "the reset released the restart interlock (source)"
+    RESET_REFUSED = "reset_refused", "a reset was refused (source, reason)"
+    ZONE_SET_SWITCHED = "zone_set_switched", "the active zone set changed (from, to, name, source)"
+    ZONE_SET_REFUSED = ("zone_set_refused",
+        "a zone set that does not exist was selected: CONFIG_ERROR (requested, source, reason)")
+    FFC_REQUESTED = "ffc_requested", "a flat-field correction was requested (source)"
+    TEACH_STARTED = ("teach_started",
+        "a teach-in of the cell started: STOP with the teaching flag (source, duration_s)")
+    TEACH_IN = ("teach_in",
+        "a teach-in finished: the cell model is stored and in use (source, duration_s, frames, sha256, "
+        "path, identity)")
+    TEACH_REFUSED = "teach_refused", "a teach-in request was refused (source, reason)"
+    TEACH_CANCELLED = ("teach_cancelled",
+        "a running teach-in was cancelled; the previous model stays (source, reason, frames)")
+    TEACH_FAILED = ("teach_failed",
+        "a teach-in could not finish; the previous model stays (source, reason, frames)")
+    CLIENT_CONNECTED = "client_connected", "a fieldbus or web client connected (protocol, peer)"
+    CLIENT_DISCONNECTED = "client_disconnected", "a fieldbus or web client went away (protocol, peer)"
+    CLIENT_DROPPED = ("client_dropped",
+        "the Modbus server closed or refused a connection (peer, reason, count; one per host, reason and "
+        "10 s)")
+    WRITE_REFUSED = ("write_refused",
+        "a Modbus write was refused (peer, table, address, reason, count; one per host, reason and 10 s)")
+    WEB_CLIENT = "web_client", "a live-view client connected or disconnected (action, peer)"
+    PROFILE_CHANGED = "profile_changed", "the zone editor saved a new profile (source, previous_crc32, ...)"
+    COMMAND = "command", "a command arrived over CANopen (command, value, via)"
+    PARAMETER = "parameter", "a parameter was written over CANopen SDO (key, value, object)"
+    NMT_STATE = "nmt_state", "the CANopen NMT state changed (state, previous, reason)"
+    EMCY = "emcy", "a CANopen EMCY message was sent (code, register, ...)"
+    CANOPEN_HEARTBEAT = "canopen_heartbeat", "the watched controller heartbeat changed (node_id, status)"
+    SOURCE_OPENED = "source_opened", "the frame source opened after being absent at start-up (source)"
+    CAMERA_FOUND = "camera_found", "a PureThermal board was found (serial, firmware, bus_path)"
+    CAMERA_INFO = ("camera_info",
+        "the Lepton's serial number, part number and software version (or the error reading them)")
+    CAMERA_FIRMWARE_WARNING = ("camera_firmware_warning",
+        "the board's firmware is not the tested one (serial, firmware)")
+    CAMERA_STREAM = "camera_stream", "the camera stream started (node, format)"
+    CAMERA_TELEMETRY_UNAVAILABLE = ("camera_telemetry_unavailable",
+        "the camera gives no telemetry rows (node, format)")
+    CAMERA_CONTROL_UNAVAILABLE = ("camera_control_unavailable",
+        "the camera's control interface is not reachable (node, error)")
+    CAMERA_ERROR = "camera_error", "the camera failed (node, error, gone)"
+    CAMERA_RECOVERY = "camera_recovery", "a step of the camera recovery ladder (step, attempt, result)"
+    CAMERA_FFC = "camera_ffc", "a requested FFC started, failed or was refused (result, reason)"
+    END_OF_STREAM = "end_of_stream", "a finite recording ended"
+    SIGNAL = "signal", "the process received a signal"
+    SHUTDOWN = "shutdown", "the gateway stopped (final STOP telegram sent)"
+    EVENT_LOG_WRITE_FAILED = ("event_log_write_failed",
+        "the event log could not be written (path, error); events are kept in memory")
+    EVENT_LOG_RECOVERED = ("event_log_recovered",
+        "the event log is written again (failed_writes, dropped_events, outage_s)")
+
+
+# kind -> what it records (read-only view of EventKind, for code that wants a mapping)
+EVENT_KINDS: Mapping[str, str] = MappingProxyType({kind.value: kind.doc for kind in EventKind})
+
 
 # Kinds kept in the safety ring: what an investigation of an accident needs, and nothing a client can
 # produce at will (client traffic is in the other ring). Kinds starting with "teach" belong here too.
-SAFETY_KINDS = frozenset({
-    "startup", "shutdown", "signal", "profile_loaded", "profile_changed", "state_change", "fault_raised",
-    "fault_cleared", "detector_error", "reset_requested", "reset_accepted", "reset_refused",
-    "zone_set_switched", "zone_set_refused", "end_of_stream", "event_log_write_failed", "event_log_recovered",
+K = EventKind
+SAFETY_KINDS: frozenset[EventKind] = frozenset({
+    K.STARTUP, K.SHUTDOWN, K.SIGNAL, K.PROFILE_LOADED, K.PROFILE_CHANGED, K.STATE_CHANGE, K.FAULT_RAISED,
+    K.FAULT_CLEARED, K.DETECTOR_ERROR, K.RESET_REQUESTED, K.RESET_ACCEPTED, K.RESET_REFUSED,
+    K.ZONE_SET_SWITCHED, K.ZONE_SET_REFUSED, K.END_OF_STREAM, K.EVENT_LOG_WRITE_FAILED, K.EVENT_LOG_RECOVERED,
 })
 
 # kinds written to disk at once, not at the next flush: what an investigation after a crash needs
-FLUSH_NOW = frozenset({"startup", "profile_loaded", "state_change", "fault_raised", "fault_cleared",
-                       "reset_accepted", "reset_refused", "zone_set_switched", "zone_set_refused",
-                       "detector_error", "shutdown", "event_log_recovered", "teach_started", "teach_in",
-                       "teach_refused", "teach_cancelled", "teach_failed"})
+FLUSH_NOW: frozenset[EventKind] = frozenset({
+    K.STARTUP, K.PROFILE_LOADED, K.STATE_CHANGE, K.FAULT_RAISED, K.FAULT_CLEARED, K.RESET_ACCEPTED,
+    K.RESET_REFUSED, K.ZONE_SET_SWITCHED, K.ZONE_SET_REFUSED, K.DETECTOR_ERROR, K.SHUTDOWN,
+    K.EVENT_LOG_RECOVERED, K.TEACH_STARTED, K.TEACH_IN, K.TEACH_REFUSED, K.TEACH_CANCELLED, K.TEACH_FAILED,
+})
+del K
 MAX_PENDING = 200  # a burst of events is written without waiting for the next flush
 RECENT = 1000  # events kept in memory for the web page (per ring)
 FSYNC_INTERVAL_S = 1.0  # written lines reach the disk (fsync, in a background thread) at most this late
@@ -104,6 +148,15 @@ FSYNC_INTERVAL_S = 1.0  # written lines reach the disk (fsync, in a background t
 def is_safety_kind(kind: str) -> bool:
     """True for the kinds kept in the safety ring (see SAFETY_KINDS)."""
     return kind in SAFETY_KINDS or kind.startswith("teach")
+
+
+def event_kind(kind: EventKind | str) -> EventKind:
+    """The declared kind named `kind`; ValueError naming the declared ones otherwise."""
+    try:
+        return EventKind(kind)
+    except ValueError:
+        raise ValueError(f"event kind {kind!r} is not declared in gateway.events.EventKind; declared: "
+                         f"{', '.join(k.value for k in EventKind)}") from None
 
 
 def safety_path(path: Path) -> Path:
@@ -181,33 +234,81 @@ def _append_whole(path: Path, data: bytes, regular: bool) -> None:
         os.close(fd)
 
 
+@dataclass(frozen=True, slots=True)
+class EventLogStats:
+    """The condition of the event log's persistence, as /metrics and /healthz show it."""
+
+    path: str | None  # the traffic ring's file, None = in memory only
+    persist_ok: bool  # False from a failed write until a write succeeds again
+    write_errors: int  # failed write attempts since start
+    dropped_events: int  # events lost because the disk refused writes for longer than the buffer lasts
+    last_write_error: str
+    emitted: int  # events recorded since start
+
+
+class RecentEvents(tuple[dict[str, Any], ...]):
+    """The last events in the order they were emitted; `log.recent` and `log.recent()` both give it."""
+
+    __slots__ = ()
+
+    def __call__(self) -> RecentEvents:
+        return self
+
+
+EventListener = Callable[[dict[str, Any]], None]
+
+
 class EventLog:
     """Append-only JSON-lines event log: a safety ring and a traffic ring, each rotated at `max_events`."""
 
     def __init__(self, path: str | Path | None = None, max_events: int = 10000) -> None:
-        self.path = Path(path) if path else None
+        self._path = Path(path) if path else None
         self.max_events = max(1, int(max_events))
         self._lock = threading.Lock()
         self._seq = 0
-        self._recent: tuple[deque, deque] = (deque(maxlen=RECENT), deque(maxlen=RECENT))  # traffic, safety
+        # (seq, event) of the traffic and the safety ring
+        self._recent: tuple[deque[tuple[int, dict[str, Any]]], deque[tuple[int, dict[str, Any]]]] = (
+            deque(maxlen=RECENT), deque(maxlen=RECENT))
         self._rings: tuple[_Ring, _Ring] | None = None
-        if self.path is not None:
-            regular = _is_regular_or_absent(self.path)
-            traffic = _Ring(self.path, self.max_events, regular)
+        if self._path is not None:
+            regular = _is_regular_or_absent(self._path)
+            traffic = _Ring(self._path, self.max_events, regular)
             # a device or pipe (e.g. /dev/full, /dev/stdout) carries both rings
-            safety = _Ring(safety_path(self.path), self.max_events, True) if regular else traffic
+            safety = _Ring(safety_path(self._path), self.max_events, True) if regular else traffic
             self._rings = (traffic, safety)
-        # Visible condition of the persistence (the web page shows them in /metrics and /healthz):
-        self.write_errors = 0  # failed write attempts since start
-        self.persist_ok = True  # False from a failed write until a write succeeds again
-        self.last_write_error = ""
+        # Visible condition of the persistence (the web page shows it in /metrics and /healthz):
+        self._write_errors = 0
+        self._persist_ok = True
+        self._last_write_error = ""
         self._outage_since: float | None = None
         self._outage_errors = 0
         self._closed = False
         self._dirty = threading.Event()
         self._syncer: threading.Thread | None = None
         # Called with every event after it is recorded (MQTT, OPC UA); must be O(1) and never raise.
-        self.listeners: list = []
+        self.listeners: list[EventListener] = []
+
+    # --- read-only accessors (the web page, /metrics) -----------------------------------------------
+
+    @property
+    def path(self) -> Path | None:
+        """The traffic ring's file (the safety ring is `safety_path(path)`), None = in memory only."""
+        return self._path
+
+    @property
+    def persist_ok(self) -> bool:
+        """False from a failed write until a write succeeds again."""
+        return self._persist_ok
+
+    @property
+    def write_errors(self) -> int:
+        """Failed write attempts since start."""
+        return self._write_errors
+
+    @property
+    def last_write_error(self) -> str:
+        """Why the last write failed ('' = none failed)."""
+        return self._last_write_error
 
     @property
     def dropped_events(self) -> int:
@@ -218,24 +319,44 @@ class EventLog:
         return traffic.dropped + (safety.dropped if safety is not traffic else 0)
 
     @property
-    def recent(self) -> list[dict]:
+    def recent(self) -> RecentEvents:
         """The last events of both rings (up to RECENT each), in the order they were emitted."""
         with self._lock:
             traffic, safety = list(self._recent[0]), list(self._recent[1])
-        return [event for _, event in heapq.merge(traffic, safety, key=lambda item: item[0])]
+        return RecentEvents(event for _, event in heapq.merge(traffic, safety, key=lambda item: item[0]))
 
-    def emit(self, kind: str, **fields) -> dict:
-        """Record one event; returns it as written (with `ts`, wall-clock seconds since the epoch)."""
-        event = {"ts": round(time.time(), 6), "kind": kind, **fields}
+    def stats(self) -> EventLogStats:
+        """The persistence's condition at this instant."""
+        return EventLogStats(path=str(self._path) if self._path is not None else None,
+                             persist_ok=self._persist_ok, write_errors=self._write_errors,
+                             dropped_events=self.dropped_events, last_write_error=self._last_write_error,
+                             emitted=self._seq)
+
+    def add_listener(self, listener: EventListener) -> None:
+        """Call `listener(event)` with every event after it is recorded (O(1), must not block)."""
+        self.listeners.append(listener)
+
+    def remove_listener(self, listener: EventListener) -> None:
+        if listener in self.listeners:
+            self.listeners.remove(listener)
+
+    # --- recording ----------------------------------------------------------------------------------
+
+    def emit(self, kind: EventKind | str, **fields: Any) -> dict[str, Any]:
+        """Record one event; returns it as written (with `ts`, wall-clock seconds since the epoch).
+
+        `kind` must be declared in EventKind (ValueError otherwise, before anything is recorded)."""
+        declared = event_kind(kind)
+        event = {"ts": round(time.time(), 6), "kind": declared.value, **fields}
         line = json.dumps(event, default=_jsonable, ensure_ascii=False)
-        ring = 1 if is_safety_kind(kind) else 0
+        ring = 1 if is_safety_kind(declared) else 0
         with self._lock:
             self._seq += 1
             self._recent[ring].append((self._seq, event))
             urgent = False
             if self._rings is not None:
                 self._rings[ring].queue(line)
-                urgent = kind in FLUSH_NOW or len(self._rings[ring].pending) >= MAX_PENDING
+                urgent = declared in FLUSH_NOW or len(self._rings[ring].pending) >= MAX_PENDING
         for listener in self.listeners:
             try:
                 listener(event)
@@ -265,38 +386,43 @@ class EventLog:
                 self._recovered()
 
     def _write_failed(self, err: OSError) -> None:
-        self.write_errors += 1
+        self._write_errors += 1
         self._outage_errors += 1
-        self.last_write_error = f"{err.strerror or err}"
-        if self.persist_ok:
-            self.persist_ok = False
+        self._last_write_error = f"{err.strerror or err}"
+        if self._persist_ok:
+            self._persist_ok = False
             self._outage_since = time.time()
             log.error("event log %s cannot be written (%s): events are kept in memory (up to %d) and retried",
-                      self.path, self.last_write_error, self.max_events)
-            self._queue_locked("event_log_write_failed", path=str(self.path), error=self.last_write_error)
+                      self._path, self._last_write_error, self.max_events)
+            self._queue_locked(EventKind.EVENT_LOG_WRITE_FAILED, path=str(self._path),
+                               error=self._last_write_error)
 
     def _recovered(self) -> None:
         since, self._outage_since = self._outage_since, None
         errors, self._outage_errors = self._outage_errors, 0
-        self.persist_ok = True
+        self._persist_ok = True
         outage = round(time.time() - since, 3) if since else 0.0
         log.warning("event log %s is written again after %.1f s (%d failed writes, %d events lost)",
-                    self.path, outage, errors, self.dropped_events)
-        self._queue_locked("event_log_recovered", failed_writes=errors, dropped_events=self.dropped_events,
-                           outage_s=outage)
+                    self._path, outage, errors, self.dropped_events)
+        self._queue_locked(EventKind.EVENT_LOG_RECOVERED, failed_writes=errors,
+                           dropped_events=self.dropped_events, outage_s=outage)
+        if self._rings is None:
+            return
         try:
-            self._rings[1].write()  # type: ignore[index]
+            self._rings[1].write()
         except OSError as err:  # refused again at once: the next flush retries it
-            self.write_errors += 1
-            self.persist_ok = False
+            self._write_errors += 1
+            self._persist_ok = False
             self._outage_since = time.time()
-            self.last_write_error = f"{err.strerror or err}"
+            self._last_write_error = f"{err.strerror or err}"
 
-    def _queue_locked(self, kind: str, **fields) -> None:
-        event = {"ts": round(time.time(), 6), "kind": kind, **fields}
+    def _queue_locked(self, kind: EventKind, **fields: Any) -> None:
+        """Record an event of the log itself (under the lock, from flush): into the safety ring."""
+        event = {"ts": round(time.time(), 6), "kind": kind.value, **fields}
         self._seq += 1
         self._recent[1].append((self._seq, event))
-        self._rings[1].queue(json.dumps(event, default=_jsonable, ensure_ascii=False))  # type: ignore[index]
+        if self._rings is not None:
+            self._rings[1].queue(json.dumps(event, default=_jsonable, ensure_ascii=False))
 
     # -- fsync policy: lines are write()n at once; they reach the disk at most FSYNC_INTERVAL_S later --
     def _start_syncer(self) -> None:
@@ -477,7 +603,7 @@ def write_csv(events: list[dict], out) -> None:
 
 
 def kinds_table_markdown() -> str:
-    """The table of event kinds for docs/events.md (tests/test_events.py checks the doc against it)."""
+    """The table of event kinds for docs/events.md, from EventKind (tests/test_events.py checks the doc)."""
     rows = ["| kind | what it records (fields) |", "|---|---|"]
-    rows += [f"| `{kind}` | {meaning} |" for kind, meaning in EVENT_KINDS.items()]
+    rows += [f"| `{kind.value}` | {kind.doc} |" for kind in EventKind]
     return "\n".join(rows) + "\n"

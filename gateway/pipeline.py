@@ -24,13 +24,13 @@ import numpy as np
 
 from gateway.commands import Commands
 from gateway.detection import Detection, Detector, make_detector
-from gateway.events import EventLog
+from gateway.events import EventKind, EventLog
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
 from gateway.layout import DEFAULT_SHAPE, blanking_mask, check_layout, layout_shape, zone_map_for  # noqa: F401 (DEFAULT_SHAPE re-exported)
 from gateway.profile import Profile, ProfileError
 from gateway.protection import ProtectionDiff, protection_changes
-from gateway.safety import SafetyLogic
+from gateway.safety import Conditions, SafetyLogic
 from gateway.stream_health import StreamHealth
 from gateway.telegram import Flag, Telegram, config_identity
 from gateway.zones import Occupancy, ResolvedZoneSet, Zone, ZoneMap, polygon_mask
@@ -115,6 +115,7 @@ class Pipeline:
         self._taught_at: str | None = None
         self._teach_problem = ""  # a stored model that cannot be used (CONFIG_ERROR)
         self._load_taught(profile)
+        self._configure_safety()
 
     # --- teach-in -----------------------------------------------------------------------------------
 
@@ -190,21 +191,21 @@ class Pipeline:
         if cmds.teach == "start":
             refusal = self.teach_refusal()
             if refusal:
-                self._emit("teach_refused", now, source=cmds.teach_source, reason=refusal)
+                self._emit(EventKind.TEACH_REFUSED, now, source=cmds.teach_source, reason=refusal)
                 return
             try:
                 self.detector.teach_start(now)  # type: ignore[union-attr]
             except Exception as err:  # the detector refused to start: logged, the cell stays as it was
                 log.exception("the detector failed to start a teach-in")
-                self._emit("teach_failed", now, source=cmds.teach_source, reason=f"{type(err).__name__}: {err}",
+                self._emit(EventKind.TEACH_FAILED, now, source=cmds.teach_source, reason=f"{type(err).__name__}: {err}",
                            frames=0)
                 return
             self.teaching = _Teaching(start_t=now, source=cmds.teach_source)
-            self._emit("teach_started", now, source=cmds.teach_source,
+            self._emit(EventKind.TEACH_STARTED, now, source=cmds.teach_source,
                        duration_s=self.profile.detector.presence.teach_duration_s)
         elif cmds.teach == "cancel":
             if self.teaching is None:
-                self._emit("teach_refused", now, source=cmds.teach_source, reason="no teach-in is running")
+                self._emit(EventKind.TEACH_REFUSED, now, source=cmds.teach_source, reason="no teach-in is running")
                 return
             self._teach_abort(now, "cancelled", source=cmds.teach_source)
 
@@ -214,7 +215,7 @@ class Pipeline:
         except Exception:
             log.exception("the detector failed to cancel its teach-in")
         teaching, self.teaching = self.teaching, None
-        kind = "teach_cancelled" if reason == "cancelled" else "teach_failed"
+        kind = EventKind.TEACH_CANCELLED if reason == "cancelled" else EventKind.TEACH_FAILED
         self._emit(kind, now, source=source or (teaching.source if teaching else ""), reason=reason,
                    frames=teaching.frames if teaching else 0)
 
@@ -232,13 +233,14 @@ class Pipeline:
                 self.detector.load_taught(self.taught)  # type: ignore[union-attr]
             except Exception:
                 log.exception("the detector failed to reload the previous taught model")
-            self._emit("teach_failed", now, source=teaching.source, reason=f"{type(err).__name__}: {err}",
+            self._emit(EventKind.TEACH_FAILED, now, source=teaching.source, reason=f"{type(err).__name__}: {err}",
                        frames=teaching.frames)
             return
         self.taught = model
         self._taught_at = _mtime_iso(path)
         self._teach_problem = ""
-        self._emit("teach_in", now, source=teaching.source, duration_s=round(now - teaching.start_t, 3),
+        self._configure_safety()  # the configuration identity (registers 8-9) includes the model
+        self._emit(EventKind.TEACH_IN, now, source=teaching.source, duration_s=round(now - teaching.start_t, 3),
                    frames=teaching.frames, sha256=self.teach_sha256, path=str(path),
                    identity=f"{self.identity:#010x}")
 
@@ -277,7 +279,7 @@ class Pipeline:
             messages[int(Fault.TEACH_REQUIRED)] = "detector.presence.teach is required and no taught cell model exists"
         return conditions
 
-    def _emit(self, kind: str, now: float, **fields) -> None:
+    def _emit(self, kind: EventKind, now: float, **fields: object) -> None:
         if self.events is not None:
             self.events.emit(kind, t=round(now, 3), **fields)
 
@@ -370,9 +372,8 @@ class Pipeline:
     def _ffc(self, commands: Commands | None, now: float) -> None:
         if commands is None or not commands.ffc_request:
             return
-        if self.events is not None:
-            self.events.emit("ffc_requested", t=round(now, 3), source=commands.ffc_source or "plc",
-                             forwarded=self.request_ffc is not None)
+        self._emit(EventKind.FFC_REQUESTED, now, source=commands.ffc_source or "plc",
+                   forwarded=self.request_ffc is not None)
         if self.request_ffc is not None:
             try:
                 self.request_ffc()
@@ -399,14 +400,17 @@ class Pipeline:
             return f"the layout does not fit the {shape[1]}x{shape[0]} frames: {err}"
         return ""
 
-    def _publish(self, telegram: Telegram) -> Telegram:
-        flags = telegram.flags | (Flag.TEACHING if self.teaching is not None else 0)
-        telegram = dataclasses.replace(
-            telegram, flags=int(flags), profile_crc=self.identity,
-            teach_crc=self.teach_crc,
-            fence_counts=self.zone_map.fence_counts())
+    def _configure_safety(self) -> None:
+        """The safety settings and the configuration identity (profile CRC and taught model) of every telegram."""
+        self.safety.configure(self.profile.safety, self.identity, self.teach_crc)
+
+    def _step(self, now: float, conditions: Conditions) -> Telegram:
+        telegram = self.safety.step(now, conditions)
         self.last_telegram = telegram
         return telegram
+
+    def _flags(self, camera_flags: int = 0) -> int:
+        return int(camera_flags | (Flag.TEACHING if self.teaching is not None else 0))
 
     def process(self, frame: Frame, commands: Commands | None, now: float) -> Telegram:
         """The telegram for one frame."""
@@ -452,7 +456,7 @@ class Pipeline:
                 sets = self.zone_map.resolve(detection.mask.shape)
                 if sets is not self._resolved:
                     self._resolved = sets
-                    self.safety.set_problems = {s.index: s.problem() for s in sets if s.problem()}
+                    self.safety.set_problems({s.index: s.problem() for s in sets if s.problem()})
                     self._layout_problem = self._check_layout(detection.mask.shape)
                     if self._layout_problem:
                         conditions |= Fault.CONFIG_ERROR
@@ -468,9 +472,8 @@ class Pipeline:
                 conditions |= Fault.DETECTOR_ERROR
                 messages[int(Fault.DETECTOR_ERROR)] = f"{type(err).__name__}: {err}"
                 log.exception("detector failed on frame %s", frame.seq)
-                if self.events is not None:
-                    self.events.emit("detector_error", t=round(now, 3), seq=frame.seq,
-                                     error=f"{type(err).__name__}: {err}", traceback=traceback.format_exc())
+                self._emit(EventKind.DETECTOR_ERROR, now, seq=frame.seq, error=f"{type(err).__name__}: {err}",
+                           traceback=traceback.format_exc())
 
         flags = 0
         tel = frame.telemetry
@@ -484,17 +487,21 @@ class Pipeline:
             hold = "teach-in running"
             if now - self.teaching.start_t >= self.profile.detector.presence.teach_duration_s:
                 self._teach_finish(now)  # this frame is still STOP; the next ones need the clear time
-        telegram = self.safety.step(now, occupancy=occupancy, ready=self.ready,
-                                    commands=cmds, conditions=conditions, messages=messages, flags=flags,
-                                    frame_age_ms=age_s * 1000.0, hold=hold)
+        flags = self._flags(flags)
+        # register 6: frame in -> the safety step (the step itself and the event writes after it are
+        # a few µs; they belong to the next frame's budget, not to this telegram's figure)
+        elapsed_us = (time.perf_counter_ns() - t0) // 1000
+        telegram = self._step(now, Conditions(
+            occupancy=occupancy, ready=self.ready, commands=cmds, fault_conditions=conditions,
+            fault_messages=messages, flags=flags, hold=hold, frame_age_ms=age_s * 1000.0,
+            processing_us=min(0xFFFF, int(elapsed_us)), fence_counts=self.zone_map.fence_counts()))
         if telegram.fault_bits == 0 and occupancy is not None and self.ready:
             self._zone_events(occupancy, now)
         self.last_frame = frame
         self.last_detection = detection
         self.last_occupancy = occupancy
         self._last_frame_now = now
-        elapsed_us = (time.perf_counter_ns() - t0) // 1000
-        return self._publish(dataclasses.replace(telegram, processing_us=min(0xFFFF, int(elapsed_us))))
+        return telegram
 
     def _zone_events(self, occupancy: Occupancy, now: float) -> None:
         if self.events is None:
@@ -505,18 +512,18 @@ class Pipeline:
             last = self._occupied.get(key)  # None = free, else the last position seen inside
             pos = [round(v, 1) for v in z.position] if z.position else []
             if z.occupied and last is None:
-                self.events.emit("zone_entry", t=round(now, 3), zone=z.name, role=z.role, set=active,
-                                 position=pos or None, people=z.people)
+                self._emit(EventKind.ZONE_ENTRY, now, zone=z.name, role=z.role, set=active,
+                           position=pos or None, people=z.people)
             elif last is not None and not z.occupied:
-                self.events.emit("zone_exit", t=round(now, 3), zone=z.name, role=z.role, set=active,
-                                 position=last or None)
+                self._emit(EventKind.ZONE_EXIT, now, zone=z.name, role=z.role, set=active,
+                           position=last or None)
             if z.occupied:
                 self._occupied[key] = pos
             else:
                 self._occupied.pop(key, None)
         for c in occupancy.crossings:
-            self.events.emit("fence_crossed", t=round(now, 3), fence=c.fence, direction=c.direction,
-                             track=c.track_id, position=[round(v, 1) for v in c.position])
+            self._emit(EventKind.FENCE_CROSSED, now, fence=c.fence, direction=c.direction,
+                       track=c.track_id, position=[round(v, 1) for v in c.position])
 
     def tick(self, commands: Commands | None, now: float) -> Telegram | None:
         """Watchdog: a STOP telegram (NO_FRAME) when the last frame is older than frame_timeout_s, else None.
@@ -541,16 +548,16 @@ class Pipeline:
         cmds = self._commands(commands, now)
         if cmds.teach is not None:
             if cmds.teach == "start":
-                self._emit("teach_refused", now, source=cmds.teach_source, reason="no frame")
+                self._emit(EventKind.TEACH_REFUSED, now, source=cmds.teach_source, reason="no frame")
             else:
                 self._teach_command(cmds, now)
         if self.teaching is not None and conditions & Fault.NO_FRAME:
             self._teach_abort(now, "no frame")
         age_ms = (now - self.last_frame.t) * 1000.0 if self.last_frame is not None else 0.0
-        telegram = self.safety.step(now, occupancy=None, ready=self.ready, commands=cmds,
-                                    conditions=conditions, messages=messages, frame_age_ms=min(0xFFFF, age_ms),
-                                    hold="teach-in running" if self.teaching is not None else "")
-        return self._publish(telegram)
+        return self._step(now, Conditions(
+            ready=self.ready, commands=cmds, fault_conditions=conditions, fault_messages=messages,
+            flags=self._flags(), hold="teach-in running" if self.teaching is not None else "",
+            frame_age_ms=min(0xFFFF, age_ms), fence_counts=self.zone_map.fence_counts()))
 
     def source_fault(self, bits: int, active: bool, now: float, message: str = "") -> Telegram:
         """The source reports a fault (e.g. CAMERA_LOST from its recovery ladder) or its end (active=False)."""
@@ -567,9 +574,9 @@ class Pipeline:
                 if bits & (1 << n):
                     self._source_messages.pop(1 << n, None)
         conditions, messages = self._static_conditions()
-        return self._publish(self.safety.step(now, occupancy=None, ready=self.ready,
-                                              commands=self._commands(None, now),
-                                              conditions=conditions, messages=messages))
+        return self._step(now, Conditions(
+            ready=self.ready, commands=self._commands(None, now), fault_conditions=conditions,
+            fault_messages=messages, flags=self._flags(), fence_counts=self.zone_map.fence_counts()))
 
     def shutdown(self, now: float) -> Telegram:
         """The final STOP telegram, with the SHUTDOWN bit."""
@@ -577,9 +584,9 @@ class Pipeline:
             self._teach_abort(now, "the gateway is stopping")
         conditions, messages = self._static_conditions()
         messages[int(Fault.SHUTDOWN)] = "the gateway is stopping"
-        return self._publish(self.safety.step(now, occupancy=None, ready=self.ready,
-                                              commands=self._commands(None, now),
-                                              conditions=conditions | Fault.SHUTDOWN, messages=messages))
+        return self._step(now, Conditions(
+            ready=self.ready, commands=self._commands(None, now), fault_conditions=conditions | Fault.SHUTDOWN,
+            fault_messages=messages, flags=self._flags(), fence_counts=self.zone_map.fence_counts()))
 
     def apply_profile(self, profile: Profile, now: float) -> ProtectionDiff:
         """A new profile takes effect (zone editor, a publisher): checked, compared, applied.
@@ -609,8 +616,7 @@ class Pipeline:
             self.health = StreamHealth(profile.safety)
         if (profile.detector != old.detector or profile.data_dir != old.data_dir or profile.name != old.name):
             self._load_taught(profile)
-        self.safety.config = profile.safety
-        self.safety.profile_crc = crc
+        self._configure_safety()
         zones_changed = (profile.zone_set_list() != old.zone_set_list() or profile.fences != old.fences
                          or profile.detector.presence.mask != old.detector.presence.mask)
         if zones_changed or diff.protective_changed:
@@ -623,17 +629,16 @@ class Pipeline:
                 keep = {(si, spec.name) for si, specs in enumerate(self.zone_map.specs) for spec in specs
                         if (si, spec.name) not in changed}
             self.safety.set_layouts(self.zone_map.specs, [s.name for s in profile.zone_set_list()], now, keep=keep)
-            self.safety.set_problems = {s.index: s.problem() for s in self.zone_sets if s.problem()}
+            self.safety.set_problems({s.index: s.problem() for s in self.zone_sets if s.problem()})
             self._occupied.clear()
             self._resolved = None
         if diff.protective_changed:
             self.safety.protective_change(now, "profile changed: protection "
                                           + ("lost: " + "; ".join(diff.lost) if diff.lost else "changed"))
-        if self.events is not None:
-            self.events.emit("profile_loaded", t=round(now, 3), profile=profile.name, crc32=f"{crc:#010x}",
-                             previous_crc32=f"{old.crc32():#010x}", zones_changed=zones_changed,
-                             protective_changed=diff.protective_changed, interlock_armed=diff.protective_changed,
-                             lost=diff.lost, changes=diff.changes, source="apply_profile")
+        self._emit(EventKind.PROFILE_LOADED, now, profile=profile.name, crc32=f"{crc:#010x}",
+                   previous_crc32=f"{old.crc32():#010x}", zones_changed=zones_changed,
+                   protective_changed=diff.protective_changed, interlock_armed=diff.protective_changed,
+                   lost=diff.lost, changes=diff.changes, source="apply_profile")
         return diff
 
 

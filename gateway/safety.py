@@ -16,14 +16,19 @@ Rules (docs/safety.md explains them):
 - A hold (a teach-in runs) is STOP with the zones unknown; a protective change of the profile
   (`protective_change`) is STOP for clear_time_s with the interlock armed.
 - The sequence counter is owned here: +1 per telegram, 65535 wraps to 1.
+
+The caller configures the logic through methods (`configure`, `set_layouts`, `set_problems`,
+`protective_change`) and hands each step one frozen `Conditions`; `step(now, conditions)` builds the
+telegram whole, so nothing is patched into it afterwards.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 
 from gateway.commands import Commands
-from gateway.events import EventLog
+from gateway.events import EventKind, EventLog
 from gateway.faults import Fault, fault_names
 from gateway.profile import SafetyConfig
 from gateway.telegram import MAX_ZONES, Flag, SafetyState, Telegram, next_counter
@@ -33,6 +38,26 @@ from gateway.zones import Occupancy, ZoneSpec
 OCCUPANCY_FAULTS = (Fault.NO_FRAME | Fault.FROZEN_STREAM | Fault.INVALID_FRAME | Fault.FFC_BLIND
                     | Fault.DETECTOR_ERROR | Fault.CAMERA_TAMPERED | Fault.CAMERA_LOST | Fault.CAMERA_OVERHEAT
                     | Fault.CONFIG_ERROR | Fault.SHUTDOWN | Fault.TEACH_REQUIRED | Fault.SCENE_SHIFT)
+
+
+# Flags that reach the telegram from outside the safety logic (the camera's FFC state, a teach-in running).
+PASSED_FLAGS = Flag.FFC_IN_PROGRESS | Flag.FFC_IMMINENT | Flag.TEACHING
+
+
+@dataclass(frozen=True, slots=True)
+class Conditions:
+    """Everything one safety step decides on besides the time: what the pipeline saw, measured and was told."""
+
+    occupancy: Occupancy | None = None  # None: no frame at this moment, or its image says nothing reliable
+    ready: bool = False  # the detector has warmed up
+    commands: Commands = field(default_factory=Commands)  # what was asked since the last step
+    fault_conditions: int = 0  # Fault bits whose condition is present now (the step latches them)
+    fault_messages: Mapping[int, str] = field(default_factory=dict)  # bit -> why, for `fault_raised`
+    flags: int = 0  # PASSED_FLAGS from outside (camera FFC state, Flag.TEACHING); others are ignored
+    hold: str = ""  # non-empty (a teach-in runs): STOP for this reason with the zones unknown
+    frame_age_ms: float = 0.0  # now - capture time of the frame decided on (register 5)
+    processing_us: float = 0.0  # frame in -> this step, measured by the caller (register 6, reported only)
+    fence_counts: tuple[tuple[int, int], ...] = ()  # per profile fence: (in, out) since start
 
 
 class _FaultLatch:
@@ -50,53 +75,118 @@ class SafetyLogic:
     """The state machine that decides STOP, SLOW or RUN and builds the telegram."""
 
     def __init__(self, config: SafetyConfig, layouts: Sequence[Sequence[ZoneSpec]], *, profile_crc: int = 0,
-                 events: EventLog | None = None, zone_set_names: Sequence[str] = ()) -> None:
-        self.config = config
+                 events: EventLog | None = None, zone_set_names: Sequence[str] = (), counter: int = 0) -> None:
+        """`counter`: the sequence counter before the first telegram (0 = none yet; tests start near the wrap)."""
         self.events = events
-        self.profile_crc = profile_crc
-        self.state = SafetyState.STOP
-        self.counter = 0
-        self.active_set = 0
-        self.previous_set: int | None = None
-        self.switch_until = float("-inf")
-        self.requested_set: int | None = None  # a request for a set that does not exist (CONFIG_ERROR)
-        self.interlocked = True  # manual restart: armed at start-up
-        self.start_t: float | None = None
-        self.reason = "start-up"
+        self._config = config
+        self._profile_crc = profile_crc
+        self._teach_crc = 0
+        self._state = SafetyState.STOP
+        self._counter = int(counter)
+        self._active_set = 0
+        self._previous_set: int | None = None
+        self._switch_until = float("-inf")
+        self._requested_set: int | None = None  # a request for a set that does not exist (CONFIG_ERROR)
+        self._interlocked = True  # manual restart: armed at start-up
+        self._start_t: float | None = None
+        self._reason = "start-up"
         self._latches: dict[int, _FaultLatch] = {1 << n: _FaultLatch() for n in range(16)}
-        self.set_problems: dict[int, str] = {}  # set index -> why it cannot protect (empty zone, ...)
+        self._problems: dict[int, str] = {}  # set index -> why it cannot protect (empty zone, ...)
         # the last step's decision before the interlock, for reset_refusal() between two steps
         self._last_demand: tuple[SafetyState, str] = (SafetyState.STOP, "no telegram yet")
         self._now = float("-inf")
-        self.stop_until = float("-inf")  # a protective change: STOP until then (then the release rules)
-        self.stop_reason = ""
+        self._stop_until = float("-inf")  # a protective change: STOP until then (then the release rules)
+        self._stop_reason = ""
         self._stop_pending = False
+        self._layouts: list[tuple[ZoneSpec, ...]] = []
+        self._set_names: list[str] = []
+        self._last_occupied: list[list[float]] = []  # per set and zone: the last time it was not known clear
         self.set_layouts(layouts, zone_set_names)
 
     # --- configuration ------------------------------------------------------------------------------
+
+    def configure(self, config: SafetyConfig, profile_crc: int, teach_crc: int = 0) -> None:
+        """The safety settings and the configuration identity every telegram carries (registers 8-9 and the
+        taught model's CRC). A change of protection also needs `protective_change`; the caller decides."""
+        self._config = config
+        self._profile_crc = int(profile_crc)
+        self._teach_crc = int(teach_crc)
+
+    def set_problems(self, problems: Mapping[int, str]) -> None:
+        """Why zone sets cannot protect (set index -> reason, e.g. a zone covering no pixel): CONFIG_ERROR
+        while such a set is active."""
+        self._problems = {int(k): str(v) for k, v in problems.items() if v}
 
     def set_layouts(self, layouts: Sequence[Sequence[ZoneSpec]], names: Sequence[str] = (),
                     now: float | None = None, keep: set[tuple[int, str]] | None = None) -> None:
         """New zone layouts (profile applied): their history is unknown, i.e. occupied as of `now`, except
         for the zones named in `keep` ((set index, zone name)) whose spec did not change."""
-        old = {}
+        old: dict[tuple[int, str], tuple[ZoneSpec, float]] = {}
         if keep:
-            for si, specs in enumerate(getattr(self, "layouts", ())):
+            for si, specs in enumerate(self._layouts):
                 for zi, spec in enumerate(specs):
                     old[(si, spec.name)] = (spec, self._last_occupied[si][zi])
-        self.layouts = [tuple(s) for s in layouts]
-        self.set_names = list(names) or [f"set {i}" for i in range(len(self.layouts))]
-        t = now if now is not None else (self.start_t if self.start_t is not None else 0.0)
-        self._last_occupied = [[t] * len(s) for s in self.layouts]
-        for si, specs in enumerate(self.layouts):
+        self._layouts = [tuple(s) for s in layouts]
+        self._set_names = list(names) or [f"set {i}" for i in range(len(self._layouts))]
+        t = now if now is not None else (self._start_t if self._start_t is not None else 0.0)
+        self._last_occupied = [[t] * len(s) for s in self._layouts]
+        for si, specs in enumerate(self._layouts):
             for zi, spec in enumerate(specs):
                 prev = old.get((si, spec.name))
                 if keep and (si, spec.name) in keep and prev is not None and prev[0] == spec:
                     self._last_occupied[si][zi] = prev[1]
-        if self.active_set >= len(self.layouts):
-            self.active_set = 0
-        self.previous_set = None
-        self.switch_until = float("-inf")
+        if self._active_set >= len(self._layouts):
+            self._active_set = 0
+        self._previous_set = None
+        self._switch_until = float("-inf")
+
+    # --- read-only state ----------------------------------------------------------------------------
+
+    @property
+    def config(self) -> SafetyConfig:
+        return self._config
+
+    @property
+    def profile_crc(self) -> int:
+        """The configuration identity in every telegram (registers 8-9)."""
+        return self._profile_crc
+
+    @property
+    def state(self) -> SafetyState:
+        """The state of the last telegram."""
+        return self._state
+
+    @property
+    def reason(self) -> str:
+        """Why the last telegram has its state."""
+        return self._reason
+
+    @property
+    def counter(self) -> int:
+        """The sequence counter of the last telegram (0 = none yet)."""
+        return self._counter
+
+    @property
+    def active_set(self) -> int:
+        return self._active_set
+
+    @property
+    def previous_set(self) -> int | None:
+        """The set switched away from (it still applies while `switching`), None = no switch yet."""
+        return self._previous_set
+
+    @property
+    def interlocked(self) -> bool:
+        """Manual restart: the interlock is armed (leaving STOP needs a reset)."""
+        return self._interlocked
+
+    @property
+    def layouts(self) -> tuple[tuple[ZoneSpec, ...], ...]:
+        return tuple(self._layouts)
+
+    @property
+    def set_names(self) -> tuple[str, ...]:
+        return tuple(self._set_names)
 
     @property
     def active_faults(self) -> int:
@@ -107,69 +197,71 @@ class SafetyLogic:
 
         The caller also makes the zones unknown (set_layouts without `keep`), so the release then waits for
         clear_time_s of frames that show every zone clear, and in manual mode for a reset."""
-        self.stop_until = now + max(self.config.clear_time_s, 0.0)
-        self.stop_reason = reason
+        self._stop_until = now + max(self._config.clear_time_s, 0.0)
+        self._stop_reason = reason
         self._stop_pending = True
-        self.interlocked = True
+        self._interlocked = True
 
     @property
     def switching(self) -> bool:
         """True while both the previous and the active zone set apply (switch_time_s after a switch)."""
-        return self.previous_set is not None and self._now < self.switch_until
+        return self._previous_set is not None and self._now < self._switch_until
 
     @property
     def restart_manual(self) -> bool:
-        return self.config.restart == "manual"
+        return self._config.restart == "manual"
 
     # --- the step -----------------------------------------------------------------------------------
 
-    def step(self, now: float, *, occupancy: Occupancy | None, ready: bool, commands: Commands | None = None,
-             conditions: int = 0, messages: Mapping[int, str] | None = None, flags: int = 0,
-             frame_age_ms: float = 0, processing_us: float = 0, hold: str = "") -> Telegram:
-        """One decision: the telegram for this frame (occupancy) or for a frame-less moment (None).
+    def step(self, now: float, conditions: Conditions) -> Telegram:
+        """One decision: the telegram for this frame (conditions.occupancy) or for a frame-less moment (None).
 
-        `hold` non-empty (a teach-in runs) is STOP for that reason with the zones unknown, like a fault.
+        `conditions.hold` non-empty (a teach-in runs) is STOP for that reason with the zones unknown, like a
+        fault.
         """
-        cmds = commands or Commands()
-        msgs = dict(messages or {})
+        c = conditions
+        cmds = c.commands
+        occupancy = c.occupancy
+        faults_now = int(c.fault_conditions)
+        msgs = dict(c.fault_messages)
         self._now = now
-        if self.start_t is None:
-            self.start_t = now
+        if self._start_t is None:
+            self._start_t = now
             for row in self._last_occupied:
                 row[:] = [now] * len(row)
 
         self.select_zone_set(cmds, now)
-        conditions |= cmds.external_faults
+        faults_now |= cmds.external_faults
         if cmds.external_faults:
             for n in range(16):
                 if cmds.external_faults & (1 << n) and (1 << n) not in msgs:
                     msgs[1 << n] = "reported by a publisher"
         lifesign = self._lifesign_condition(cmds, now)
         if lifesign:
-            conditions |= Fault.PLC_LIFESIGN_LOST
+            faults_now |= Fault.PLC_LIFESIGN_LOST
             msgs[int(Fault.PLC_LIFESIGN_LOST)] = lifesign
         config_problem = self._config_problem()
         if config_problem:
-            conditions |= Fault.CONFIG_ERROR
+            faults_now |= Fault.CONFIG_ERROR
             msgs[int(Fault.CONFIG_ERROR)] = config_problem
-        self._update_faults(int(conditions), msgs, now)
+        self._update_faults(faults_now, msgs, now)
         faults = self.active_faults
 
-        known = occupancy is not None and ready and not (faults & OCCUPANCY_FAULTS) and not hold
+        known = occupancy is not None and c.ready and not (faults & OCCUPANCY_FAULTS) and not c.hold
         self._update_history(occupancy if known else None, now)
-        sets = [self.active_set]
-        switching = now < self.switch_until and self.previous_set is not None
-        if switching:
-            sets.append(self.previous_set)  # type: ignore[arg-type]
+        sets = [self._active_set]
+        switching = self.switching
+        if switching and self._previous_set is not None:
+            sets.append(self._previous_set)
         demand, demand_reason = self._demand(sets, occupancy if known else None, now)
 
         if faults:
             demand, demand_reason = SafetyState.STOP, "fault: " + ", ".join(fault_names(faults))
-        elif hold:
-            demand, demand_reason = SafetyState.STOP, hold
-        elif self.stop_reason and (now < self.stop_until or self._stop_pending):
-            demand, demand_reason = SafetyState.STOP, self.stop_reason
-        elif not ready:
+        elif c.hold:
+            demand, demand_reason = SafetyState.STOP, c.hold
+        elif self._stop_reason and (now < self._stop_until or self._stop_pending):
+            demand, demand_reason = SafetyState.STOP, self._stop_reason
+        elif not c.ready:
             demand, demand_reason = SafetyState.STOP, "warming up"
         self._stop_pending = False  # at least one STOP telegram follows a protective change
 
@@ -178,21 +270,21 @@ class SafetyLogic:
             self._reset_command(cmds, demand, demand_reason, faults, now)
 
         if demand == SafetyState.STOP:
-            self.interlocked = True
+            self._interlocked = True
         state, reason = demand, demand_reason
         waiting = False
-        if self.restart_manual and self.interlocked and demand != SafetyState.STOP:
+        if self.restart_manual and self._interlocked and demand != SafetyState.STOP:
             state, reason, waiting = SafetyState.STOP, "waiting for reset", True
         if not self.restart_manual:
-            self.interlocked = False
+            self._interlocked = False
 
-        if state != self.state:
-            self._emit("state_change", now, **{"from": self.state.name, "to": state.name, "reason": reason})
-            self.state = state
-        self.reason = reason
+        if state != self._state:
+            self._emit(EventKind.STATE_CHANGE, now, **{"from": self._state.name, "to": state.name, "reason": reason})
+            self._state = state
+        self._reason = reason
 
-        out_flags = flags & (Flag.FFC_IN_PROGRESS | Flag.FFC_IMMINENT)
-        if not ready:
+        out_flags = c.flags & PASSED_FLAGS
+        if not c.ready:
             out_flags |= Flag.WARMING_UP
         if waiting:
             out_flags |= Flag.WAITING_FOR_RESET
@@ -202,24 +294,24 @@ class SafetyLogic:
         clear_bits = 0
         zone_people = [0] * MAX_ZONES
         people = 0
-        if known:
-            assert occupancy is not None
-            for zi, z in enumerate(occupancy.zones(self.active_set)[:MAX_ZONES]):
-                if self._zone_clear(self.active_set, zi, z.occupied, now):
+        if known and occupancy is not None:
+            for zi, z in enumerate(occupancy.zones(self._active_set)[:MAX_ZONES]):
+                if self._zone_clear(self._active_set, zi, z.occupied, now):
                     clear_bits |= 1 << zi
                 zone_people[zi] = z.people
-            if self.active_set < len(occupancy.set_people):
-                people = occupancy.set_people[self.active_set]
+            if self._active_set < len(occupancy.set_people):
+                people = occupancy.set_people[self._active_set]
 
-        self.counter = next_counter(self.counter)
-        return Telegram(state=state, zone_clear_bits=clear_bits, fault_bits=faults, counter=self.counter,
-                        people=people, flags=int(out_flags), frame_age_ms=int(max(0.0, frame_age_ms)),
-                        processing_us=int(max(0.0, processing_us)), profile_crc=self.profile_crc,
-                        zone_people=tuple(zone_people), reason=reason, t=now, active_zone_set=self.active_set)
+        self._counter = next_counter(self._counter)
+        return Telegram(state=state, zone_clear_bits=clear_bits, fault_bits=faults, counter=self._counter,
+                        people=people, flags=int(out_flags), frame_age_ms=int(max(0.0, c.frame_age_ms)),
+                        processing_us=int(max(0.0, c.processing_us)), profile_crc=self._profile_crc,
+                        zone_people=tuple(zone_people), reason=reason, t=now, teach_crc=self._teach_crc,
+                        active_zone_set=self._active_set, fence_counts=c.fence_counts)
 
     # --- parts of the step --------------------------------------------------------------------------
 
-    def _emit(self, kind: str, now: float, **fields) -> None:
+    def _emit(self, kind: EventKind, now: float, **fields: object) -> None:
         if self.events is not None:
             self.events.emit(kind, t=round(now, 3), **fields)
 
@@ -230,40 +322,42 @@ class SafetyLogic:
             return
         index = int(cmds.zone_set)
         source = cmds.zone_set_source
-        if not 0 <= index < len(self.layouts):
-            if self.requested_set != index:
-                self._emit("zone_set_refused", now, requested=index, source=source, active=self.active_set,
-                           reason=f"zone set {index} does not exist (0..{len(self.layouts) - 1})")
-            self.requested_set = index
+        if not 0 <= index < len(self._layouts):
+            if self._requested_set != index:
+                self._emit(EventKind.ZONE_SET_REFUSED, now, requested=index, source=source,
+                           active=self._active_set,
+                           reason=f"zone set {index} does not exist (0..{len(self._layouts) - 1})")
+            self._requested_set = index
             return
-        self.requested_set = None
-        if index == self.active_set:
+        self._requested_set = None
+        if index == self._active_set:
             return
-        self._emit("zone_set_switched", now, **{"from": self.active_set, "to": index, "source": source,
-                                                "name": self.set_names[index]})
-        self.previous_set = self.active_set
-        self.active_set = index
-        self.switch_until = now + self.config.switch_time_s
+        self._emit(EventKind.ZONE_SET_SWITCHED, now, **{"from": self._active_set, "to": index, "source": source,
+                                                        "name": self._set_names[index]})
+        self._previous_set = self._active_set
+        self._active_set = index
+        self._switch_until = now + self._config.switch_time_s
 
     def _lifesign_condition(self, cmds: Commands, now: float) -> str:
-        limit = self.config.plc_watchdog_s
+        limit = self._config.plc_watchdog_s
         if limit <= 0:
             return ""
-        since = cmds.plc_lifesign_changed_t if cmds.plc_lifesign_changed_t is not None else self.start_t
-        assert since is not None
+        since = cmds.plc_lifesign_changed_t if cmds.plc_lifesign_changed_t is not None else self._start_t
+        if since is None:  # step() sets the start time first: not reached
+            return ""
         if now - since > limit:
             what = "did not change" if cmds.plc_lifesign is not None else "was never written"
             return f"PLC life-sign {what} for {now - since:.1f} s (limit {limit:g} s)"
         return ""
 
     def _config_problem(self) -> str:
-        if self.requested_set is not None:
-            return f"zone set {self.requested_set} was selected but does not exist (0..{len(self.layouts) - 1})"
-        if not self.layouts:
+        if self._requested_set is not None:
+            return f"zone set {self._requested_set} was selected but does not exist (0..{len(self._layouts) - 1})"
+        if not self._layouts:
             return "no zone set is configured"
-        if not self.layouts[self.active_set]:
-            return f"zone set {self.active_set} ({self.set_names[self.active_set]!r}) has no zones"
-        return self.set_problems.get(self.active_set, "")
+        if not self._layouts[self._active_set]:
+            return f"zone set {self._active_set} ({self._set_names[self._active_set]!r}) has no zones"
+        return self._problems.get(self._active_set, "")
 
     def _update_faults(self, conditions: int, messages: Mapping[int, str], now: float) -> None:
         for bit, latch in self._latches.items():
@@ -272,15 +366,15 @@ class SafetyLogic:
                 if not latch.active:
                     latch.active = True
                     latch.message = messages.get(bit, "")
-                    self._emit("fault_raised", now, fault=fault_names(bit)[0], bit=bit.bit_length() - 1,
+                    self._emit(EventKind.FAULT_RAISED, now, fault=fault_names(bit)[0], bit=bit.bit_length() - 1,
                                message=latch.message)
             elif latch.active:
                 if latch.gone_since is None:
                     latch.gone_since = now
-                if now - latch.gone_since >= self.config.fault_clear_s:
+                if now - latch.gone_since >= self._config.fault_clear_s:
                     latch.active = False
                     latch.gone_since = None
-                    self._emit("fault_cleared", now, fault=fault_names(bit)[0], bit=bit.bit_length() - 1)
+                    self._emit(EventKind.FAULT_CLEARED, now, fault=fault_names(bit)[0], bit=bit.bit_length() - 1)
 
     def _update_history(self, occupancy: Occupancy | None, now: float) -> None:
         for si, row in enumerate(self._last_occupied):
@@ -292,7 +386,7 @@ class SafetyLogic:
     def _zone_clear(self, set_index: int, zone_index: int, occupied_now: bool, now: float) -> bool:
         if occupied_now:
             return False
-        return now - self._last_occupied[set_index][zone_index] >= self.config.clear_time_s
+        return now - self._last_occupied[set_index][zone_index] >= self._config.clear_time_s
 
     def _demand(self, sets: list[int], occupancy: Occupancy | None, now: float) -> tuple[SafetyState, str]:
         if occupancy is None:
@@ -300,11 +394,11 @@ class SafetyLogic:
         state, reason = SafetyState.RUN, "clear"
         for si in sets:
             zones = occupancy.zones(si)
-            for zi, spec in enumerate(self.layouts[si]):
+            for zi, spec in enumerate(self._layouts[si]):
                 occupied = zi < len(zones) and zones[zi].occupied
                 if spec.role == "monitor" or self._zone_clear(si, zi, occupied, now):
                     continue
-                what = "occupied" if occupied else f"clear for less than {self.config.clear_time_s:g} s"
+                what = "occupied" if occupied else f"clear for less than {self._config.clear_time_s:g} s"
                 if spec.role == "protective":
                     return SafetyState.STOP, f"protective zone {spec.name!r} {what}"
                 if spec.role == "warning" and state == SafetyState.RUN:
@@ -314,7 +408,7 @@ class SafetyLogic:
     def _refusal(self, demand: SafetyState, demand_reason: str, faults: int) -> str:
         if not self.restart_manual:
             return "restart is auto: no reset is needed"
-        if not self.interlocked:
+        if not self._interlocked:
             return "not waiting for a reset"
         if faults:
             return "fault active: " + ", ".join(fault_names(faults))
@@ -329,10 +423,10 @@ class SafetyLogic:
 
     def _reset_command(self, cmds: Commands, demand: SafetyState, demand_reason: str, faults: int,
                        t: float) -> None:
-        self._emit("reset_requested", t, source=cmds.reset_source)
+        self._emit(EventKind.RESET_REQUESTED, t, source=cmds.reset_source)
         refusal = self._refusal(demand, demand_reason, faults)
         if refusal:
-            self._emit("reset_refused", t, source=cmds.reset_source, reason=refusal)
+            self._emit(EventKind.RESET_REFUSED, t, source=cmds.reset_source, reason=refusal)
             return
-        self.interlocked = False
-        self._emit("reset_accepted", t, source=cmds.reset_source)
+        self._interlocked = False
+        self._emit(EventKind.RESET_ACCEPTED, t, source=cmds.reset_source)

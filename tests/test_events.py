@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from gateway.cli import main
-from gateway.events import EVENT_KINDS, EventLog, parse_since, read_events
+from gateway.events import EventKind, EventLog, EventLogStats, kinds_table_markdown, parse_since, read_events
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -169,10 +169,41 @@ def test_the_installed_command_prints_events(tmp_path):
     assert [line.split()[1] for line in out.stdout.splitlines()] == ["state_change", "reset_refused"]
 
 
-def test_docs_list_every_event_kind():
+def test_the_docs_table_of_event_kinds_is_generated_from_event_kind():
     text = (ROOT / "docs" / "events.md").read_text()
-    for kind, meaning in EVENT_KINDS.items():
-        assert f"| `{kind}` | {meaning} |" in text, kind
+    assert kinds_table_markdown() in text
+    for kind in EventKind:
+        assert kind.doc and f"| `{kind.value}` | {kind.doc} |" in text, kind
+
+
+def test_an_undeclared_kind_is_refused_before_anything_is_recorded(tmp_path):
+    log = EventLog(tmp_path / "events.jsonl")
+    with pytest.raises(ValueError, match="'state_chnage' is not declared.*state_change"):
+        log.emit("state_chnage", reason="typo")
+    log.close()
+    assert log.recent() == () and lines(tmp_path / "events.jsonl") == []
+
+
+def test_a_kind_is_given_as_the_member_or_its_value_and_written_as_the_value(tmp_path):
+    log = EventLog(tmp_path / "events.jsonl")
+    first = log.emit(EventKind.ZONE_ENTRY, zone="robot")
+    second = log.emit("zone_entry", zone="bench")
+    log.close()
+    assert type(first["kind"]) is str and first["kind"] == second["kind"] == "zone_entry"
+    assert [json.loads(x)["kind"] for x in lines(tmp_path / "events.jsonl")] == ["zone_entry", "zone_entry"]
+
+
+def test_the_persistence_is_read_through_read_only_accessors(tmp_path):
+    log = EventLog(tmp_path / "events.jsonl")
+    log.emit("startup", profile="demo", version="1")
+    assert log.stats() == EventLogStats(path=str(tmp_path / "events.jsonl"), persist_ok=True, write_errors=0,
+                                        dropped_events=0, last_write_error="", emitted=1)
+    assert log.path == tmp_path / "events.jsonl"
+    assert [e["kind"] for e in log.recent()] == [e["kind"] for e in log.recent] == ["startup"]
+    for name in ("path", "persist_ok", "write_errors", "dropped_events", "last_write_error", "recent"):
+        with pytest.raises(AttributeError):
+            setattr(log, name, None)
+    log.close()
 
 
 def test_client_traffic_cannot_rotate_safety_events_away(tmp_path):
@@ -219,14 +250,19 @@ def test_csv_cells_that_a_spreadsheet_would_run_are_quoted(tmp_path, capsys):
     assert row["peer"] == "'=HYPERLINK(1)" and row["n"] == "-3"
 
 
-def test_every_kind_the_code_emits_is_in_the_table():
+def test_every_kind_the_code_emits_is_declared():
+    """A static look at every emit: string kinds (also through a helper such as Modbus's _aggregate) and
+    EventKind members; EventLog.emit refuses the rest at run time."""
     import re
 
-    emitted = set()
+    strings, members = set(), set()
     for path in (ROOT / "gateway").rglob("*.py"):
-        emitted |= set(re.findall(r'\b_?emit\(\s*"([a-z_]+)"', path.read_text(encoding="utf-8")))
-    emitted |= {"teach_cancelled"}  # chosen at run time (pipeline._teach_stop)
-    assert emitted - set(EVENT_KINDS) == set()
+        text = path.read_text(encoding="utf-8")
+        strings |= set(re.findall(r'\b_?(?:emit|aggregate|emit_event)\(\s*"([a-z_]+)"', text))
+        members |= set(re.findall(r"\bEventKind\.([A-Z_]+)\b", text))
+    assert strings and members
+    assert strings - {k.value for k in EventKind} == set()
+    assert members - {k.name for k in EventKind} == set()
 
 
 def test_reading_a_directory_as_the_log_is_an_event_log_error(tmp_path):

@@ -737,18 +737,21 @@ def test_a_detector_that_fails_to_start_a_teach_in_is_logged_not_a_crash(tmp_pat
     assert not t.flags & Flag.TEACHING and "no memory" in r.last("teach_failed")["reason"]
 
 
-def test_every_event_kind_the_pipeline_and_safety_logic_emit_is_documented():
+def test_the_pipeline_and_safety_logic_emit_declared_kinds_only():
     import re
     from pathlib import Path
 
-    from gateway.events import EVENT_KINDS
+    from gateway.events import EventKind
 
     root = Path(__file__).resolve().parent.parent / "gateway"
-    kinds = set()
+    members, strings = set(), set()
     for name in ("pipeline.py", "safety.py"):
-        kinds |= set(re.findall(r'_?emit\(\s*"([a-z_]+)"', (root / name).read_text()))
-    kinds |= {"teach_cancelled", "teach_failed"}  # chosen at run time in _teach_abort
-    assert kinds and kinds <= set(EVENT_KINDS), kinds - set(EVENT_KINDS)
+        text = (root / name).read_text()
+        members |= set(re.findall(r"\bEventKind\.([A-Z_]+)\b", text))
+        strings |= set(re.findall(r'_?emit\(\s*"([a-z_]+)"', text))
+    assert not strings, f"emit an EventKind member, not a string: {strings}"
+    assert {"STATE_CHANGE", "FAULT_RAISED", "TEACH_CANCELLED", "TEACH_FAILED", "ZONE_ENTRY"} <= members
+    assert members <= {k.name for k in EventKind}, members - {k.name for k in EventKind}
 
 
 def test_the_profiles_mounting_reaches_the_detector_and_a_change_of_it_is_a_protective_change() -> None:

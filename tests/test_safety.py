@@ -8,7 +8,7 @@ from gateway.commands import Commands
 from gateway.events import EventLog
 from gateway.faults import Fault
 from gateway.profile import SafetyConfig
-from gateway.safety import OCCUPANCY_FAULTS, SafetyLogic
+from gateway.safety import OCCUPANCY_FAULTS, Conditions, SafetyLogic
 from gateway.telegram import Flag, SafetyState
 from gateway.zones import Occupancy, ZoneOccupancy, ZoneSpec
 
@@ -36,20 +36,20 @@ def occupancy(*occupied: str, people: int = 1, layouts=LAYOUTS) -> Occupancy:
 class Cell:
     """A SafetyLogic driven frame by frame at 10 Hz with injected time."""
 
-    def __init__(self, layouts=LAYOUTS, **config):
+    def __init__(self, layouts=LAYOUTS, counter: int = 0, **config):
         config.setdefault("restart", "auto")
         config.setdefault("clear_time_s", 1.0)
         config.setdefault("fault_clear_s", 0.5)
         self.events = EventLog(None)
         self.logic = SafetyLogic(SafetyConfig(**config), layouts, profile_crc=0xDEADBEEF, events=self.events,
-                                 zone_set_names=[f"set{i}" for i in range(len(layouts))])
+                                 zone_set_names=[f"set{i}" for i in range(len(layouts))], counter=counter)
         self.now = 0.0
         self.layouts = layouts
 
     def step(self, *occupied: str, dt: float = 0.1, ready: bool = True, unknown: bool = False, **kw):
         self.now = round(self.now + dt, 6)
         occ = None if unknown else occupancy(*occupied, layouts=self.layouts)
-        return self.logic.step(self.now, occupancy=occ, ready=ready, **kw)
+        return self.logic.step(self.now, Conditions(occupancy=occ, ready=ready, **kw))
 
     def run(self, seconds: float, *occupied: str, **kw):
         t = None
@@ -174,15 +174,16 @@ def test_counts_are_zero_while_occupancy_is_unknown():
     cell = Cell()
     cell.run(1.5)
     assert cell.step("bench").zone_people[2] == 1
-    t = cell.step("bench", conditions=int(Fault.FROZEN_STREAM))
+    t = cell.step("bench", fault_conditions=int(Fault.FROZEN_STREAM))
     assert t.people == 0 and t.zone_people == (0,) * 16
 
 
 def test_the_counter_counts_every_telegram_and_wraps_to_one():
     cell = Cell()
     assert [cell.step().counter for _ in range(3)] == [1, 2, 3]
-    cell.logic.counter = 65534
+    cell = Cell(counter=65534)
     assert [cell.step().counter for _ in range(3)] == [65535, 1, 2]
+    assert cell.logic.counter == 2
 
 
 def test_the_telegram_carries_the_profile_crc():
@@ -235,7 +236,7 @@ def test_a_reset_is_refused_before_the_clear_time_has_passed():
 def test_a_reset_is_refused_while_a_fault_is_active():
     cell = Cell(restart="manual")
     cell.run(1.5)
-    cell.step(conditions=int(Fault.FROZEN_STREAM))
+    cell.step(fault_conditions=int(Fault.FROZEN_STREAM))
     t = cell.step(commands=reset())
     assert t.state == STOP
     assert cell.last("reset_refused")["reason"] == "fault active: frozen_stream"
@@ -290,7 +291,7 @@ FRAME_FAULTS = [Fault.NO_FRAME, Fault.FROZEN_STREAM, Fault.INVALID_FRAME, Fault.
 def test_every_fault_condition_stops_at_once_with_its_own_bit(fault):
     cell = Cell()
     cell.run(1.5)
-    t = cell.step(conditions=int(fault), messages={int(fault): "why"})
+    t = cell.step(fault_conditions=int(fault), fault_messages={int(fault): "why"})
     assert t.state == STOP
     assert t.fault_bits == fault
     raised = cell.last("fault_raised")
@@ -301,7 +302,7 @@ def test_every_fault_condition_stops_at_once_with_its_own_bit(fault):
 def test_a_fault_clears_only_after_its_condition_is_gone_for_fault_clear_s(fault):
     cell = Cell(fault_clear_s=0.5, clear_time_s=1.0)
     cell.run(1.5)
-    cell.run(0.3, conditions=int(fault))
+    cell.run(0.3, fault_conditions=int(fault))
     # counted from the first frame without the condition: that one and the next four are < 0.5 s
     assert cell.run(0.5).fault_bits == fault
     t = cell.step()
@@ -314,7 +315,7 @@ def test_a_fault_clears_only_after_its_condition_is_gone_for_fault_clear_s(fault
 def test_after_an_image_fault_the_clear_time_runs_after_the_fault_cleared():
     cell = Cell(fault_clear_s=0.5, clear_time_s=1.0)
     cell.run(1.5)
-    cell.step(conditions=int(Fault.FROZEN_STREAM))
+    cell.step(fault_conditions=int(Fault.FROZEN_STREAM))
     cell.run(0.5)  # latch clears on the 5th clear frame
     assert cell.run(0.9).state == STOP
     assert cell.step().state == RUN
@@ -324,7 +325,7 @@ def test_a_fault_in_manual_mode_needs_a_reset_after_it_cleared():
     cell = Cell(restart="manual", fault_clear_s=0.5)
     cell.run(1.5)
     cell.step(commands=reset())
-    cell.step(conditions=int(Fault.DETECTOR_ERROR))
+    cell.step(fault_conditions=int(Fault.DETECTOR_ERROR))
     t = cell.run(3.0)
     assert t.fault_bits == 0 and t.state == STOP and t.flags & Flag.WAITING_FOR_RESET
     assert cell.step(commands=reset()).state == RUN
@@ -418,7 +419,7 @@ def test_an_empty_zone_set_is_a_config_error():
 
 def test_a_set_whose_zone_misses_the_frame_is_a_config_error():
     cell = Cell()
-    cell.logic.set_problems = {0: "zone set 0: zone(s) robot cover no pixel of the frame"}
+    cell.logic.set_problems({0: "zone set 0: zone(s) robot cover no pixel of the frame"})
     assert cell.step().fault_bits == Fault.CONFIG_ERROR
 
 

@@ -9,7 +9,7 @@ from gateway.commands import Commands
 from gateway.events import EventLog
 from gateway.faults import Fault
 from gateway.profile import SafetyConfig
-from gateway.safety import OCCUPANCY_FAULTS, SafetyLogic
+from gateway.safety import OCCUPANCY_FAULTS, Conditions, SafetyLogic
 from gateway.telegram import SafetyState, decode
 from gateway.zones import Occupancy, ZoneOccupancy, ZoneSpec
 
@@ -57,8 +57,8 @@ def test_safety_invariants_hold_over_any_history(config, steps):
         now += s["dt"]
         occ = None if s["unknown"] else occupancy(s["occupied"])
         n_events = len(events.recent)
-        t = logic.step(now, occupancy=occ, ready=s["ready"], conditions=s["fault"],
-                       commands=Commands(reset=s["reset"], reset_source="prop"))
+        t = logic.step(now, Conditions(occupancy=occ, ready=s["ready"], fault_conditions=s["fault"],
+                                       commands=Commands(reset=s["reset"], reset_source="prop")))
         new_events = [e["kind"] for e in events.recent[n_events:]]
         protective_occupied = occ is not None and bool(s["occupied"] & PROTECTIVE)
         if last_unsafe is None or protective_occupied or occ is None or not s["ready"] or s["fault"] & OCCUPANCY_FAULTS:
@@ -95,12 +95,11 @@ def test_safety_invariants_hold_over_any_history(config, steps):
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.tuples(st.sampled_from([0.05, 0.1, 0.3]), st.booleans()), min_size=1, max_size=60))
 def test_the_counter_never_repeats_consecutively_and_is_never_zero(steps):
-    logic = SafetyLogic(SafetyConfig(), [ZONES])
-    logic.counter = 65530
+    logic = SafetyLogic(SafetyConfig(), [ZONES], counter=65530)
     now, last = 0.0, None
     for dt, occupied in steps:
         now += dt
-        t = logic.step(now, occupancy=occupancy(frozenset({0} if occupied else ())), ready=True)
+        t = logic.step(now, Conditions(occupancy=occupancy(frozenset({0} if occupied else ())), ready=True))
         assert t.counter != 0 and t.counter != last
         last = t.counter
 
@@ -135,8 +134,8 @@ def test_while_switching_zone_sets_the_stricter_set_applies(switch_time_s, steps
     for s in steps:
         now += s["dt"]
         before = logic.active_set
-        t = logic.step(now, occupancy=two_set_occupancy(s["a"], s["b"]), ready=True,
-                       commands=Commands(zone_set=s["select"]))
+        t = logic.step(now, Conditions(occupancy=two_set_occupancy(s["a"], s["b"]), ready=True,
+                                       commands=Commands(zone_set=s["select"])))
         if logic.active_set != before:
             switched_at, previous_set = now, before
         active_occupied = (s["a"], s["b"])[logic.active_set] & PROTECTIVE_OF[logic.active_set]
@@ -166,10 +165,10 @@ def test_a_warning_edit_never_changes_protective_bits_and_a_protective_change_al
     for s in steps:
         now += s["dt"]
         occ = None if s["unknown"] else occupancy(s["occupied"])
-        kw = {"occupancy": occ, "ready": s["ready"], "conditions": s["fault"],
-              "commands": Commands(reset=s["reset"], reset_source="p")}
-        logic.step(now, **kw)
-        twin.step(now, **kw)
+        conditions = Conditions(occupancy=occ, ready=s["ready"], fault_conditions=s["fault"],
+                                commands=Commands(reset=s["reset"], reset_source="p"))
+        logic.step(now, conditions)
+        twin.step(now, conditions)
     now += 0.1
     if edit == "warning":
         layout = (ZONES[0], ZONES[1], MOVED_WARNING, ZONES[3])
@@ -178,8 +177,8 @@ def test_a_warning_edit_never_changes_protective_bits_and_a_protective_change_al
         logic.set_layouts([ZONES], now=now)
         logic.protective_change(now, "profile changed")
     occ = occupancy(frozenset())
-    t = logic.step(now, occupancy=occ, ready=True)
-    ref = twin.step(now, occupancy=occ, ready=True)
+    t = logic.step(now, Conditions(occupancy=occ, ready=True))
+    ref = twin.step(now, Conditions(occupancy=occ, ready=True))
     if edit == "warning":
         protective_bits = (1 << 0) | (1 << 1)
         assert t.zone_clear_bits & protective_bits == ref.zone_clear_bits & protective_bits
