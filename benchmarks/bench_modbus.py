@@ -22,10 +22,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from gateway.commands import CommandInbox  # noqa: E402
-from gateway.fieldbus.modbus import ModbusPublisher  # noqa: E402
+from gateway.fieldbus.modbus import ModbusConnection, ModbusPublisher  # noqa: E402
 from gateway.profile import load_profile  # noqa: E402
 from gateway.telegram import SafetyState, Telegram, TelegramError, decode, next_counter  # noqa: E402
+from gateway.view import GatewayCommands  # noqa: E402
 
 LATE_S = 0.010
 READ_BLOCK = struct.pack(">HHHBBHH", 0, 0, 6, 1, 4, 0, 28)  # MBAP (tid patched per request) + FC4 0..27
@@ -72,7 +72,7 @@ async def _client_worker(port: int, clients: int, seconds: float, interval: floa
 async def _serve(clients: int, seconds: float, rate: float, interval: float) -> tuple[dict, dict, dict]:
     sock_port = _free_port()
     profile = load_profile(data={"modbus": {"port": sock_port, "max_clients": max(16, clients + 1)}})
-    pub = ModbusPublisher(profile, CommandInbox())
+    pub = ModbusPublisher(profile, GatewayCommands())
     await pub.start()
     loop = asyncio.get_running_loop()
     ticks = {"due": 0, "run": 0, "late": 0, "dropped": 0, "lateness": []}
@@ -112,7 +112,7 @@ async def _serve(clients: int, seconds: float, rate: float, interval: float) -> 
     return json.loads(out), ticks, stats
 
 
-class _NullTransport:
+class _NullTransport(asyncio.Transport):
     """Stands in for the socket so that only the server's own work per request is timed."""
 
     def write(self, data: bytes) -> None:
@@ -127,13 +127,16 @@ class _NullTransport:
     def close(self) -> None:
         pass
 
+    def abort(self) -> None:
+        pass
+
 
 async def _cpu_per_request(n: int = 20000) -> tuple[float, float]:
     """µs of the server's Python per FC4 0-27 request and per refused request, without any socket."""
     profile = load_profile(data={"modbus": {"port": _free_port()}})
-    pub = ModbusPublisher(profile, CommandInbox())
+    pub = ModbusPublisher(profile, GatewayCommands())
     await pub.start()
-    conn = pub._servers[0].callback_new_connection()
+    conn = ModbusConnection(pub)  # framing, checks and answer, as for a socket's connection
     conn.connection_made(_NullTransport())
     figures = []
     for fc, count in ((4, 28), (4, 200)):
@@ -204,7 +207,7 @@ def _phase(args: argparse.Namespace, clients: int, interval_ms: float) -> None:
     print(f"modbus: {clients} clients x {args.seconds:g} s polling FC4 0-27 {cycle}, "
           f"telegrams at {args.rate:g} Hz (load average {load:.2f} on {os.cpu_count()} CPUs)")
     print(f"modbus: requests {result['requests']} in {result['elapsed']:.2f} s = {rps:.0f} requests/s; "
-          f"bad answers/CRC {result['error_count']}; server exceptions {stats['exceptions']}")
+          f"bad answers/CRC {result['error_count']}; server exceptions {stats.exceptions}")
     print(f"modbus: latency p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {max(lat_ms, default=0):.2f} ms, "
           f"mean {statistics.fmean(lat_ms) if lat_ms else 0:.2f} ms")
     print(f"modbus: publish ticks {ticks['run']} run of {ticks['due']} due; late (> {LATE_S * 1000:g} ms) "

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Literal
 
 from gateway import __version__
-from gateway.faults import FAULT_INFO, FAULTS, Fault
+from gateway.faults import FAULT_INFO, FAULTS, Fault, fault_names
 from gateway.profile import Profile
 from gateway.telegram import MAX_ZONES, REGISTER_COUNT, STATUS_BLOCK, Telegram
 
@@ -83,7 +83,7 @@ def _fault_point(bit: int) -> Point:
     except (KeyError, ValueError):
         return Point(Table.DISCRETE_INPUTS, 16 + bit, 1, f"fault_bit_{bit}", "R",
                      f"fault bit {bit} of input register 2 (reserved, reads 0)", 0, 1)
-    return Point(Table.DISCRETE_INPUTS, 16 + bit, 1, f"fault_{info.fault.name.lower()}", "R",
+    return Point(Table.DISCRETE_INPUTS, 16 + bit, 1, f"fault_{fault_names(info.fault)[0]}", "R",
                  f"1 = fault active: {info.title} (bit {bit} of input register 2)", 0, 1)
 
 
@@ -262,7 +262,7 @@ def markdown() -> str:
               "| bit | discrete input | name | meaning | remedy |", "|---|---|---|---|---|"]
     for info in FAULTS:
         bit = int(info.fault).bit_length() - 1
-        lines.append(f"| {bit} | {16 + bit} | `{info.fault.name.lower()}` ({info.title}) | {info.meaning} | "
+        lines.append(f"| {bit} | {16 + bit} | `{fault_names(info.fault)[0]}` ({info.title}) | {info.meaning} | "
                      f"{info.remedy} |")
     lines += ["", "Every active fault forces STOP. Bits not listed are reserved and read 0.", "", END_MARK]
     return "\n".join(lines) + "\n"

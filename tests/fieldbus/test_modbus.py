@@ -18,15 +18,17 @@ from gateway.commands import CommandInbox
 from gateway.events import EventLog
 from gateway.faults import Fault
 from gateway.fieldbus import register_map as rmap
+from gateway.fieldbus.mbap import MAX_PDU_SIZE, ModbusError, Probe, device_identification_pdu
 from gateway.fieldbus.modbus import (
     PRODUCT_CODE,
     VENDOR_NAME,
     ModbusPublisher,
+    ModbusStats,
     check_request,
-    run_to_completion,
 )
 from gateway.profile import ProfileError, load_profile
 from gateway.telegram import SafetyState, Telegram, TelegramError, decode, next_counter
+from gateway.view import GatewayCommands
 from tests.conftest import free_port, require_tool
 
 ZONES = [
@@ -52,7 +54,7 @@ async def serving(clock=None, **modbus):
     """A started ModbusPublisher with its inbox and event log; stopped afterwards."""
     profile = make_profile(**modbus)
     inbox, events = CommandInbox(), EventLog()
-    publisher = ModbusPublisher(profile, inbox, events, **({"clock": clock} if clock else {}))
+    publisher = ModbusPublisher(profile, GatewayCommands(inbox), events, **({"clock": clock} if clock else {}))
     await publisher.start()
     try:
         yield publisher, inbox, events
@@ -179,7 +181,7 @@ def test_a_read_never_mixes_two_telegrams_while_publishing_fast():
             await publisher
             for counters in results:
                 assert counters == sorted(counters)
-            assert pub.stats()["telegrams"] > 100
+            assert pub.stats().telegrams > 100
     run(scenario())
 
 
@@ -296,7 +298,7 @@ def test_writes_to_read_only_registers_get_illegal_data_address_and_change_nothi
             assert inbox.take().plc_lifesign is None
             refused = [e for e in events.recent if e["kind"] == "write_refused"]
             assert len(refused) == 1 and refused[0]["address"] == 9 and refused[0]["count"] == 1
-            assert pub.stats()["refused_writes"] == 4
+            assert pub.stats().refused_writes == 4
         # the three after the first, in one event when the interval ends (here: at stop)
         summary = [e for e in events.recent if e["kind"] == "write_refused"][-1]
         assert summary["count"] == 3 and summary["summary"] is True and summary["address"] == 7
@@ -325,7 +327,7 @@ def test_writes_from_a_peer_outside_write_allow_are_refused_and_logged(caplog):
             assert (await c.read_input_registers(0, count=28, device_id=1)).registers == telegram(3).registers()
             refused = [e for e in events.recent if e["kind"] == "write_refused"]
             assert len(refused) == 1 and refused[0]["reason"] == "peer not in modbus.write_allow"
-            assert pub.stats()["refused_writes"] == 3
+            assert pub.stats().refused_writes == 3
             connected = [e for e in events.recent if e["kind"] == "client_connected"]
             assert connected[0]["write_allowed"] is False
 
@@ -410,7 +412,7 @@ def test_a_client_sending_garbage_is_dropped_and_the_others_keep_being_served(ca
             assert decode((await c.read_input_registers(0, count=28, device_id=1)).registers).counter == 9
             dropped = [e for e in events.recent if e["kind"] == "client_dropped"]
             assert len(dropped) == 1 and "not Modbus TCP" in dropped[0]["reason"]
-            assert pub.stats()["dropped"] == 1
+            assert pub.stats().dropped == 1
 
     with caplog.at_level(logging.INFO, logger="gateway.fieldbus.modbus"):
         run(scenario())
@@ -439,10 +441,10 @@ def test_more_than_max_clients_are_refused_and_the_others_keep_working():
                 writer.close()
                 for c in (a, b):
                     assert not (await c.read_input_registers(0, count=28, device_id=1)).isError()
-                assert pub.stats()["clients"] == 2 and pub.stats()["rejected"] == 1
+                assert pub.stats().clients == 2 and pub.stats().rejected == 1
                 assert any(e["kind"] == "client_dropped" and "max_clients" in e["reason"] for e in events.recent)
             await asyncio.sleep(0.1)
-            assert pub.stats()["clients"] == 0
+            assert pub.stats().clients == 0
     run(scenario())
 
 
@@ -453,7 +455,7 @@ def test_a_silent_client_is_closed_after_the_idle_timeout():
             writer.write(mbap(struct.pack(">BHH", 4, 0, 1))[:5])  # a partial frame, then silence
             assert await asyncio.wait_for(reader.read(100), 5) == b""
             writer.close()
-            assert pub.stats()["idle_timeouts"] == 1
+            assert pub.stats().idle_timeouts == 1
             assert any(e["kind"] == "client_disconnected" and "idle" in e["reason"] for e in events.recent)
     run(scenario())
 
@@ -469,7 +471,7 @@ def test_stop_closes_clients_and_releases_the_port():
             assert pub.port == 0
             assert any(e["kind"] == "client_disconnected" and e["reason"] == "server stopped"
                        for e in events.recent)
-            again = ModbusPublisher(pub.profile, CommandInbox())
+            again = ModbusPublisher(pub.profile, GatewayCommands())
             await again.start()
             assert again.port == port
             await again.stop()
@@ -479,7 +481,7 @@ def test_stop_closes_clients_and_releases_the_port():
 def test_a_port_in_use_is_a_clear_error():
     async def scenario():
         async with serving() as (pub, _inbox, _events):
-            other = ModbusPublisher(pub.profile, CommandInbox())
+            other = ModbusPublisher(pub.profile, GatewayCommands())
             with pytest.raises(OSError, match=r"modbus\.port: cannot listen on 127\.0\.0\.1:\d+"):
                 await other.start()
     run(scenario())
@@ -488,7 +490,7 @@ def test_a_port_in_use_is_a_clear_error():
 def test_a_disabled_server_opens_no_port():
     async def scenario():
         profile = make_profile(enabled=False)
-        pub = ModbusPublisher(profile, CommandInbox())
+        pub = ModbusPublisher(profile, GatewayCommands())
         await pub.start()
         assert pub.port == 0
         with pytest.raises(OSError):
@@ -551,7 +553,7 @@ def test_tls_with_a_missing_certificate_is_a_clear_error(tmp_path):
     async def scenario():
         profile = make_profile(tls={"enabled": True, "port": free_port(), "certfile": str(tmp_path / "nope.pem"),
                                     "keyfile": str(tmp_path / "nope.key")})
-        pub = ModbusPublisher(profile, CommandInbox())
+        pub = ModbusPublisher(profile, GatewayCommands())
         with pytest.raises(ProfileError, match="modbus.tls.certfile"):
             await pub.start()
         await pub.stop()
@@ -582,7 +584,7 @@ def test_repeated_refused_writes_are_one_event_per_interval_with_the_count_and_f
             await c.write_register(9, 1, device_id=1)  # after a quiet interval: at once again
             refused = [e for e in events.recent if e["kind"] == "write_refused"]
             assert [e["count"] for e in refused] == [1, 4, 1, 1]
-            assert pub.stats()["refused_writes"] == 7
+            assert pub.stats().refused_writes == 7
 
     with caplog.at_level(logging.WARNING, logger="gateway.fieldbus.modbus"):
         run(scenario())
@@ -593,7 +595,7 @@ def test_repeated_refused_writes_are_one_event_per_interval_with_the_count_and_f
 def test_a_telegram_published_before_start_is_served_from_the_start():
     async def scenario():
         profile = make_profile()
-        pub = ModbusPublisher(profile, CommandInbox())
+        pub = ModbusPublisher(profile, GatewayCommands())
         pub.publish(telegram(77))
         await pub.start()
         try:
@@ -605,7 +607,7 @@ def test_a_telegram_published_before_start_is_served_from_the_start():
 
 
 def test_write_allow_matches_networks_and_ipv4_mapped_addresses():
-    pub = ModbusPublisher(make_profile(write_allow=["10.1.0.0/16", "::1/128"]), CommandInbox())
+    pub = ModbusPublisher(make_profile(write_allow=["10.1.0.0/16", "::1/128"]), GatewayCommands())
     assert pub.write_allowed("10.1.2.3") and pub.write_allowed("::ffff:10.1.2.3") and pub.write_allowed("::1")
     assert not pub.write_allowed("10.2.0.1") and not pub.write_allowed("127.0.0.1")
     assert not pub.write_allowed("not an address")
@@ -623,19 +625,44 @@ def test_a_client_with_more_than_16_requests_in_flight_is_dropped():
     run(scenario())
 
 
-def test_run_to_completion_returns_at_once_or_refuses_a_coroutine_that_waits():
-    async def immediate():
-        return 5
+def test_device_identification_objects_that_do_not_fit_one_pdu_are_announced_as_more_follows():
+    objects = {0: b"v" * 100, 1: b"p" * 100, 2: b"r" * 60}
+    pdu = device_identification_pdu(1, 0x82, objects)
+    assert len(pdu) <= MAX_PDU_SIZE
+    assert pdu[:7] == bytes([0x2B, 0x0E, 1, 0x82, 0xFF, 2, 2])  # more follows, from object 2; two objects
+    assert device_identification_pdu(1, 0x82, {0: b"v"})[4:7] == bytes([0, 0, 1])
 
-    async def waits():
-        await asyncio.sleep(0)
 
-    assert run_to_completion(immediate()) == 5
-
+def test_the_probe_reads_the_block_and_reports_exception_answers():
     async def scenario():
-        with pytest.raises(RuntimeError, match="suspended"):
-            run_to_completion(waits())
+        async with serving() as (pub, _inbox, _events):
+            pub.publish(telegram(31))
+
+            def probe() -> tuple[list[int], int]:
+                with Probe("127.0.0.1", pub.port, unit=1, timeout=3) as p:
+                    block = p.read_registers(0, 28)
+                    try:
+                        p.read_registers(60, 10)
+                    except ModbusError as err:
+                        return block, err.code
+                return block, 0
+            block, code = await asyncio.to_thread(probe)
+            assert block == telegram(31).registers() and code == 2
     run(scenario())
+
+
+def test_the_publisher_is_built_from_a_context_and_its_stats_are_a_dataclass():
+    from gateway.plugins import load
+    from gateway.publisher import PUBLISHERS, PublisherContext
+
+    profile = make_profile()
+    commands = GatewayCommands(CommandInbox())
+    context = PublisherContext(profile, commands, EventLog(), view=None)  # type: ignore[arg-type]
+    pub = load(PUBLISHERS["modbus"].target).from_context(context)
+    assert isinstance(pub, ModbusPublisher) and pub.commands is commands
+    stats = pub.stats()
+    assert isinstance(stats, ModbusStats) and stats.as_dict()["clients"] == 0
+    assert pub.linger_s() == 0.0
 
 
 # --- teach-in, registers 28-63, device identification streams, max_clients, linger -------------------------
@@ -653,7 +680,7 @@ def test_coils_2_and_3_request_a_teach_in_start_and_cancel_on_rising_edges():
             await c.write_coils(2, [False, False], device_id=1)
             await c.write_coils(2, [True, False], device_id=1)
             assert inbox.take().teach == "start"
-            assert pub.stats()["teach_requests"] == 3
+            assert pub.stats().teach_requests == 3
     run(scenario())
 
 
@@ -728,7 +755,7 @@ def test_an_idle_connection_of_the_same_host_makes_room_for_a_new_one():
                 await asyncio.sleep(0.05)
                 async with client(pub.port) as fresh:
                     assert not (await fresh.read_input_registers(0, count=28, device_id=1)).isError()
-                    assert pub.stats()["evicted"] == 1 and pub.stats()["clients"] == 2
+                    assert pub.stats().evicted == 1 and pub.stats().clients == 2
                     assert not (await a.read_input_registers(0, count=1, device_id=1)).isError()
                 assert any(e["kind"] == "client_disconnected" and "evicted" in e["reason"] for e in events.recent)
     run(scenario())
@@ -751,7 +778,7 @@ def test_read_only_clients_cannot_take_the_slot_kept_for_write_allow_hosts():
                 assert not (await plc.write_register(0, 5, device_id=1)).isError()
             for w in (w1, w2):
                 w.close()
-            assert pub.stats()["rejected"] == 1
+            assert pub.stats().rejected == 1
     run(scenario())
 
 

@@ -18,6 +18,7 @@ from gateway.fieldbus import register_map as rmap
 from gateway.fieldbus.modbus import SUPPORTED_FUNCTIONS, ModbusPublisher
 from gateway.profile import DetectorConfig, ModbusConfig, SafetyConfig
 from gateway.telegram import REGISTER_COUNT, STATUS_BLOCK
+from gateway.view import GatewayCommands
 from tests.conftest import ROOT, require_tool
 from tests.fieldbus.test_modbus import make_profile, run, serving, telegram
 
@@ -95,8 +96,8 @@ def test_the_documented_function_codes_are_the_served_ones():
 
 def test_every_stats_counter_is_documented():
     text = doc_text()
-    stats = ModbusPublisher(make_profile(), None).stats()  # type: ignore[arg-type]
-    for key in stats:
+    stats = ModbusPublisher(make_profile(), GatewayCommands()).stats()
+    for key in stats.as_dict():
         assert f"`{key}`" in text, key
 
 

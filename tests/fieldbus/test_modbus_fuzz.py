@@ -180,12 +180,12 @@ def test_fuzzing_never_crashes_the_server_and_a_polling_client_never_misses_an_a
             assert misses == 0 and answers > 50
             assert sum(f.dropped for f in fuzzers) > 100
             stats = pub.stats()
-            assert stats["requests"] >= sum(f.answered for f in fuzzers) + answers
+            assert stats.requests >= sum(f.answered for f in fuzzers) + answers
             # still serving, and every fuzz connection is gone
             async with client(pub.port) as c:
                 assert not (await c.read_input_registers(0, count=28, device_id=1)).isError()
             await asyncio.sleep(0.2)
-            assert pub.stats()["clients"] == 0
+            assert pub.stats().clients == 0
 
     with caplog.at_level(logging.WARNING):
         run(scenario(), timeout=120)

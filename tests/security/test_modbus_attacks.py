@@ -100,7 +100,7 @@ def test_20000_refused_writes_leave_every_safety_event_readable(tmp_path: Path, 
             await wait_for(client, lambda t: t.state == SafetyState.RUN)
             assert await flood_refused_writes(profile.modbus.port, 20_000) == 20_000
             stats = gw.publisher("modbus").stats()
-            assert stats["refused_writes"] == 20_001  # and the zone set 9 above
+            assert stats.refused_writes == 20_001  # and the zone set 9 above
             t = await block(client)
             assert t.state == SafetyState.RUN  # the flood changed nothing
             recent = [e["kind"] for e in gw.events.recent]
@@ -129,7 +129,7 @@ def test_idle_connections_of_an_attacker_do_not_lock_the_plc_out():
                 reader, writer = await asyncio.open_connection("127.0.0.1", pub.port, local_addr=(ATTACKER, 0))
                 idle.append((reader, writer))
             await asyncio.sleep(0.1)
-            assert pub.stats()["clients"] == 3  # the fourth slot is kept for the write_allow hosts
+            assert pub.stats().clients == 3  # the fourth slot is kept for the write_allow hosts
             plc = AsyncModbusTcpClient("127.0.0.1", port=pub.port, timeout=3, retries=0)
             assert await plc.connect()
             assert not (await plc.read_input_registers(0, count=28, device_id=1)).isError()
@@ -139,7 +139,7 @@ def test_idle_connections_of_an_attacker_do_not_lock_the_plc_out():
             again = AsyncModbusTcpClient("127.0.0.1", port=pub.port, timeout=3, retries=0)
             assert await again.connect()
             assert not (await again.read_input_registers(0, count=28, device_id=1)).isError()
-            assert pub.stats()["evicted"] >= 1
+            assert pub.stats().evicted >= 1
             plc.close()
             again.close()
             for _reader, writer in idle:
@@ -155,7 +155,7 @@ def test_a_connection_flood_over_max_clients_is_a_few_log_lines_and_events(caplo
                 reader, writer = await asyncio.open_connection("127.0.0.1", pub.port)
                 assert await asyncio.wait_for(reader.read(10), 3) == b""
                 writer.close()
-            assert pub.stats()["rejected"] == 200
+            assert pub.stats().rejected == 200
             dropped = [e for e in events.recent if e["kind"] == "client_dropped"]
             assert len(dropped) <= 2 and dropped[0]["count"] == 1
             for _reader, writer in keep:
