@@ -2,15 +2,17 @@
 never the protective path (docs/plant.md, docs/safety.md).
 
 The server runs in a child process (`python -m gateway.fieldbus.opcua serve FD`, its own interpreter and
-GIL), so encryption, session handling and slow clients never take CPU time from the frame loop's thread (a
-thread did: its GIL hand-overs cost the frame loop milliseconds, benchmarks/bench_plant.py). `publish()`
-only stores the telegram (O(1): no system call, no lock); a sender thread looks for it every 5 ms and writes
-JSON lines into a socketpair to the child; when it falls behind, telegrams are coalesced (the newest wins). The child writes only the values that changed, so a
-subscription sees every telegram's change within its publishing interval. Method calls (Reset,
-SelectZoneSet, RequestFfc, StartTeachIn, CancelTeachIn) come back over the socket: the precondition check
-and the CommandInbox write run on the frame loop, in one step, and answer Status + Reason like the web API
-(the same words as Pipeline.reset_refusal/teach_refusal). The child ends when the gateway sends `stop` or
-goes away (EOF).
+GIL, at a lower CPU priority: nice +10), so encryption, session handling and slow clients never take CPU
+time from the frame loop (a thread did: its GIL hand-overs cost the frame loop milliseconds,
+benchmarks/bench_plant.py). `publish()` only stores the telegram and schedules one write for the loop
+iteration (O(1)); the write is a JSON line into a non-blocking socketpair, at most one per loop iteration
+(the newest telegram wins), and no thread of ours wakes up in the gateway process for it: every extra
+thread that wants the GIL can make the frame loop wait for the OS to schedule that thread. The child
+writes only the values that changed, so a subscription sees every telegram's change within its publishing
+interval. Method calls (Reset, SelectZoneSet, RequestFfc, StartTeachIn, CancelTeachIn) come back over the
+socket: the precondition check and the command run on the frame loop, in one step, through
+`GatewayCommands` (`reset_refusal()` / `teach_refusal()`: the same words as Modbus and the web API) and
+answer Status + Reason. The child ends when the gateway sends `stop` or goes away (EOF).
 
 Security: policy None only on a loopback host (profile check); Basic256Sha256 and Aes256Sha256RsaPss with
 SignAndEncrypt using a self-signed application certificate made on first start under opcua.cert_dir
@@ -40,8 +42,9 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from asyncua import Server, ua
 from asyncua.crypto.cert_gen import setup_self_signed_certificate
@@ -53,12 +56,13 @@ from cryptography import x509
 from cryptography.hazmat.primitives.serialization import Encoding
 from cryptography.x509.oid import ExtendedKeyUsageOID
 
-from gateway.commands import CommandInbox
 from gateway.events import EventLog
 from gateway.fieldbus import opcua_model as model
 from gateway.fieldbus import plant
-from gateway.profile import OpcuaConfig, Profile, _is_loopback
+from gateway.profile import OpcuaConfig, Profile, is_loopback
+from gateway.publisher import PublisherContext
 from gateway.telegram import SafetyState, Telegram
+from gateway.view import GatewayCommands, PublisherStats
 
 log = logging.getLogger(__name__)
 
@@ -69,8 +73,8 @@ POLICIES = {
 }
 LINGER_S = 0.25  # the final STOP reaches a subscription with a publishing interval up to this
 START_TIMEOUT_S = 60.0  # first start makes an RSA key (a second or two on a small CPU)
-SENDER_POLL_S = 0.005  # the sender thread looks for a new telegram this often (well within one frame)
-MAX_QUEUED = 10_000  # events/answers waiting for the sender thread; beyond, dropped and counted
+MAX_BUFFERED = 4 * 1024 * 1024  # bytes the server process has not read yet; beyond, messages are dropped
+SERVER_NICE = 10  # the server process yields the CPU to the frame loop (and to the Modbus/CANopen servers)
 LINE_LIMIT = 4 * 1024 * 1024  # one message on the pipe (a profile is the largest)
 SCRYPT_N, SCRYPT_R, SCRYPT_P = 2**14, 8, 1
 
@@ -121,9 +125,15 @@ class _Users(UserManager):
         return None
 
 
-_CALL_OR_WRITE = {ua.NodeId(ua.ObjectIds.CallRequest_Encoding_DefaultBinary),
-                  ua.NodeId(ua.ObjectIds.WriteRequest_Encoding_DefaultBinary)}
-_ADMIN = {ua.NodeId(i) for i in (ua.ObjectIds.AddNodesRequest_Encoding_DefaultBinary,
+def node_id(identifier: int | str, namespace: int = 0) -> ua.NodeId:
+    """A numeric or string node id (asyncua types the fields with its own int/str subclasses)."""
+    ident = ua.String(identifier) if isinstance(identifier, str) else ua.Int32(identifier)
+    return ua.NodeId(ident, ua.Int16(namespace))
+
+
+_CALL_OR_WRITE = {node_id(ua.ObjectIds.CallRequest_Encoding_DefaultBinary),
+                  node_id(ua.ObjectIds.WriteRequest_Encoding_DefaultBinary)}
+_ADMIN = {node_id(i) for i in (ua.ObjectIds.AddNodesRequest_Encoding_DefaultBinary,
                                  ua.ObjectIds.DeleteNodesRequest_Encoding_DefaultBinary,
                                  ua.ObjectIds.AddReferencesRequest_Encoding_DefaultBinary,
                                  ua.ObjectIds.DeleteReferencesRequest_Encoding_DefaultBinary,
@@ -153,7 +163,7 @@ def policies(config: OpcuaConfig) -> list[str]:
     if config.security is not None:
         return list(dict.fromkeys(config.security))
     names = ["Basic256Sha256", "Aes256Sha256RsaPss"]
-    return (["None"] + names) if _is_loopback(config.host) else names
+    return (["None"] + names) if is_loopback(config.host) else names
 
 
 def application_uri(ident: plant.Identity) -> str:
@@ -212,7 +222,7 @@ async def build(server: Server, profile: Profile, idx: int) -> tuple[dict[str, u
 
     async def add(parent, obj: model.ObjDef, prefix: str):
         path = f"{prefix}.{obj.name}" if prefix else obj.name
-        nid = ua.NodeId(path, idx)
+        nid = node_id(path, idx)
         if obj.folder:
             node = await parent.add_folder(nid, ua.QualifiedName(obj.name, idx))
         else:
@@ -223,7 +233,7 @@ async def build(server: Server, profile: Profile, idx: int) -> tuple[dict[str, u
             vpath = f"{path}.{v.name}"
             vt = ua.VariantType[v.vtype]
             initial = [] if v.array else _initial(vt)
-            var = await node.add_variable(ua.NodeId(vpath, idx), ua.QualifiedName(v.name, idx),
+            var = await node.add_variable(node_id(vpath, idx), ua.QualifiedName(v.name, idx),
                                           ua.Variant(initial, vt), varianttype=vt)
             if v.array:
                 await var.write_value_rank(1)
@@ -285,7 +295,7 @@ async def export_nodeset(path: str | Path, profile: Profile | None = None) -> No
     idx = await server.register_namespace(model.NAMESPACE_URI)
     _, methods, _ = await build(server, profile, idx)
     for mpath, (node, m) in methods.items():
-        await node.add_method(ua.NodeId(mpath, idx), ua.QualifiedName(m.name, idx), _never,
+        await node.add_method(node_id(mpath, idx), ua.QualifiedName(m.name, idx), _never,
                               [_argument(a) for a in m.inputs], [_argument(a) for a in model.RESULT_ARGS])
     await server.create_custom_event_type(idx, model.EVENT_TYPE, ua.ObjectIds.BaseEventType,
                                           [(n, ua.VariantType[t]) for n, t, _ in model.EVENT_FIELDS])
@@ -298,42 +308,60 @@ async def _never(parent, *args):
 
 # --- the publisher ----------------------------------------------------------------------------------------
 
+@dataclass(frozen=True, slots=True)
+class OpcuaStats(PublisherStats):
+    """Counters of the OPC UA publisher (this process) and of its server process (reported once a second)."""
+
+    telegrams: int = 0  # telegrams published to us
+    telegrams_skipped: int = 0  # coalesced: a newer one came before it was sent (at most one per frame is sent)
+    events: int = 0  # event-log entries forwarded
+    method_calls: int = 0
+    methods_refused: int = 0
+    messages_dropped: int = 0  # the server process did not read for MAX_BUFFERED bytes
+    value_writes: int = 0  # server process: variable values written (only what changed)
+    events_sent: int = 0  # server process: OPC UA events triggered
+    methods_bad_arguments: int = 0
+    user_refusals: int = 0
+    certificates_refused: int = 0
+
+
 class OpcuaPublisher:
     """Serves the gateway's information model over OPC UA from a child process (its own interpreter and
     GIL: encryption, sessions and slow clients cannot take CPU time from the frame loop's thread)."""
 
     name = "opcua"
 
-    def __init__(self, profile: Profile, inbox: CommandInbox, events: EventLog | None = None) -> None:
+    def __init__(self, profile: Profile, commands: GatewayCommands | None = None,
+                 events: EventLog | None = None) -> None:
         self.profile = profile
         self.config = profile.opcua
-        self.inbox = inbox
+        self.commands = commands if commands is not None else GatewayCommands()
         self.events = events
-        # set by the runtime (Pipeline.reset_refusal / teach_refusal): "" = it would be accepted now
-        self.reset_refusal: Callable[[], str] | None = None
-        self.teach_refusal: Callable[[], str] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._proc: subprocess.Popen | None = None
-        self._out: socket.socket | None = None
+        self._loop_thread = 0
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._writer: asyncio.StreamWriter | None = None  # to the server process, written on the loop only
         self._reader_writer: asyncio.StreamWriter | None = None
-        self._reader_task: asyncio.Task | None = None
-        self._sender: threading.Thread | None = None
-        self._outq: deque[dict] = deque()
+        self._reader_task: asyncio.Task[None] | None = None
         self._latest: Telegram | None = None
-        self._wake = threading.Event()
+        self._flush_scheduled = False
         self._running = False
-        self._closing = False
-        self._child_stats: dict = {}
-        self._stats = {key: 0 for key in ("telegrams", "telegrams_skipped", "events", "method_calls",
-                                          "methods_refused", "messages_dropped")}
-        self.port = 0
+        self._child_stats: dict[str, int] = {}
+        self._counts = dict.fromkeys(("telegrams", "telegrams_skipped", "events", "method_calls",
+                                      "methods_refused", "messages_dropped"), 0)
+        self.port = 0  # the port listened on, once started
 
-    # -- runtime interface --
+    @classmethod
+    def from_context(cls, context: PublisherContext) -> OpcuaPublisher:
+        return cls(context.profile, context.commands, context.events)
+
+    # -- the publisher interface --
     async def start(self) -> None:
         if not self.config.enabled:
             return
         self._loop = asyncio.get_running_loop()
-        to_child, child_in = socket.socketpair()  # gateway -> server: written by the sender thread only
+        self._loop_thread = threading.get_ident()
+        to_child, child_in = socket.socketpair()  # gateway -> server: written on the frame loop, non-blocking
         from_child, child_out = socket.socketpair()  # server -> gateway: read on the frame loop
         fds = (child_in.fileno(), child_out.fileno())
         try:
@@ -342,11 +370,8 @@ class OpcuaPublisher:
         finally:
             child_in.close()
             child_out.close()
-        self._out = to_child
-        self._sender = threading.Thread(target=self._send_loop, name="opcua-sender", daemon=True)
-        self._sender.start()
-        reader, writer = await asyncio.open_unix_connection(sock=from_child, limit=LINE_LIMIT)
-        self._reader_writer = writer
+        _, self._writer = await asyncio.open_unix_connection(sock=to_child)
+        reader, self._reader_writer = await asyncio.open_unix_connection(sock=from_child, limit=LINE_LIMIT)
         self._send({"profile": self.profile.model_dump(mode="json")})
         try:
             line = await asyncio.wait_for(reader.readline(), START_TIMEOUT_S)
@@ -360,19 +385,22 @@ class OpcuaPublisher:
         self._running = True
         self._reader_task = asyncio.create_task(self._read(reader))
         if self.events is not None:
-            self.events.listeners.append(self._on_event)
+            self.events.add_listener(self._on_event)
         log.info("opcua: listening on opc.tcp://%s:%d/thermal-gateway/ (policies %s; server process %d)",
                  self.config.host, self.port, ", ".join(policies(self.config)), self._proc.pid)
 
     def publish(self, telegram: Telegram) -> None:
-        """Keep the newest telegram and wake the sender thread (O(1), no system call on the frame loop: a
-        socket write there would hand the GIL to other threads for up to a switch interval)."""
+        """Keep the newest telegram; it is encoded and written once per loop iteration, after every publisher
+        has had this telegram (so never before the Modbus registers change). O(1) here."""
         if not self._running:
             return
+        self._counts["telegrams"] += 1
         if self._latest is not None:
-            self._stats["telegrams_skipped"] += 1  # the sender had not taken the previous one yet
-        self._latest = telegram  # the sender thread polls (no Event.set: its lock hand-over cost up to 3 ms)
-        self._stats["telegrams"] += 1
+            self._counts["telegrams_skipped"] += 1  # two in one loop iteration (a watchdog STOP and a frame)
+        self._latest = telegram
+        if not self._flush_scheduled and self._loop is not None:
+            self._flush_scheduled = True
+            self._loop.call_soon(self._flush)
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile  # zone names of the active set follow with the next telegram
@@ -382,15 +410,15 @@ class OpcuaPublisher:
         return LINGER_S if self._running else 0.0
 
     async def stop(self) -> None:
-        if self.events is not None and self._on_event in self.events.listeners:
-            self.events.listeners.remove(self._on_event)
+        if self.events is not None:
+            self.events.remove_listener(self._on_event)
         self._running = False
+        self._flush()  # the final STOP
         self._send({"stop": True})
-        self._closing = True
-        self._wake.set()
-        if self._sender is not None:
-            await asyncio.to_thread(self._sender.join, 3.0)
-            self._sender = None
+        writer = self._writer
+        if writer is not None:
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(writer.drain(), 3.0)
         proc = self._proc
         if proc is not None:
             try:
@@ -404,45 +432,49 @@ class OpcuaPublisher:
             with contextlib.suppress(BaseException):
                 await self._reader_task
             self._reader_task = None
-        for closable in (self._reader_writer, self._out):
+        for closable in (self._reader_writer, self._writer):
             if closable is not None:
                 with contextlib.suppress(Exception):
                     closable.close()
-        self._reader_writer = self._out = None
+        self._reader_writer = self._writer = None
 
-    def stats(self) -> dict:
-        return {**self._stats, **self._child_stats}
+    def stats(self) -> OpcuaStats:
+        return OpcuaStats(**self._counts, **self._child_stats)
 
-    # -- the pipe to the server process --
-    def _send(self, message: dict) -> None:
-        """Queue a message for the server process (any thread; the sender thread writes it)."""
-        if len(self._outq) >= MAX_QUEUED:
-            self._stats["messages_dropped"] += 1
+    # -- the socket to the server process (frame loop only) --
+    def _flush(self) -> None:
+        """Write the newest telegram (one per loop iteration at most); a server process that does not read
+        keeps only the newest (counted as skipped), never a growing backlog."""
+        self._flush_scheduled = False
+        t = self._latest
+        if t is None:
             return
-        self._outq.append(message)  # deque.append is atomic; the sender thread polls
+        writer = self._writer
+        if writer is None or writer.transport.is_closing():
+            self._latest = None
+            return
+        if writer.transport.get_write_buffer_size() > MAX_BUFFERED:
+            return  # kept: the next publish (or stop) tries again
+        self._latest = None
+        writer.write(_line({"t": _telegram_json(t)}))
 
-    def _send_loop(self) -> None:
-        sock = self._out
-        while sock is not None:
-            if self._wake.wait(SENDER_POLL_S):  # set only by stop()
-                self._wake.clear()
-            lines = []
-            while self._outq:
-                lines.append(json.dumps(self._outq.popleft(), default=str, separators=(",", ":")))
-            t, self._latest = self._latest, None
-            if t is not None:
-                lines.append(json.dumps({"t": _telegram_json(t)}, separators=(",", ":")))
-            if lines:
-                try:
-                    sock.sendall(("\n".join(lines) + "\n").encode("utf-8"))
-                except OSError:
-                    return  # the server process is gone; _read logs it
-            if self._closing and not self._outq:
-                return
+    def _send(self, message: dict[str, Any]) -> None:
+        """Queue a message for the server process (frame loop only)."""
+        writer = self._writer
+        if writer is None or writer.transport.is_closing():
+            return
+        if writer.transport.get_write_buffer_size() > MAX_BUFFERED:
+            self._counts["messages_dropped"] += 1
+            return
+        writer.write(_line(message))
 
-    def _on_event(self, event: dict) -> None:
-        self._stats["events"] += 1
-        self._send({"e": event})
+    def _on_event(self, event: dict[str, Any]) -> None:
+        self._counts["events"] += 1
+        if threading.get_ident() == self._loop_thread:
+            self._send({"e": event})
+        elif self._loop is not None:  # an event emitted by another thread (the capture thread)
+            with contextlib.suppress(RuntimeError):  # the loop has closed
+                self._loop.call_soon_threadsafe(self._send, {"e": event})
 
     async def _read(self, reader: asyncio.StreamReader) -> None:
         while True:
@@ -456,54 +488,65 @@ class OpcuaPublisher:
                 msg = json.loads(line)
             except ValueError:
                 continue
+            if not isinstance(msg, dict):
+                continue
             if "m" in msg:
-                self._stats["method_calls"] += 1
+                self._counts["method_calls"] += 1
                 try:
-                    status, reason = self._command(str(msg.get("name")), list(msg.get("values") or []))
+                    status, reason = self.answer_method(str(msg.get("name")), list(msg.get("values") or []))
                 except Exception as err:  # a bug in a command must answer, not hang the client
                     log.exception("opcua: method %s failed", msg.get("name"))
                     status, reason = ua.StatusCodes.BadInternalError, f"{type(err).__name__}"
                 if status != ua.StatusCodes.Good:
-                    self._stats["methods_refused"] += 1
+                    self._counts["methods_refused"] += 1
                 self._send({"r": msg["m"], "status": int(status), "reason": reason})
             elif "stats" in msg and isinstance(msg["stats"], dict):
-                self._child_stats = {k: v for k, v in msg["stats"].items() if isinstance(v, int | float)}
+                self._child_stats = {k: int(v) for k, v in msg["stats"].items()
+                                     if k in _CHILD_STATS and isinstance(v, int)}
         if self._running:
             log.error("opcua: the server process ended (exit %s); OPC UA is unavailable",
                       self._proc.poll() if self._proc else "?")
 
-    def _command(self, name: str, values: list) -> tuple[int, str]:
-        """One method, on the frame loop: the same preconditions and refusal reasons as Modbus and the web."""
+    def answer_method(self, name: str, values: list[Any]) -> tuple[int, str]:
+        """One method call, on the frame loop: the same preconditions and refusal reasons as Modbus and the
+        web page (GatewayCommands.reset_refusal / teach_refusal); returns (status code, reason)."""
         source = "opcua"
         if name == "Reset":
-            refusal = self.reset_refusal() if callable(self.reset_refusal) else ""
+            refusal = self.commands.reset_refusal()
             if refusal:
                 return ua.StatusCodes.BadInvalidState, refusal
-            self.inbox.request_reset(source)
+            self.commands.request_reset(source)
             return ua.StatusCodes.Good, ""
         if name == "SelectZoneSet":
             index = int(values[0])
             count = len(self.profile.zone_set_list())
-            self.inbox.select_zone_set(index, source)  # an unknown set is forwarded too: CONFIG_ERROR (STOP)
+            self.commands.select_zone_set(index, source)  # an unknown set is forwarded too: CONFIG_ERROR (STOP)
             if not 0 <= index < count:
                 return ua.StatusCodes.BadOutOfRange, f"zone set {index} does not exist (0..{count - 1})"
             return ua.StatusCodes.Good, ""
         if name == "RequestFfc":
-            self.inbox.request_ffc(source)
+            self.commands.request_ffc(source)
             return ua.StatusCodes.Good, ""
         if name == "StartTeachIn":
             if values[0] is not True:
                 return ua.StatusCodes.BadInvalidArgument, ("ConfirmEmpty: a teach-in needs the confirmation that "
                                                            "the cell is empty and the machinery runs its normal cycle")
-            refusal = self.teach_refusal() if callable(self.teach_refusal) else ""
+            refusal = self.commands.teach_refusal()
             if refusal:
                 return ua.StatusCodes.BadInvalidState, refusal
-            self.inbox.request_teach("start", source)
+            self.commands.request_teach("start", source)
             return ua.StatusCodes.Good, ""
         if name == "CancelTeachIn":
-            self.inbox.request_teach("cancel", source)
+            self.commands.request_teach("cancel", source)
             return ua.StatusCodes.Good, ""
         return ua.StatusCodes.BadMethodInvalid, f"unknown method {name}"
+
+
+_CHILD_STATS = ("value_writes", "events_sent", "methods_bad_arguments", "user_refusals", "certificates_refused")
+
+
+def _line(message: dict[str, Any]) -> bytes:
+    return json.dumps(message, default=str, separators=(",", ":")).encode("utf-8") + b"\n"
 
 
 def _telegram_json(t: Telegram) -> dict:
@@ -632,7 +675,7 @@ class ServerProcess:
     async def _build(self):
         cfg = self.config
         server = await make_server(self.profile)
-        self.users = server.iserver.user_manager  # type: ignore[assignment]
+        self.users = server.iserver.user_manager
         server.iserver.max_subscriptions = cfg.max_subscriptions  # public attribute: BadTooManySubscriptions
         offered = policies(cfg)
         if any(p != "None" for p in offered):
@@ -648,7 +691,7 @@ class ServerProcess:
             await server.load_private_key(str(key))
             self.validator = _Validator(directory)
             await self.validator.load()
-            server.set_certificate_validator(self.validator)  # type: ignore[arg-type]
+            server.set_certificate_validator(self.validator)
         server.set_security_policy([POLICIES[p] for p in offered], permission_ruleset=_Rules())
         tokens: list[type] = [ua.UserNameIdentityToken]
         if cfg.anonymous:
@@ -657,7 +700,7 @@ class ServerProcess:
         idx = await server.register_namespace(model.NAMESPACE_URI)
         nodes, methods, root = await build(server, self.profile, idx)
         for mpath, (node, m) in methods.items():
-            await node.add_method(ua.NodeId(mpath, idx), ua.QualifiedName(m.name, idx), self._method_handler(m),
+            await node.add_method(node_id(mpath, idx), ua.QualifiedName(m.name, idx), self._method_handler(m),
                                   [_argument(a) for a in m.inputs], [_argument(a) for a in model.RESULT_ARGS])
         etype = await server.create_custom_event_type(
             idx, model.EVENT_TYPE, ua.ObjectIds.BaseEventType,
@@ -757,6 +800,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("fd_out", type=int)
     args = parser.parse_args(argv)
     if args.cmd == "serve":
+        with contextlib.suppress(OSError):  # information only: the frame loop's process comes first
+            os.nice(SERVER_NICE)
         # the gateway ends us (a "stop" message, or EOF when it dies): signals to the whole group (Ctrl-C,
         # systemd's SIGTERM) must not cut the final STOP short
         signal.signal(signal.SIGINT, signal.SIG_IGN)

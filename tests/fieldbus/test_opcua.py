@@ -239,19 +239,18 @@ def test_method_commands_use_the_pipeline_refusals_and_the_inbox() -> None:
     from gateway.commands import CommandInbox
     from gateway.fieldbus.opcua import OpcuaPublisher
     from gateway.profile import Profile
+    from gateway.view import GatewayCommands
 
     inbox = CommandInbox()
-    pub = OpcuaPublisher(Profile(), inbox)
     refusal = ["fault active: camera_lost"]
-    pub.reset_refusal = lambda: refusal[0]
-    pub.teach_refusal = lambda: ""
-    assert pub._command("Reset", []) == (ua.StatusCodes.BadInvalidState, "fault active: camera_lost")
+    pub = OpcuaPublisher(Profile(), GatewayCommands(inbox, reset_refusal=lambda: refusal[0]))
+    assert pub.answer_method("Reset", []) == (ua.StatusCodes.BadInvalidState, "fault active: camera_lost")
     assert not inbox.take().reset
     refusal[0] = ""
-    assert pub._command("Reset", []) == (ua.StatusCodes.Good, "")
+    assert pub.answer_method("Reset", []) == (ua.StatusCodes.Good, "")
     cmds = inbox.take()
     assert cmds.reset and cmds.reset_source == "opcua"
-    assert pub._command("SelectZoneSet", [3])[0] == ua.StatusCodes.BadOutOfRange
+    assert pub.answer_method("SelectZoneSet", [3])[0] == ua.StatusCodes.BadOutOfRange
     assert inbox.take().zone_set == 3
-    assert pub._command("StartTeachIn", [True]) == (ua.StatusCodes.Good, "")
+    assert pub.answer_method("StartTeachIn", [True]) == (ua.StatusCodes.Good, "")
     assert inbox.take().teach == "start"
