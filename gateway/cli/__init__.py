@@ -63,7 +63,7 @@ HANDLERS: dict[str, str] = {
     "check": "gateway.cli.check:cmd_check",
     "eval": "gateway.cli.eval:cmd_eval",
     "record": "gateway.cli.record:cmd_record",
-    "eds": "gateway.fieldbus.canopen:cmd_eds",
+    "eds": "gateway.cli.eds:cmd_eds",
     "events": "gateway.cli.events:cmd_events",
     "devices": "gateway.sources.purethermal:cmd_devices",
     "health": "gateway.web.server:cmd_health",

@@ -1,7 +1,7 @@
 """docs/canopen.md's generated blocks: profile keys, PDO mappings, EMCY codes and the object dictionary.
 
 Everything comes from the one source each: CanopenConfig, the EDS written from gateway/fieldbus/od.py, and
-the fault table. `python -m gateway.fieldbus.canopen --write-doc docs/canopen.md` rewrites the blocks;
+the fault table. `python -m gateway.fieldbus.canopen_doc --write-doc docs/canopen.md` rewrites the blocks;
 tests/fieldbus/test_canopen_eds.py fails when the file drifts.
 """
 
@@ -18,11 +18,10 @@ from canopen import objectdictionary
 from gateway import __version__
 from gateway.faults import FAULTS, error_register
 from gateway.fieldbus import emcy, pdo
-from gateway.fieldbus.od import OBJECT_BY_INDEX, TYPE_NAMES, eds_path, load_object_dictionary
+from gateway.fieldbus.eds import eds_path, load_object_dictionary, od_variable
+from gateway.fieldbus.od import OBJECT_BY_INDEX, RPDO1_COMM, RPDO1_MAP, TPDO_COMM, TPDO_MAP, TYPE_NAMES
 
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "canopen.md"
-TPDO_COMM = (0x1800, 0x1801)
-TPDO_MAP = (0x1A00, 0x1A01)
 
 
 def _doc_od() -> str:
@@ -33,25 +32,24 @@ def _doc_od() -> str:
 
     def row(var: objectdictionary.ODVariable, raw_var: objectdictionary.ODVariable, sub: str) -> None:
         default = getattr(raw_var, "default_raw", None) or ""
-        lines.append(f"| 0x{var.index:04X} | {sub} | {var.name} | {TYPE_NAMES.get(var.data_type, hex(var.data_type))}"
+        lines.append(f"| 0x{var.index:04X} | {sub} | {var.name} | {TYPE_NAMES.get(var.data_type or 0, hex(var.data_type or 0))}"
                      f" | {var.access_type} | {default} | {'yes' if var.pdo_mappable else ''} | {var.description} |")
 
     for obj in od.values():
-        raw_obj = raw[obj.index]
         if isinstance(obj, objectdictionary.ODVariable):
-            row(obj, raw_obj, "")
+            row(obj, od_variable(raw, obj.index, 0), "")
         else:
             lines.append(f"| 0x{obj.index:04X} | | **{obj.name}** | {type(obj).__name__[2:].upper()} | | | | "
                          f"{OBJECT_BY_INDEX[obj.index].doc} |")
             for sub, var in obj.subindices.items():
-                row(var, raw_obj[sub], str(sub))
+                row(var, od_variable(raw, obj.index, sub), str(sub))
     return "\n".join(lines)
 
 
 def _doc_pdo() -> str:
     od = load_object_dictionary(1)
     maps = [pdo.read_map(od, f"TPDO{n + 1}", TPDO_COMM[n], TPDO_MAP[n]) for n in range(2)]
-    maps.append(pdo.read_map(od, "RPDO1", 0x1400, 0x1600))
+    maps.append(pdo.read_map(od, "RPDO1", RPDO1_COMM, RPDO1_MAP))
     lines = []
     for m in maps:
         lines += [f"**{m.name}**, COB-ID 0x{m.cob_id - 1:03X} + node ID, {m.length} bytes, little-endian:", "",
@@ -122,12 +120,15 @@ def render_doc(text: str) -> str:
         if not pattern.search(text):
             raise ValueError(f"docs/canopen.md: the block 'GENERATED {name}' is missing")
         body = make()
-        text = pattern.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(2), text)
+
+        def block(m: re.Match[str], body: str = body) -> str:
+            return m.group(1) + body + "\n" + m.group(2)
+        text = pattern.sub(block, text)
     return text
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m gateway.fieldbus.canopen",
+    parser = argparse.ArgumentParser(prog="python -m gateway.fieldbus.canopen_doc",
                                      description="Regenerate docs/canopen.md from the EDS.")
     parser.add_argument("--write-doc", type=Path, default=DOC_PATH, metavar="PATH")
     args = parser.parse_args(argv)
@@ -135,3 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     args.write_doc.write_text(render_doc(text), encoding="utf-8")
     print(f"wrote {args.write_doc} (EDS {eds_path().name}, software {__version__})")
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -36,6 +36,14 @@ UNCONFIGURED = 0xFF
 # CiA 305 table 1 (bit timing table 0): index -> kbit/s
 BIT_TIMINGS_KBIT = {0: 1000, 1: 800, 2: 500, 3: 250, 4: 125, 6: 50, 7: 20, 8: 10}
 
+
+def bit_timing_index(bitrate: int) -> int:
+    """CiA 305 bit timing table index of `bitrate` in bit/s (250 kbit/s when it is not in the table)."""
+    for index, kbit in BIT_TIMINGS_KBIT.items():
+        if kbit * 1000 == bitrate:
+            return index
+    return 3
+
 OK, OUT_OF_RANGE, STORE_NOT_SUPPORTED, STORE_FAILED = 0, 1, 1, 2
 
 

@@ -14,6 +14,19 @@ from canopen import objectdictionary
 
 CHECK_INDEX = 0x2004  # "TPDO1 check": CRC-8 over node ID + the bytes mapped before it
 
+# the COB-ID entry of a PDO communication parameter (sub 1)
+PDO_INVALID = 1 << 31  # the PDO is disabled
+PDO_EXTENDED = 1 << 29  # a 29-bit COB-ID (the node uses 11-bit identifiers only)
+COB_MASK = 0x7FF
+
+RESTRICTED_COB_IDS = ((0x000, 0x07F), (0x101, 0x180), (0x581, 0x5FF), (0x601, 0x67F), (0x6E0, 0x6FF),
+                      (0x701, 0x77F), (0x780, 0x7FF))
+
+
+def restricted_cob_id(cob_id: int) -> bool:
+    """CiA 301's restricted COB-IDs (NMT, SYNC/EMCY range start, SRDO, SDO, LSS, heartbeat): no PDO may use them."""
+    return any(lo <= cob_id <= hi for lo, hi in RESTRICTED_COB_IDS)
+
 
 @dataclass(frozen=True, slots=True)
 class MappedObject:

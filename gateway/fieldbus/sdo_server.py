@@ -11,6 +11,9 @@ import struct
 from dataclasses import dataclass, field
 from typing import Protocol
 
+SDO_RX_BASE = 0x600  # client -> server, + node ID
+SDO_TX_BASE = 0x580  # server -> client, + node ID
+
 # abort codes (CiA 301 table 22) the server itself uses; handlers use the others through SdoAbort
 TOGGLE_NOT_ALTERNATED = 0x05030000
 TIMED_OUT = 0x05040000

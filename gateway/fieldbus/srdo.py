@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from canopen import objectdictionary
 
 from gateway.fieldbus import pdo
+from gateway.fieldbus.eds import od_variable
 
 COMM_INDEX = 0x1301
 MAP_INDEX = 0x1381
@@ -33,7 +34,7 @@ class SrdoMap:
 
 
 def _value(od: objectdictionary.ObjectDictionary, index: int, subindex: int) -> int:
-    var = od[index][subindex]
+    var = od_variable(od, index, subindex)
     return int(var.value if var.value is not None else var.default or 0)
 
 
@@ -84,11 +85,14 @@ class SrdoCheck:
         """The validated data of the pair, or None (and an error counted)."""
         normal, self.normal = self.normal, None
         if normal is None:
-            return self._error("inverted frame without a normal frame")
+            self._error("inverted frame without a normal frame")
+            return None
         if t - self.normal_t > self.srvt_s:
-            return self._error(f"SRVT exceeded: {1000 * (t - self.normal_t):.1f} ms")
+            self._error(f"SRVT exceeded: {1000 * (t - self.normal_t):.1f} ms")
+            return None
         if len(data) != len(normal) or invert(data) != normal:
-            return self._error("the second frame is not the bitwise inverse of the first")
+            self._error("the second frame is not the bitwise inverse of the first")
+            return None
         self.last_valid_t, self.last_data = t, normal
         return normal
 

@@ -27,9 +27,12 @@ from gateway.commands import CommandInbox
 from gateway.events import EventLog
 from gateway.faults import FAULT_INFO, Fault, error_register
 from gateway.fieldbus import emcy, pdo, srdo
-from gateway.fieldbus.canopen import CanopenPublisher, decode_tpdo, eds_path
+from gateway.fieldbus.canopen import CanopenPublisher
+from gateway.fieldbus.canopen_telegram import decode_tpdo
+from gateway.fieldbus.eds import eds_path
 from gateway.profile import Profile, profile_from_dict
 from gateway.telegram import SafetyState, Telegram
+from gateway.view import GatewayCommands
 from tests.canbus import Recorder as CanRecorder
 from tests.conftest import ROOT, can_remote_server
 
@@ -83,7 +86,9 @@ class Harness:
         self.network.connect()
         self.node = self.network.add_node(NODE_ID, str(eds_path()))
         self.node.sdo.RESPONSE_TIMEOUT = 1.0
-        self.publisher = CanopenPublisher(profile, self.inbox, self.events)
+        # no runtime here: a profile change (SDO threshold write) goes straight back to the node
+        self.commands = GatewayCommands(self.inbox, apply_profile=lambda new, origin: self.publisher.apply_profile(new))
+        self.publisher = CanopenPublisher(profile, self.commands, self.events)
         self.t0 = time.time()
         self.run(self.publisher.start())
         self._counter = 0
@@ -171,25 +176,24 @@ def _median_interval(frames: list[can.Message]) -> float:
     return statistics.median(b - a for a, b in zip(times, times[1:], strict=False))
 
 
-def test_heartbeat_period_follows_0x1017(gw):
-    gw.wait_state(0x7F, 0)
+def test_heartbeat_period_follows_0x1017(gw1):
+    """Real time over the bus, once (the grid, a written period and 0 = off are proven on virtual time in
+    tests/fieldbus/test_canopen_services.py)."""
+    gw1.wait_state(0x7F, 0)
     since = time.time()
-    time.sleep(2.05)
-    beats = gw.recorder.of(0x700 + NODE_ID, since)
-    assert len(beats) >= 18
+    time.sleep(0.75)
+    beats = gw1.recorder.of(0x700 + NODE_ID, since)
+    assert len(beats) >= 6
     assert _median_interval(beats) == pytest.approx(0.100, rel=0.10)
 
-    gw.node.sdo[0x1017].raw = 50
-    time.sleep(0.1)
-    since = time.time()
-    time.sleep(0.6)
-    assert _median_interval(gw.recorder.of(0x700 + NODE_ID, since)) == pytest.approx(0.050, rel=0.10)
-
-    gw.node.sdo[0x1017].raw = 0  # 0 disables the producer
+    gw1.node.sdo[0x1017].raw = 50
+    assert gw1.publisher.stats().heartbeat_ms == 50
+    gw1.node.sdo[0x1017].raw = 0  # 0 disables the producer
+    assert gw1.publisher.stats().heartbeat_ms == 0
     time.sleep(0.1)
     since = time.time()
     time.sleep(0.3)
-    assert gw.recorder.of(0x700 + NODE_ID, since) == []
+    assert gw1.recorder.of(0x700 + NODE_ID, since) == []
 
 
 def test_no_pdo_before_operational(gw1):
@@ -214,7 +218,7 @@ def test_stopped_sends_no_tpdo_and_answers_no_sdo(gw):
         gw.node.sdo.upload(0x1008, 0)
     assert gw.recorder.of(0x180 + NODE_ID, stopped) == []
     assert gw.recorder.of(0x580 + NODE_ID, stopped) == []  # not even an abort
-    assert gw.publisher.stats()["sdo_ignored"] >= 1
+    assert gw.publisher.stats().sdo_ignored >= 1
 
     resumed = gw.operational()
     frame = gw.recorder.wait(0x180 + NODE_ID, since=resumed)
@@ -242,7 +246,7 @@ def test_reset_ends_in_boot_up_with_the_configured_values(gw, command):
     gw.wait_state(0x7F, boot.timestamp)
     assert gw.node.sdo[0x1017].raw == 100  # communication parameters are back to the profile's
     assert gw.publisher.state.name == "PRE_OPERATIONAL"
-    assert gw.publisher.stats()["boot_ups"] == 2
+    assert gw.publisher.stats().boot_ups == 2
 
 
 # --- TPDOs ---------------------------------------------------------------------------------------------
@@ -405,7 +409,7 @@ def test_garbage_and_unknown_requests_get_aborts_and_the_node_stays_up(gw):
     since = time.time()
     gw.wait_state(0x7F, since)  # still PRE-OPERATIONAL: malformed NMT frames were ignored
     stats = gw.publisher.stats()
-    assert stats["nmt_ignored"] >= 3 and stats["sdo_aborts"] >= 7
+    assert stats.nmt_ignored >= 3 and stats.sdo_aborts >= 7
 
 
 def test_thresholds_are_readable_and_writable_only_in_pre_operational(gw1):
@@ -450,7 +454,7 @@ def test_rpdo1_commands_reach_the_inbox_on_their_edges(gw):
     gw.send(0x200 + NODE_ID, bytes([1]))  # shorter than the mapping
     frame = gw.recorder.wait(0x80 + NODE_ID, since=since)
     assert emcy.decode_payload(frame.data).code == 0x8210
-    assert gw.publisher.stats()["rpdo_errors"] == 1
+    assert gw.publisher.stats().rpdo_errors == 1
 
 
 def test_rpdo1_is_ignored_outside_operational(gw1):
@@ -508,11 +512,11 @@ def test_lost_controller_heartbeat_is_a_fault_and_its_return_clears_it(profile_w
         while gw.inbox.take().external_faults != Fault.CAN_HEARTBEAT_LOST:
             assert time.monotonic() < deadline, "loss not detected"
             time.sleep(0.02)
-        assert gw.publisher.stats()["consumer_lost"]
+        assert gw.publisher.stats().consumer_lost
         since = gw.nmt("RESET COMMUNICATION")  # a reset re-arms the watch but does not forget the loss
         gw.recorder.wait(0x700 + NODE_ID, lambda m: m.data[0] == 0x00, since=since)
         assert gw.inbox.take().external_faults == Fault.CAN_HEARTBEAT_LOST
-        assert gw.publisher.stats()["consumer_lost"]
+        assert gw.publisher.stats().consumer_lost
 
         beating.set()
         deadline = time.monotonic() + TIMEOUT
@@ -683,15 +687,15 @@ def test_send_errors_are_counted_and_the_node_keeps_going(profile):
     bus = FlakyBus(channel=channel)
     master = can.Bus(interface="virtual", channel=channel)
     loop = asyncio.new_event_loop()
-    pub = CanopenPublisher(profile, CommandInbox(), bus=bus)
+    pub = CanopenPublisher(profile, GatewayCommands(CommandInbox()), bus=bus)
     try:
         loop.run_until_complete(pub.start())
         for n in range(1, 11):
             pub.publish(Telegram(counter=n, fault_bits=n % 2))
         loop.run_until_complete(asyncio.sleep(0.35))
         stats = pub.stats()
-        assert stats["send_errors"] >= 5 and stats["frames_sent"] >= 5
-        assert "Transmit buffer full" in stats["last_error"]
+        assert stats.send_errors >= 5 and stats.frames_sent >= 5
+        assert "Transmit buffer full" in stats.last_error
         received = []
         while (msg := master.recv(0.01)) is not None:
             received.append(msg.arbitration_id)
@@ -705,6 +709,6 @@ def test_send_errors_are_counted_and_the_node_keeps_going(profile):
 
 def test_an_interface_that_cannot_open_is_a_clear_error(profile):
     profile.canopen.interface = "no-such-interface"
-    pub = CanopenPublisher(profile, CommandInbox())
+    pub = CanopenPublisher(profile, GatewayCommands(CommandInbox()))
     with pytest.raises(Exception, match="no-such-interface"):
         asyncio.run(pub.start())

@@ -24,7 +24,9 @@ from canopen.sdo import SdoAbortedError
 
 from gateway.faults import Fault
 from gateway.fieldbus import emcy, lss, stored_params
-from gateway.fieldbus.canopen import decode_tpdo, eds_path, machine_serial
+from gateway.fieldbus.canopen_telegram import decode_tpdo
+from gateway.fieldbus.eds import eds_path
+from gateway.fieldbus.od import machine_serial
 from tests.canbus import Recorder as CanRecorder
 from tests.conftest import ROOT, can_remote_server
 
@@ -41,6 +43,7 @@ from gateway.events import EventLog
 from gateway.fieldbus.canopen import CanopenPublisher
 from gateway.profile import profile_from_dict
 from gateway.telegram import SafetyState, Telegram
+from gateway.view import GatewayCommands
 
 logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s")
 node = {"pub": None, "inbox": None, "events": None}
@@ -49,10 +52,12 @@ refusal = {"teach": "", "reset": ""}
 async def begin(profile):
     # a fresh node (publisher, inbox, event log) in this process: what a test starts from
     inbox, events = CommandInbox(), EventLog()
-    pub = CanopenPublisher(profile_from_dict(profile), inbox, events)
     refusal.update(teach="", reset="")
-    pub.teach_refusal = lambda: refusal["teach"]
-    pub.reset_refusal = lambda: refusal["reset"]
+    # what the runtime hands in: the inbox, the refusals it would answer now, the profile change
+    commands = GatewayCommands(inbox, teach_refusal=lambda: refusal["teach"], reset_refusal=lambda: refusal["reset"],
+                               apply_profile=lambda new, origin: node["pub"].apply_profile(new))
+    pub = CanopenPublisher(profile_from_dict(profile), commands, events)
+    node["pub"] = pub
     await pub.start()
     node.update(pub=pub, inbox=inbox, events=events)
 
@@ -86,7 +91,7 @@ async def main():
         elif op == "events":
             out = node["events"].recent
         elif op == "stats":
-            out = pub.stats()
+            out = pub.stats().as_dict()
         elif op == "refuse_teach":
             refusal["teach"] = req["reason"]
         elif op == "refuse_reset":

@@ -13,14 +13,16 @@ from canopen import objectdictionary
 
 from gateway import __version__
 from gateway.cli import main as cli_main
-from gateway.fieldbus import canopen as node_module
-from gateway.fieldbus import pdo
-from gateway.profile import CanopenConfig, PresenceConfig, SafetyConfig
+from gateway.detection.presence import PresenceConfig
+from gateway.fieldbus import canopen_doc, eds, pdo
+from gateway.fieldbus import od as definitions
+from gateway.fieldbus.canopen_thresholds import THRESHOLD_KEYS
+from gateway.profile import CanopenConfig, SafetyConfig
 from tests.conftest import ROOT
 
 
 def od(node_id: int = 0x20) -> objectdictionary.ObjectDictionary:
-    return node_module.load_object_dictionary(node_id)
+    return eds.load_object_dictionary(node_id)
 
 
 def test_the_eds_loads_in_canopen_with_node_relative_cob_ids():
@@ -41,7 +43,7 @@ def test_eds_defaults_agree_with_the_profile_and_the_software():
     assert d[0x2040][1].default == round(safety.clear_time_s * 1000)
     assert d[0x2040][2].default == round(safety.frame_timeout_s * 1000)
     assert d[0x2040][3].default == round(PresenceConfig().min_margin_k * 1000)
-    assert set(node_module.THRESHOLD_KEYS) == {s for s in d[0x2040].subindices if s}
+    assert set(THRESHOLD_KEYS) == {s for s in d[0x2040].subindices if s}
     assert d[0x1400][5].default == cfg.rpdo_timeout_ms and d[0x1015].default == round(cfg.emcy_inhibit_ms * 10)
 
 
@@ -58,14 +60,14 @@ def test_pdo_mappings_fit_a_frame_and_map_only_mappable_objects():
             assert len(var) == e.bits
     tpdo1 = maps[0]
     assert tpdo1.length == 8 and tpdo1.entries[-1].index == pdo.CHECK_INDEX  # the check covers all before it
-    assert [e.index for e in maps[2].entries] == [node_module.RESET_REQUEST, node_module.ZONE_SET,
-                                                  node_module.FFC_REQUEST]
+    assert [e.index for e in maps[2].entries] == [definitions.RESET_REQUEST, definitions.ZONE_SET,
+                                                  definitions.FFC_REQUEST]
 
 
 def test_eds_command_prints_the_file_and_resolves_a_node_id(capsys):
     assert cli_main(["eds"]) == 0
     plain = capsys.readouterr().out
-    assert plain == node_module.eds_path().read_text()
+    assert plain == eds.eds_path().read_text()
     assert cli_main(["eds", "--node-id", "5"]) == 0
     resolved = capsys.readouterr().out
     assert "$NODEID" not in resolved
@@ -89,13 +91,13 @@ def test_eds_is_shipped_as_package_data():
 def test_docs_canopen_md_is_generated_from_the_eds():
     path = ROOT / "docs" / "canopen.md"
     text = path.read_text(encoding="utf-8")
-    assert node_module.render_doc(text) == text, (
-        "docs/canopen.md drifted from the EDS: run python -m gateway.fieldbus.canopen --write-doc docs/canopen.md")
+    assert canopen_doc.render_doc(text) == text, (
+        "docs/canopen.md drifted from the EDS: run python -m gateway.fieldbus.canopen_doc --write-doc docs/canopen.md")
 
 
 def test_render_doc_names_a_missing_block():
     with pytest.raises(ValueError, match="GENERATED"):
-        node_module.render_doc("no blocks here")
+        canopen_doc.render_doc("no blocks here")
 
 
 def test_the_srdo_timing_quoted_in_the_prose_is_the_eds_value():
@@ -106,10 +108,9 @@ def test_the_srdo_timing_quoted_in_the_prose_is_the_eds_value():
 
 
 def test_the_shipped_eds_is_the_one_written_from_the_definitions():
-    from gateway.fieldbus import od as definitions
-    assert node_module.eds_path().read_text(encoding="ascii") == definitions.render_eds(), (
+    assert eds.eds_path().read_text(encoding="ascii") == eds.render_eds(), (
         "gateway/data/thermal-gateway.eds drifted from gateway/fieldbus/od.py: "
-        "run python -m gateway.fieldbus.od --write-eds")
+        "run python -m gateway.fieldbus.eds --write-eds")
 
 
 def test_the_eds_loads_in_the_canopen_master_without_a_warning(caplog):
@@ -119,7 +120,7 @@ def test_the_eds_loads_in_the_canopen_master_without_a_warning(caplog):
         warnings.simplefilter("error")
         with caplog.at_level(logging.DEBUG, logger="canopen"):
             network = canopen.Network()
-            network.add_node(0x20, str(node_module.eds_path()))
+            network.add_node(0x20, str(eds.eds_path()))
     assert [r for r in caplog.records if r.levelno >= logging.WARNING] == []
 
 
@@ -129,14 +130,14 @@ def d_access(index: int) -> str:
 
 def test_the_eds_says_what_the_node_does():
     import configparser
-    eds = configparser.RawConfigParser()
-    eds.optionxform = str  # type: ignore[assignment,method-assign]
-    eds.read_string(node_module.eds_text())
-    info = eds["FileInfo"]
+    parsed = configparser.RawConfigParser()
+    parsed.optionxform = str  # type: ignore[assignment,method-assign]
+    parsed.read_string(eds.eds_text())
+    info = parsed["FileInfo"]
     assert info["ModificationTime"] and info["ModificationDate"] and info["ModifiedBy"]
-    assert eds["DeviceInfo"]["Granularity"] == "8"  # the TPDO mappings are dynamic, in bytes
+    assert parsed["DeviceInfo"]["Granularity"] == "8"  # the TPDO mappings are dynamic, in bytes
     assert d_access(0x1A00) == "rw" and d_access(0x1600) == "ro"  # RPDO1 (the commands) stays fixed
-    assert eds["DeviceInfo"]["LSS_Supported"] == "1"
+    assert parsed["DeviceInfo"]["LSS_Supported"] == "1"
     d = od()
     for index in (0x1005, 0x1006, 0x1010, 0x1011, 0x1015, 0x1029, 0x2013, 0x200A, 0x2030):
         assert index in d, f"0x{index:04X} is served but not in the EDS"

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from gateway.faults import FAULT_INFO, Fault, error_register
 from gateway.fieldbus import emcy, heartbeat, nmt, pdo, srdo
-from gateway.fieldbus.canopen import load_object_dictionary
+from gateway.fieldbus.eds import load_object_dictionary
 from gateway.fieldbus.nmt import NmtCommand, NmtState
 
 TPDO1 = pdo.read_map(load_object_dictionary(0x20), "TPDO1", 0x1800, 0x1A00)
@@ -64,6 +64,34 @@ def test_heartbeat_beats_on_a_grid_and_resumes_after_a_stall():
     off = heartbeat.HeartbeatSchedule(0.0)
     off.restart(0.0)
     assert off.next_t is None and not off.due(100.0)
+
+
+def _beats(schedule: heartbeat.HeartbeatSchedule, start: float, end: float, step: float = 0.001) -> list[float]:
+    """When a heartbeat loop woken every `step` s of virtual time sends."""
+    sent, n = [], 0
+    while (now := start + n * step) < end:
+        if schedule.due(now):
+            sent.append(now)
+            schedule.sent(now)
+        n += 1
+    return sent
+
+
+def test_a_written_0x1017_period_takes_effect_from_the_write_on_virtual_time():
+    """What the node does on a write of 0x1017 (a new schedule started at the write), on virtual time:
+    tests/fieldbus/test_canopen.py proves the same once in real time over the bus."""
+    s = heartbeat.HeartbeatSchedule(0.1)
+    s.restart(0.0)
+    before = _beats(s, 0.0, 2.0)
+    assert len(before) == 19 and all(b - a == pytest.approx(0.1, abs=0.0011) for a, b in zip(before, before[1:], strict=False))
+    s = heartbeat.HeartbeatSchedule(0.05)  # 0x1017 = 50 written at t = 2.0
+    s.restart(2.0)
+    after = _beats(s, 2.0, 2.6)
+    assert after[0] == pytest.approx(2.05, abs=0.0011) and len(after) == 11
+    assert all(b - a == pytest.approx(0.05, abs=0.0011) for a, b in zip(after, after[1:], strict=False))
+    s = heartbeat.HeartbeatSchedule(0.0)  # 0x1017 = 0: no heartbeat at all
+    s.restart(2.6)
+    assert _beats(s, 2.6, 3.0) == []
 
 
 def test_consumer_is_lost_after_its_timeout_and_found_again():
