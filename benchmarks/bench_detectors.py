@@ -20,7 +20,8 @@ import numpy as np
 from gateway.detection import make_detector
 from gateway.evaluation import Latency
 from gateway.frame import Frame
-from gateway.profile import DetectorConfig, SyntheticConfig
+from gateway.profile import DetectorConfig
+from gateway.sources.synthetic import SyntheticConfig
 
 WARMUP = 10
 SIZES = [(160, 120), (80, 60), (32, 24), (16, 12)]

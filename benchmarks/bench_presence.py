@@ -22,7 +22,8 @@ from bench_detectors import source_frames  # the same frames the detector bench 
 
 from gateway.detection import make_detector
 from gateway.frame import Frame
-from gateway.profile import DetectorConfig, SyntheticConfig
+from gateway.profile import DetectorConfig
+from gateway.sources.synthetic import SyntheticConfig
 
 WARMUP = 10
 SIZES = [(160, 120), (80, 60), (32, 24), (16, 12)]

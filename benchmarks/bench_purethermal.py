@@ -20,8 +20,7 @@ import numpy as np
 
 from gateway.lepton.telemetry import encode_telemetry, with_footer
 from gateway.lepton.v4l2 import RawFrame
-from gateway.profile import PureThermalConfig
-from gateway.sources.purethermal import PureThermalSource
+from gateway.sources.purethermal import PureThermalConfig, PureThermalSource
 
 DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "lepton-background" / "frames.npy"
 WARMUP = 20

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gateway.profile import SyntheticConfig, load_profile
+from gateway.profile import load_profile
 from gateway.recording import load_recording
-from gateway.sources.synthetic import SyntheticSource, noise_statistics
+from gateway.sources.synthetic import SyntheticConfig, SyntheticSource, noise_statistics
 
 ROOT = Path(__file__).resolve().parent.parent
 REAL = ROOT.parent / "shared" / "data" / "lepton-background"

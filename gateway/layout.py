@@ -20,8 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from gateway.detection import smallest_person_px
+from gateway.geometry import polygon_mask
 from gateway.profile import Profile, ProfileError
-from gateway.zones import QUADRANT_NAMES, ZoneMap, polygon_mask
+from gateway.zones import QUADRANT_NAMES, ZoneMap
 
 DEFAULT_SHAPE = (120, 160)  # Lepton 3.5
 
@@ -100,14 +102,7 @@ def _masks_path(profile: Profile, set_index: int) -> str:
 
 def smallest_person(profile: Profile, shape: tuple[int, int]) -> int:
     """The smallest blob, in pixels, the configured detector reports as a person in this frame size."""
-    try:
-        from gateway.detection import smallest_person_px
-    except ImportError:  # older detection package: its blob minimum
-        from gateway.detection.blobs import min_blob_px
-
-        p = profile.detector.presence
-        return min_blob_px(shape, p.min_blob_fraction, p.min_blob_floor_px)
-    return int(smallest_person_px(profile.detector, shape))
+    return smallest_person_px(profile.detector, shape)
 
 
 def self_intersection(points: list[tuple[float, float]]) -> tuple[int, int] | None:

@@ -12,170 +12,74 @@ import ipaddress
 import json
 import re
 import zlib
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, create_model, field_validator, model_validator
 
-MAX_ZONES = 16
+from gateway.config import (
+    MAX_POLYGON_POINTS,
+    MAX_ZONES,
+    Coordinate,
+    PluginConfig,
+    PluginSections,
+    Point,
+    Port,
+    ProfileError,
+    Section,
+    check_polygons,
+    key_path,
+    plugin_sections,
+)
+from gateway.detection import DETECTORS, detector_class
+from gateway.plugins import PluginError
+from gateway.sources import SOURCES, source_class
 
-
-class Section(BaseModel):
-    """Base of every profile section: unknown keys are errors, values are checked on assignment."""
-
-    # allow_inf_nan=False: .inf / .nan (YAML or --set) are refused in every float of every section
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, allow_inf_nan=False)
-
-
-Port = Annotated[int, Field(ge=1, le=65535)]
-Coordinate = Annotated[float, Field(ge=-100_000, le=100_000)]  # pixels (or 0..1 when normalized)
-Point = tuple[Coordinate, Coordinate]
-MAX_POLYGON_POINTS = 256  # a zone drawn by hand has a handful; 15,000 points blocked the loop (issue 19)
-
-
-def _polygons(v: list[list[Point]]) -> list[list[Point]]:
-    for i, poly in enumerate(v):
-        if len(poly) < 3:
-            raise ValueError(f"[{i}] needs at least 3 points")
-        if len(poly) > MAX_POLYGON_POINTS:
-            raise ValueError(f"[{i}] has {len(poly)} points; at most {MAX_POLYGON_POINTS}")
-    return v
+# Re-exported: their home is gateway.config (the bottom layer), today's imports from here keep working.
+__all__ = ["MAX_POLYGON_POINTS", "MAX_ZONES", "Coordinate", "Point", "Port", "ProfileError", "Section", "key_path"]
 
 
-# --- source -------------------------------------------------------------------------------------------
+# --- source and detector: assembled from the registries ------------------------------------------------
+# Each plugin owns its section (e.g. gateway.detection.presence:PresenceConfig, as the class's
+# `config_model`); the profile has `kind` (the registry's names; the first is the default) and one
+# sub-section per plugin, named by its kind. Adding a plugin is one module and one registry entry.
 
-class SyntheticConfig(Section):
-    """Simulated Lepton 3.5 work cell."""
-
-    width: int = Field(160, ge=8, le=1024)
-    height: int = Field(120, ge=6, le=1024)
-    fps: float = Field(8.7, gt=0, le=1000)
-    seed: int = 1
-    scenario: str = "demo"  # a built-in scenario name or a path to a scenario YAML file
-    mounting_height_m: float = Field(3.0, gt=0.5, le=20)
-    speed: float = Field(1.0, ge=0, le=1000)  # 1 = real time, 0 = as fast as possible
-    loop: bool = True
-    hfov_deg: float = Field(57.0, gt=5, lt=170)  # Lepton 3.5: 57 degrees horizontal
-    noise_k: float = Field(0.018, ge=0, le=5)  # temporal noise per pixel and frame (see docs/synthetic.md)
-    ffc_interval_s: float = Field(180.0, ge=0, le=3600)  # automatic FFC period; 0 = only the scenario's FFCs
-
-    @field_validator("scenario")
-    @classmethod
-    def _scenario_loads(cls, v: str) -> str:
-        from gateway.scenario import load_scenario  # late: gateway.scenario imports this module
-
-        load_scenario(v)  # a bad scenario is a bad profile (exit 2 before any port opens)
-        return v
+SOURCE_DOC = "Which frame source feeds the detector (`kind`) and the settings of each kind."
+DETECTOR_DOC = "Which detector runs (`kind`) and the settings of each."
 
 
-class ReplayConfig(Section):
-    """A recording folder (frames.npy, labels.csv, meta.json), an image sequence or a .y16 file."""
-
-    path: str = ""
-    speed: float = Field(1.0, ge=0, le=1000)
-    loop: bool = False
-    fps: float | None = Field(None, gt=0, le=1000)  # overrides meta.json
-    units: Literal["celsius", "kelvin", "centikelvin", "raw14"] | None = None  # overrides meta.json
-    kelvin_per_count: float = Field(0.04, gt=0, le=1)  # for raw14
-    width: int | None = Field(None, ge=1)  # for raw .y16 files
-    height: int | None = Field(None, ge=1)
+def _models(kinds: Mapping[str, object], load: Any, what: str) -> dict[str, type[PluginConfig] | None]:
+    models: dict[str, type[PluginConfig] | None] = {}
+    for kind in kinds:
+        plugin = load(kind)
+        if getattr(plugin, "name", getattr(plugin, "kind", None)) != kind:
+            raise PluginError(f"{what} {kind!r}: the registered class calls itself "
+                              f"{getattr(plugin, 'name', getattr(plugin, 'kind', None))!r}")
+        models[kind] = plugin.config_model
+    return models
 
 
-class PureThermalConfig(Section):
-    """PureThermal2 board with a Lepton 3.5, over V4L2/UVC."""
-
-    serial: str | None = None  # pick the board by serial; None = the first one found
-    device: str | None = None  # force a /dev/videoN node (skips discovery)
-    telemetry: bool = True  # ask for 160x122 (telemetry rows), fall back to 160x120
-    ffc_mode: Literal["auto", "manual"] = "auto"
-    reopen_after_s: float = Field(2.0, gt=0, le=60)
-    max_backoff_s: float = Field(30.0, gt=0, le=600)
+def source_sections() -> type[PluginSections]:
+    """The `source` section for the sources registered now (gateway.sources.SOURCES)."""
+    return plugin_sections("SourceConfig", SOURCE_DOC, _models(SOURCES, source_class, "source"), __name__)
 
 
-class SourceConfig(Section):
-    """Which frame source feeds the detector (`kind`) and the settings of each kind."""
-
-    kind: Literal["synthetic", "replay", "purethermal"] = "synthetic"
-    synthetic: SyntheticConfig = Field(default_factory=SyntheticConfig)
-    replay: ReplayConfig = Field(default_factory=ReplayConfig)
-    purethermal: PureThermalConfig = Field(default_factory=PureThermalConfig)
-
-    @model_validator(mode="after")
-    def _replay_needs_path(self) -> SourceConfig:
-        if self.kind == "replay" and not self.replay.path:
-            raise ValueError("source.replay.path: needed when source.kind is replay")
-        return self
+def detector_sections() -> type[PluginSections]:
+    """The `detector` section for the detectors registered now (gateway.detection.DETECTORS)."""
+    codes = [e.code for e in DETECTORS.values()]
+    if 0 in codes or len(set(codes)) != len(codes):
+        raise PluginError(f"detector codes must be unique and not 0 (0 = unknown); got {codes}")
+    return plugin_sections("DetectorConfig", DETECTOR_DOC, _models(DETECTORS, detector_class, "detector"), __name__)
 
 
-# --- detector -----------------------------------------------------------------------------------------
-
-class MotionConfig(Section):
-    """Paper Method A: difference to a reference frame."""
-
-    pixel_delta_k: float = Field(0.5, gt=0, le=50)  # measured choice: docs/detection.md, Method A
-    active_fraction: float = Field(0.05, gt=0, le=1)
-
-
-class RegionsConfig(Section):
-    """Paper Method B: regions whose mean is `ratio` above the frame mean (°C)."""
-
-    rows: int = Field(2, ge=1, le=64)
-    cols: int = Field(2, ge=1, le=64)
-    ratio: float = Field(0.20, gt=0, le=10)
-
-
-class PresenceConfig(Section):
-    """Our default detector: per-pixel background model, blobs, tracks."""
-
-    noise_sigma_k: float | None = Field(None, gt=0)  # None = measured at start-up
-    margin_sigma: float = Field(6.0, gt=0)  # foreground when warmer than background by this many sigma
-    min_margin_k: float = Field(0.8, gt=0)  # ... and by at least this many kelvin
-    human_band_k: tuple[float, float] = (1.0, 20.0)  # skin/clothing above ambient, kelvin (1.0: heavy clothing)
-    min_blob_fraction: float = Field(0.004, gt=0, lt=1)  # of the frame: smallest blob kept (0.4 %: a far person)
-    person_area_fraction: float = Field(0.05, gt=0, lt=1)  # typical area of one person, for splitting
-    background_alpha: float = Field(0.02, gt=0, le=1)
-    warmup_frames: int = Field(8, ge=1)
-    mask: list[list[Point]] = Field(default_factory=list)  # polygons to ignore (warm machines)
-    track_max_distance_fraction: float = Field(0.15, gt=0, le=1)
-    hysteresis_ratio: float = Field(0.5, gt=0, le=1)  # grow blobs down to this fraction of the margin
-    min_blob_floor_px: int = Field(2, ge=1)  # blobs below this many pixels are never reported
-    track_max_missed: int = Field(4, ge=0)  # frames a track coasts without a blob
-    cold_alpha_factor: float = Field(10.0, ge=1)  # colder-than-background pixels learn this much faster
-    learn_static_s: float = Field(2.0, ge=0)  # a blob that never moved, unchanged this long = equipment; 0 = never
-    startup_move_fraction: float = Field(0.02, gt=0, le=1)  # of the frame diagonal: moved this far = a person
-    person_hold_s: float = Field(10.0, ge=0)  # a new blob where a person was lost this recently is that person
-    person_min_fraction: float = Field(0.35, gt=0, le=1)  # of person_area: smaller tracks are not people
-    # teach-in of the cell (gateway/detection/teach.py, docs/detection.md): off = never used; optional =
-    # used when stored; required = STOP (fault TEACH_REQUIRED) until a taught cell model exists
-    teach: Literal["off", "optional", "required"] = "optional"
-    teach_duration_s: float = Field(30.0, ge=5.0, le=600.0)  # how long a teach-in learns (>= one cycle)
-
-    @field_validator("human_band_k")
-    @classmethod
-    def _band_ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
-        lo, hi = v
-        if not 0 < lo < hi <= 100:
-            raise ValueError(f"needs 0 < low < high <= 100 kelvin, e.g. [2, 20]; got [{lo:g}, {hi:g}]")
-        return v
-
-
-class Mog2Config(Section):
-    """OpenCV MOG2 + contour-area threshold baseline (needs the `opencv` extra)."""
-
-    history: int = Field(500, ge=1, le=100_000)
-    var_threshold: float = Field(16.0, gt=0, le=10_000)
-    min_area_fraction: float = Field(0.002, gt=0, lt=1)
-
-
-class DetectorConfig(Section):
-    """Which detector runs (`kind`) and the settings of each."""
-
-    kind: Literal["presence", "motion", "regions", "hybrid", "mog2"] = "presence"
-    motion: MotionConfig = Field(default_factory=MotionConfig)
-    regions: RegionsConfig = Field(default_factory=RegionsConfig)
-    presence: PresenceConfig = Field(default_factory=PresenceConfig)
-    mog2: Mog2Config = Field(default_factory=Mog2Config)
+if TYPE_CHECKING:  # a type checker cannot see the plugins' sub-sections: typed code uses .section(Model)
+    SourceConfig = PluginSections
+    DetectorConfig = PluginSections
+else:
+    SourceConfig = source_sections()
+    DetectorConfig = detector_sections()
 
 
 # --- zones --------------------------------------------------------------------------------------------
@@ -231,7 +135,7 @@ class ZoneSetConfig(Section):
     @field_validator("masks")
     @classmethod
     def _mask_points(cls, v: list[list[Point]]) -> list[list[Point]]:
-        return _polygons(v)
+        return check_polygons(v)
 
     @model_validator(mode="after")
     def _preset_fits(self) -> ZoneSetConfig:
@@ -492,14 +396,10 @@ class Profile(Section):
     @field_validator("masks")
     @classmethod
     def _mask_points(cls, v: list[list[Point]]) -> list[list[Point]]:
-        return _polygons(v)
+        return check_polygons(v)
 
     @model_validator(mode="after")
     def _unique_names(self) -> Profile:
-        try:
-            _polygons(self.detector.presence.mask)
-        except ValueError as err:
-            raise ValueError(f"detector.presence.mask{err}") from None
         if self.masks and not self.zones and self.zone_sets:
             raise ValueError("masks: the top-level masks belong to the top-level zones (set 0), and there are "
                              "none; give them as zone_sets[0].masks")
@@ -525,6 +425,30 @@ class Profile(Section):
     def crc32(self) -> int:
         """CRC-32 of the resolved configuration (canonical JSON), as published in registers 8-9."""
         return zlib.crc32(canonical_json(self.resolved()).encode()) & 0xFFFFFFFF
+
+
+def _registered() -> tuple[object, ...]:
+    return tuple(DETECTORS.items()), tuple(SOURCES.items())
+
+
+_SCHEMAS: dict[tuple[object, ...], type[Profile]] = {_registered(): Profile}
+
+
+def profile_schema() -> type[Profile]:
+    """The Profile model of the plugins registered now.
+
+    `Profile` itself was assembled when this module was imported; when a registry changed since (a test that
+    registers a throw-away plugin), a subclass with the detector and source sections assembled again.
+    """
+    key = _registered()
+    schema = _SCHEMAS.get(key)
+    if schema is None:
+        detector, source = detector_sections(), source_sections()
+        schema = create_model("Profile", __base__=Profile, __module__=__name__, __doc__=Profile.__doc__,
+                              detector=(detector, Field(default_factory=detector)),
+                              source=(source, Field(default_factory=source)))
+        _SCHEMAS[key] = schema
+    return schema
 
 
 def is_loopback(host: str) -> bool:
@@ -553,27 +477,6 @@ def canonical_json(data: Any) -> str:
 
 
 # --- loading and errors -------------------------------------------------------------------------------
-
-class ProfileError(ValueError):
-    """A profile that cannot be used; the message names the key path and what is allowed."""
-
-    def __init__(self, message: str, source: str = "") -> None:
-        self.source = source
-        super().__init__(f"{source}: {message}" if source else message)
-
-
-def key_path(loc: tuple[Any, ...]) -> str:
-    """('zones', 1, 'polygon') -> 'zones[1].polygon'"""
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        elif str(part).startswith(("function-", "tagged-union")):
-            continue
-        else:
-            out += ("." if out else "") + str(part)
-    return out
-
 
 def _format_errors(err: ValidationError) -> str:
     lines = []
@@ -604,7 +507,7 @@ def profile_from_dict(data: Any, source: str = "") -> Profile:
     if not isinstance(data, dict):
         raise ProfileError("the profile must be a mapping of keys (source:, detector:, zones:, ...)", source)
     try:
-        return Profile.model_validate(data)
+        return profile_schema().model_validate(data)
     except ValidationError as err:
         raise ProfileError(_format_errors(err), source) from None
 

@@ -12,7 +12,8 @@ from typing import Any, get_args, get_origin
 
 from pydantic import BaseModel
 
-from gateway.profile import PresenceConfig, Profile, SafetyConfig
+from gateway.detection.presence import PresenceConfig
+from gateway.profile import Profile, SafetyConfig
 
 HEADER = """# Profile reference
 

@@ -18,9 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gateway.geometry import polygon_mask
 from gateway.layout import blanking_mask, zone_map_for
 from gateway.profile import MountingConfig, Profile
-from gateway.zones import Zone, polygon_mask
+from gateway.zones import Zone
 
 
 @dataclass(slots=True)

@@ -16,7 +16,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from gateway.profile import ProfileError, key_path
+from gateway.config import ProfileError, key_path
 
 Pose = Literal["stand", "sit"]
 EventKind = Literal["stall", "frozen", "resolution", "nan", "saturated", "disconnect", "ffc", "camera_move"]

@@ -12,7 +12,8 @@ import zlib
 from dataclasses import dataclass, field
 from enum import IntEnum, IntFlag
 
-MAX_ZONES = 16
+from gateway.config import MAX_ZONES  # the one definition (zones per set = zone slots of the telegram)
+
 REGISTER_COUNT = 28
 CRC_WORDS = 26  # registers 0..25 are covered by the CRC in 26..27
 

@@ -18,16 +18,16 @@ for a line drawn from left to right, "in" is above the line. Draw the line the o
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from gateway.config import MAX_ZONES  # its home; also importable from here
 from gateway.detection import Detection
+from gateway.geometry import polygon_mask  # its home; also importable from here
 from gateway.profile import FenceConfig, ZoneConfig, ZoneSetConfig
 
-MAX_ZONES = 16
 DEFAULT_MIN_BLOB_FRACTION = 0.002  # of the frame's pixels: 38 px at 160x120, 1 px at 16x12
 QUADRANT_NAMES = ("q0", "q1", "q2", "q3")
 TRACK_MEMORY_UPDATES = 50  # a track unseen for this many frames loses its fence history
@@ -96,57 +96,6 @@ class ResolvedZoneSet:
         if empty:
             return f"zone set {self.index} ({self.name!r}): zone(s) {', '.join(empty)} cover no pixel of the frame"
         return ""
-
-
-def polygon_mask(polygon: Sequence[tuple[float, float]], shape: tuple[int, int]) -> np.ndarray:
-    """H×W bool (read-only, cached): pixels whose centre lies inside `polygon` (even-odd rule)."""
-    key = tuple((float(x), float(y)) for x, y in polygon)
-    shape = (int(shape[0]), int(shape[1]))
-    if shape[0] * shape[1] <= MASK_CACHE_MAX_PIXELS:
-        return _cached_polygon_mask(key, shape)
-    return _rasterise(key, shape)
-
-
-MASK_CACHE_MAX_PIXELS = 320 * 256  # cache masks of sensor-sized frames only: at most 128 x 80 KiB
-
-
-@functools.lru_cache(maxsize=128)  # the layout check, the protection diff and the zone map ask for the same
-def _cached_polygon_mask(polygon: tuple[tuple[float, float], ...], shape: tuple[int, int]) -> np.ndarray:
-    return _rasterise(polygon, shape)
-
-
-def _rasterise(polygon: tuple[tuple[float, float], ...], shape: tuple[int, int]) -> np.ndarray:
-    """polygon_mask, all edges at once.
-
-    Each edge that crosses a row's centre line at x toggles the pixels of that row whose centre is left of
-    x (columns 0 .. ceil(x - 0.5) - 1); a pixel is inside when it is toggled an odd number of times. The
-    toggles are counted per (row, first column not toggled) and summed from the right: O(edges x rows +
-    pixels), so a 256-point polygon costs about what a rectangle does.
-    """
-    h, w = int(shape[0]), int(shape[1])
-    pts = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
-    if len(pts) < 3 or h <= 0 or w <= 0:
-        empty = np.zeros((max(h, 0), max(w, 0)), dtype=bool)
-        empty.setflags(write=False)
-        return empty
-    x0, y0 = pts[:, 0], pts[:, 1]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    ys = np.arange(h, dtype=np.float64) + 0.5
-    crosses = (y0[:, None] > ys[None, :]) != (y1[:, None] > ys[None, :])  # E×H; horizontal edges: never
-    e, r = np.nonzero(crosses)
-    if e.size == 0:
-        empty = np.zeros((h, w), dtype=bool)
-        empty.setflags(write=False)
-        return empty
-    x_cross = (x1[e] - x0[e]) * (ys[r] - y0[e]) / (y1[e] - y0[e]) + x0[e]
-    k = np.clip(np.ceil(x_cross - 0.5), 0, w).astype(np.int64)
-    counts = np.zeros((h, w + 1), dtype=np.int64)
-    np.add.at(counts, (r, k), 1)
-    # toggles of pixel c = crossings with k > c: a suffix sum over columns
-    suffix = np.cumsum(counts[:, ::-1], axis=1)[:, ::-1]
-    mask = (suffix[:, 1:] & 1).astype(bool)
-    mask.setflags(write=False)
-    return mask
 
 
 def _pixel_points(spec: ZoneSpec, shape: tuple[int, int]) -> tuple[tuple[float, float], ...]:

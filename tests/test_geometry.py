@@ -87,3 +87,24 @@ def test_eval_gives_synthetic_inputs_their_scenes_mounting_when_the_profile_has_
     assert cat.confusion.fpr <= 0.02
     # the high-mount people are measured with their own geometry (5 m, 7 m) and all of them are seen
     assert small.confusion.recall >= 0.995 and far.confusion.recall >= 0.995
+
+
+def test_polygon_masks_are_shared_read_only_and_large_frames_are_not_cached():
+    from gateway.geometry import polygon_mask, polygon_mask_cache_size
+
+    square = [(10, 10), (20, 10), (20, 20), (10, 20)]
+    a, b = polygon_mask(square, (60, 80)), polygon_mask(list(square), (60, 80))
+    assert a is b and not a.flags.writeable
+    before = polygon_mask_cache_size()
+    big = polygon_mask(square, (2000, 2000))
+    assert big.sum() == 100 and polygon_mask_cache_size() == before
+
+
+def test_zones_still_offers_polygon_mask_and_max_zones_from_their_homes():
+    import gateway.config
+    import gateway.geometry
+    import gateway.telegram
+    import gateway.zones
+
+    assert gateway.zones.polygon_mask is gateway.geometry.polygon_mask
+    assert gateway.zones.MAX_ZONES is gateway.telegram.MAX_ZONES is gateway.config.MAX_ZONES

@@ -12,7 +12,7 @@ import pytest
 from scipy import ndimage
 
 from gateway.commands import Commands
-from gateway.detection import DETECTORS, Blob, Detection
+from gateway.detection import DETECTORS, Blob, Detection, DetectorEntry
 from gateway.events import EventLog
 from gateway.faults import Fault
 from gateway.frame import Frame
@@ -220,9 +220,10 @@ def test_a_detector_exception_is_logged_with_its_traceback_and_the_loop_goes_on(
 
 
 def test_a_detector_that_cannot_be_built_is_a_configuration_error(monkeypatch):
-    monkeypatch.setitem(DETECTORS, "presence", "gateway.no_such_detector:Nothing")
+    profile = cell_profile()  # (a registry that cannot be loaded also fails the profile's schema)
+    monkeypatch.setitem(DETECTORS, "presence", DetectorEntry("gateway.no_such_detector:Nothing", 1))
     events = EventLog(None)
-    pipe = Pipeline(cell_profile(), events)
+    pipe = Pipeline(profile, events)
     t = pipe.process(Frame(pixels=scene(1), seq=1, t=0.1), Commands(), 0.1)
     assert t.state == STOP and t.fault_bits == Fault.CONFIG_ERROR
     assert "cannot be built" in [e for e in events.recent if e["kind"] == "fault_raised"][-1]["message"]

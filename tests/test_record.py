@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from gateway.cli import main
-from gateway.profile import ReplayConfig, SyntheticConfig, load_profile
+from gateway.profile import load_profile
 from gateway.recording import load_recording
 from gateway.sources import EndOfStream
-from gateway.sources.replay import ReplaySource
-from gateway.sources.synthetic import SyntheticSource
+from gateway.sources.replay import ReplayConfig, ReplaySource
+from gateway.sources.synthetic import SyntheticConfig, SyntheticSource
 from tests.conftest import ROOT
 
 FPS = 8.7

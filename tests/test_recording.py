@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 
 from gateway.frame import PersonTruth, Truth, to_celsius
-from gateway.profile import ReplayConfig
 from gateway.recording import RecordingError, load_recording, write_recording
 from gateway.sources import EndOfStream
-from gateway.sources.replay import ReplaySource
+from gateway.sources.replay import ReplayConfig, ReplaySource
 
 
 def test_units_convert_to_celsius() -> None:

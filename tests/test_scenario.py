@@ -116,7 +116,6 @@ def test_docs_table_of_built_in_scenarios_equals_the_files():
 
 
 def test_docs_describe_every_scenario_key_and_synthetic_profile_key():
-    from gateway.profile import SyntheticConfig
     from gateway.scenario import (
         ConveyorSpec,
         DriftSpec,
@@ -130,6 +129,7 @@ def test_docs_describe_every_scenario_key_and_synthetic_profile_key():
         Waypoint,
         WindowSpec,
     )
+    from gateway.sources.synthetic import SyntheticConfig
 
     doc = _doc()
     for model in (Scenario, DriftSpec, WindowSpec, EquipmentSpec, PersonSpec, MovingObjectSpec, Waypoint, EventSpec,

@@ -216,17 +216,6 @@ def test_net_crossings_of_a_full_height_fence_equal_the_net_change_of_side(xs):
     assert occ.fences[0].outward == changes.count(-1)
 
 
-def test_polygon_masks_are_shared_read_only_and_large_frames_are_not_cached():
-    from gateway.zones import _cached_polygon_mask
-
-    square = [(10, 10), (20, 10), (20, 20), (10, 20)]
-    a, b = polygon_mask(square, (60, 80)), polygon_mask(list(square), (60, 80))
-    assert a is b and not a.flags.writeable
-    before = _cached_polygon_mask.cache_info().currsize
-    big = polygon_mask(square, (2000, 2000))
-    assert big.sum() == 100 and _cached_polygon_mask.cache_info().currsize == before
-
-
 def test_the_default_threshold_is_never_above_the_smallest_person_the_detector_reports():
     cfg = [zset(ZoneConfig(name="robot", role="protective", rect=(100, 0, 160, 120)),
                 ZoneConfig(name="set", role="protective", rect=(0, 0, 50, 50), min_blob_px=30))]

@@ -65,7 +65,7 @@ HANDLERS: dict[str, str] = {
     "record": "gateway.cli.record:cmd_record",
     "eds": "gateway.cli.eds:cmd_eds",
     "events": "gateway.cli.events:cmd_events",
-    "devices": "gateway.sources.purethermal:cmd_devices",
+    "devices": "gateway.cli.devices:cmd_devices",
     "health": "gateway.web.server:cmd_health",
     "teach": "gateway.web.client:cmd_teach",
     "bench": "gateway.cli.bench:cmd_bench",

@@ -6,15 +6,14 @@
 
 from __future__ import annotations
 
-import importlib
-import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 
+from gateway.config import PluginConfig, PluginSections
 from gateway.frame import Frame
-from gateway.profile import DetectorConfig
+from gateway.plugins import lookup
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,59 +46,60 @@ class Detection:
 
 
 class Detector(Protocol):
-    """Anything with `detect(frame) -> Detection` and `reset()`."""
+    """Anything with `detect(frame) -> Detection` and `reset()`, built from the profile's detector section."""
 
     name: str
+    config_model: ClassVar[type[PluginConfig] | None]  # its own section, detector.<name>; None = no settings
+
+    @classmethod
+    def from_config(cls, config: PluginSections) -> Detector:
+        """Build it from the profile's `detector` section (its own sub-section, and others it borrows)."""
+
+    @classmethod
+    def smallest_person_px(cls, config: PluginSections, shape: tuple[int, int]) -> int:
+        """The smallest blob, in pixels, it can report as a person in a frame of `shape` (the layout check)."""
 
     def detect(self, frame: Frame) -> Detection: ...
 
     def reset(self) -> None: ...
 
 
-# kind -> "module:Class"; adding a detector touches one new module and one entry here.
-DETECTORS: dict[str, str] = {
-    "motion": "gateway.detection.motion:MotionDetector",
-    "regions": "gateway.detection.regions:RegionsDetector",
-    "hybrid": "gateway.detection.hybrid:HybridDetector",
-    "presence": "gateway.detection.presence:PresenceDetector",
-    "mog2": "gateway.detection.mog2:Mog2Detector",
+@dataclass(frozen=True, slots=True)
+class DetectorEntry:
+    """One row of the detector table."""
+
+    target: str  # "package.module:Class"; the class's `name` is the row's key (checked when assembled)
+    code: int  # Modbus holding register 7 (configuration read-back); unique, 0 means unknown
+
+
+# kind -> entry. Adding a detector is one new module and one entry here: the profile schema
+# (detector.kind, detector.<kind>), the layout check and the register map follow. The first is the default.
+DETECTORS: dict[str, DetectorEntry] = {
+    "presence": DetectorEntry("gateway.detection.presence:PresenceDetector", 1),
+    "motion": DetectorEntry("gateway.detection.motion:MotionDetector", 2),
+    "regions": DetectorEntry("gateway.detection.regions:RegionsDetector", 3),
+    "hybrid": DetectorEntry("gateway.detection.hybrid:HybridDetector", 4),
+    "mog2": DetectorEntry("gateway.detection.mog2:Mog2Detector", 5),
 }
 
 
-def smallest_person_px(config: DetectorConfig, shape: tuple[int, int]) -> int:
-    """The smallest blob, in pixels, the configured detector can report as a person in a frame of `shape`.
-
-    `presence`: its minimum blob (detector.presence.min_blob_fraction, at least min_blob_floor_px): inside
-    protective and warning zones a human-warm blob that moves is a person from that size on. The paper's
-    detectors decide about the frame: `motion` needs `active_fraction` of the frame, `regions` a whole grid
-    region, `hybrid` the smaller of the two; `mog2` its contour minimum.
-    """
-    h, w = int(shape[0]), int(shape[1])
-    n = h * w
-    kind = config.kind
-    if kind == "presence":
-        p = config.presence
-        return max(int(p.min_blob_floor_px), int(round(p.min_blob_fraction * n)))
-    motion_px = max(1, math.ceil(config.motion.active_fraction * n - 1e-9))
-    regions_px = max(1, (h // max(1, config.regions.rows)) * (w // max(1, config.regions.cols)))
-    if kind == "motion":
-        return motion_px
-    if kind == "regions":
-        return regions_px
-    if kind == "hybrid":
-        return min(motion_px, regions_px)
-    if kind == "mog2":
-        return max(1, int(round(config.mog2.min_area_fraction * n)))
-    raise ValueError(f"detector {kind!r} is unknown; allowed: {', '.join(DETECTORS)}")
+def detector_class(kind: str) -> type[Detector]:
+    """The class registered as `kind` (ValueError listing the allowed kinds when there is none)."""
+    cls: type[Detector] = lookup({k: e.target for k, e in DETECTORS.items()}, kind, "detector")
+    return cls
 
 
-def make_detector(config: DetectorConfig, kind: str | None = None) -> Detector:
+def detector_code(kind: str) -> int:
+    """The code of `kind` in the configuration read-back (Modbus holding register 7); 0 = unknown."""
+    entry = DETECTORS.get(kind)
+    return entry.code if entry is not None else 0
+
+
+def smallest_person_px(config: PluginSections, shape: tuple[int, int]) -> int:
+    """The smallest blob, in pixels, the configured detector can report as a person in a frame of `shape`."""
+    return int(detector_class(config.kind).smallest_person_px(config, (int(shape[0]), int(shape[1]))))
+
+
+def make_detector(config: PluginSections, kind: str | None = None) -> Detector:
     """Build the detector named by `kind` (default: config.kind) with its settings from `config`."""
-    kind = kind or config.kind
-    try:
-        target = DETECTORS[kind]
-    except KeyError:
-        raise ValueError(f"detector {kind!r} is unknown; allowed: {', '.join(DETECTORS)}") from None
-    module_name, cls_name = target.split(":")
-    cls = getattr(importlib.import_module(module_name), cls_name)
-    return cls(config)
+    return detector_class(kind or config.kind).from_config(config)

@@ -16,21 +16,31 @@ from __future__ import annotations
 
 import numpy as np
 
+from gateway.config import PluginSections
 from gateway.detection import Detection
-from gateway.detection.motion import MotionDetector
-from gateway.detection.regions import RegionsDetector
+from gateway.detection.motion import MotionConfig, MotionDetector
+from gateway.detection.regions import RegionsConfig, RegionsDetector
 from gateway.frame import Frame
-from gateway.profile import DetectorConfig
 
 
 class HybridDetector:
     """The paper's hybrid: Method B then Method A on every frame, positive if either says so."""
 
     name = "hybrid"
+    config_model = None  # no section of its own: it runs detector.motion and detector.regions
 
-    def __init__(self, config: DetectorConfig) -> None:
-        self.regions = RegionsDetector(config)
-        self.motion = MotionDetector(config)
+    def __init__(self, motion: MotionConfig | None = None, regions: RegionsConfig | None = None) -> None:
+        self.regions = RegionsDetector(regions)
+        self.motion = MotionDetector(motion)
+
+    @classmethod
+    def from_config(cls, config: PluginSections) -> HybridDetector:
+        return cls(config.section(MotionConfig), config.section(RegionsConfig))
+
+    @classmethod
+    def smallest_person_px(cls, config: PluginSections, shape: tuple[int, int]) -> int:
+        """Either method may report: the smaller of the two."""
+        return min(MotionDetector.smallest_person_px(config, shape), RegionsDetector.smallest_person_px(config, shape))
 
     def reset(self) -> None:
         """Reset both methods (Method A forgets its reference)."""

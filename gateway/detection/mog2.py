@@ -13,11 +13,21 @@ extra); imported when the detector is built, with a clear error when it is missi
 from __future__ import annotations
 
 import numpy as np
+from pydantic import Field
 
+from gateway.config import PluginConfig, PluginSections
 from gateway.detection import Blob, Detection
 from gateway.detection.blobs import people_in_area
+from gateway.detection.presence import PresenceConfig
 from gateway.frame import Frame
-from gateway.profile import DetectorConfig, Mog2Config
+
+
+class Mog2Config(PluginConfig):
+    """OpenCV MOG2 + contour-area threshold baseline (needs the `opencv` extra)."""
+
+    history: int = Field(500, ge=1, le=100_000)
+    var_threshold: float = Field(16.0, gt=0, le=10_000)
+    min_area_fraction: float = Field(0.002, gt=0, lt=1)
 
 
 def _cv2():
@@ -36,14 +46,26 @@ class Mog2Detector:
     """OpenCV MOG2 background subtraction with a contour-area threshold (baseline for comparisons)."""
 
     name = "mog2"
+    config_model = Mog2Config
 
-    def __init__(self, config: DetectorConfig | None = None) -> None:
-        self.config: Mog2Config = (config or DetectorConfig()).mog2
-        self._person_fraction = (config or DetectorConfig()).presence.person_area_fraction
+    def __init__(self, config: Mog2Config | None = None, person_area_fraction: float | None = None) -> None:
+        self.config: Mog2Config = config if config is not None else Mog2Config()
+        # detector.presence's typical area of one person, for splitting merged blobs
+        self._person_fraction = (person_area_fraction if person_area_fraction is not None
+                                 else PresenceConfig().person_area_fraction)
         self._cv2 = _cv2()
         self._kernel = np.ones((3, 3), dtype=np.uint8)
         self._k_per_level = KELVIN_PER_LEVEL
         self.reset()
+
+    @classmethod
+    def from_config(cls, config: PluginSections) -> Mog2Detector:
+        return cls(config.section(Mog2Config), config.section(PresenceConfig).person_area_fraction)
+
+    @classmethod
+    def smallest_person_px(cls, config: PluginSections, shape: tuple[int, int]) -> int:
+        """Its contour minimum (min_area_fraction of the frame)."""
+        return max(1, int(round(config.section(Mog2Config).min_area_fraction * int(shape[0]) * int(shape[1]))))
 
     def reset(self) -> None:
         c = self.config

@@ -23,10 +23,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydantic import Field
 
+from gateway.config import PluginConfig, PluginSections
 from gateway.detection import Detection
 from gateway.frame import Frame
-from gateway.profile import DetectorConfig
+
+
+class MotionConfig(PluginConfig):
+    """Paper Method A: difference to a reference frame."""
+
+    pixel_delta_k: float = Field(0.5, gt=0, le=50)  # measured choice: docs/detection.md, Method A
+    active_fraction: float = Field(0.05, gt=0, le=1)
 
 
 def min_count(fraction: float, total: int) -> int:
@@ -39,13 +47,23 @@ class MotionDetector:
     """The paper's Method A: frame difference to a reference that advances only on negative frames."""
 
     name = "motion"
+    config_model = MotionConfig
 
-    def __init__(self, config: DetectorConfig) -> None:
-        self.config = config.motion
+    def __init__(self, config: MotionConfig | None = None) -> None:
+        self.config = config if config is not None else MotionConfig()
         self._reference: np.ndarray | None = None
         self._diff: np.ndarray | None = None
         self._active: np.ndarray | None = None
         self._threshold = 0
+
+    @classmethod
+    def from_config(cls, config: PluginSections) -> MotionDetector:
+        return cls(config.section(MotionConfig))
+
+    @classmethod
+    def smallest_person_px(cls, config: PluginSections, shape: tuple[int, int]) -> int:
+        """Method A decides about the frame: it needs `active_fraction` of the frame's pixels."""
+        return min_count(config.section(MotionConfig).active_fraction, int(shape[0]) * int(shape[1]))
 
     def reset(self) -> None:
         """Forget the reference: the next frame becomes it."""

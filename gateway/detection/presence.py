@@ -38,9 +38,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
+from pydantic import Field, field_validator
 
+from gateway.config import PluginConfig, PluginSections, Point, check_polygons
 from gateway.detection import Blob, Detection
 from gateway.detection.blobs import (
     dilate8,
@@ -60,7 +63,46 @@ from gateway.detection.teach import (
 from gateway.detection.tracking import Tracker
 from gateway.frame import Frame
 from gateway.geometry import person_area_map
-from gateway.profile import DetectorConfig, PresenceConfig
+
+
+class PresenceConfig(PluginConfig):
+    """Our default detector: per-pixel background model, blobs, tracks."""
+
+    noise_sigma_k: float | None = Field(None, gt=0)  # None = measured at start-up
+    margin_sigma: float = Field(6.0, gt=0)  # foreground when warmer than background by this many sigma
+    min_margin_k: float = Field(0.8, gt=0)  # ... and by at least this many kelvin
+    human_band_k: tuple[float, float] = (1.0, 20.0)  # skin/clothing above ambient, kelvin (1.0: heavy clothing)
+    min_blob_fraction: float = Field(0.004, gt=0, lt=1)  # of the frame: smallest blob kept (0.4 %: a far person)
+    person_area_fraction: float = Field(0.05, gt=0, lt=1)  # typical area of one person, for splitting
+    background_alpha: float = Field(0.02, gt=0, le=1)
+    warmup_frames: int = Field(8, ge=1)
+    mask: list[list[Point]] = Field(default_factory=list)  # polygons to ignore (warm machines)
+    track_max_distance_fraction: float = Field(0.15, gt=0, le=1)
+    hysteresis_ratio: float = Field(0.5, gt=0, le=1)  # grow blobs down to this fraction of the margin
+    min_blob_floor_px: int = Field(2, ge=1)  # blobs below this many pixels are never reported
+    track_max_missed: int = Field(4, ge=0)  # frames a track coasts without a blob
+    cold_alpha_factor: float = Field(10.0, ge=1)  # colder-than-background pixels learn this much faster
+    learn_static_s: float = Field(2.0, ge=0)  # a blob that never moved, unchanged this long = equipment; 0 = never
+    startup_move_fraction: float = Field(0.02, gt=0, le=1)  # of the frame diagonal: moved this far = a person
+    person_hold_s: float = Field(10.0, ge=0)  # a new blob where a person was lost this recently is that person
+    person_min_fraction: float = Field(0.35, gt=0, le=1)  # of person_area: smaller tracks are not people
+    # teach-in of the cell (gateway/detection/teach.py, docs/detection.md): off = never used; optional =
+    # used when stored; required = STOP (fault TEACH_REQUIRED) until a taught cell model exists
+    teach: Literal["off", "optional", "required"] = "optional"
+    teach_duration_s: float = Field(30.0, ge=5.0, le=600.0)  # how long a teach-in learns (>= one cycle)
+
+    @field_validator("human_band_k")
+    @classmethod
+    def _band_ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = v
+        if not 0 < lo < hi <= 100:
+            raise ValueError(f"needs 0 < low < high <= 100 kelvin, e.g. [2, 20]; got [{lo:g}, {hi:g}]")
+        return v
+
+    @field_validator("mask")
+    @classmethod
+    def _mask_points(cls, v: list[list[Point]]) -> list[list[Point]]:
+        return check_polygons(v)
 
 _MAD_TO_SIGMA = 1.4826
 _MIN_SIGMA_K = 0.005
@@ -122,9 +164,10 @@ class PresenceDetector:
     """Default detector: warm foreground over an adaptive per-pixel background, blobs, people, tracks."""
 
     name = "presence"
+    config_model = PresenceConfig
 
-    def __init__(self, config: DetectorConfig | None = None) -> None:
-        self.config: PresenceConfig = (config or DetectorConfig()).presence
+    def __init__(self, config: PresenceConfig | None = None) -> None:
+        self.config: PresenceConfig = config if config is not None else PresenceConfig()
         self._shape: tuple[int, int] | None = None
         # survive reset(): set from outside (pipeline), not learned from frames
         self._taught: TaughtModel | None = None
@@ -133,6 +176,17 @@ class PresenceDetector:
         self._guarded: np.ndarray | None = None
         self._mounting = None
         self.reset()
+
+    @classmethod
+    def from_config(cls, config: PluginSections) -> PresenceDetector:
+        return cls(config.section(PresenceConfig))
+
+    @classmethod
+    def smallest_person_px(cls, config: PluginSections, shape: tuple[int, int]) -> int:
+        """Its minimum blob (min_blob_fraction of the frame, at least min_blob_floor_px): inside protective and
+        warning zones a human-warm blob that moves is a person from that size on."""
+        p = config.section(PresenceConfig)
+        return max(int(p.min_blob_floor_px), int(round(p.min_blob_fraction * int(shape[0]) * int(shape[1]))))
 
     # --- state ------------------------------------------------------------------------------------------
 

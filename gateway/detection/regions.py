@@ -25,10 +25,19 @@ A frame with non-finite pixels is negative with `ready=False`.
 from __future__ import annotations
 
 import numpy as np
+from pydantic import Field
 
+from gateway.config import PluginConfig, PluginSections
 from gateway.detection import Blob, Detection
 from gateway.frame import Frame
-from gateway.profile import DetectorConfig
+
+
+class RegionsConfig(PluginConfig):
+    """Paper Method B: regions whose mean is `ratio` above the frame mean (°C)."""
+
+    rows: int = Field(2, ge=1, le=64)
+    cols: int = Field(2, ge=1, le=64)
+    ratio: float = Field(0.20, gt=0, le=10)
 
 
 def grid_edges(size: int, parts: int) -> np.ndarray:
@@ -42,10 +51,21 @@ class RegionsDetector:
     """The paper's Method B: a grid region is of interest when its mean is `ratio` above the frame mean."""
 
     name = "regions"
+    config_model = RegionsConfig
 
-    def __init__(self, config: DetectorConfig) -> None:
-        self.config = config.regions
+    def __init__(self, config: RegionsConfig | None = None) -> None:
+        self.config = config if config is not None else RegionsConfig()
         self._shape: tuple[int, int] | None = None
+
+    @classmethod
+    def from_config(cls, config: PluginSections) -> RegionsDetector:
+        return cls(config.section(RegionsConfig))
+
+    @classmethod
+    def smallest_person_px(cls, config: PluginSections, shape: tuple[int, int]) -> int:
+        """Method B decides about the frame: a person must warm a whole grid region."""
+        c = config.section(RegionsConfig)
+        return max(1, (int(shape[0]) // max(1, c.rows)) * (int(shape[1]) // max(1, c.cols)))
 
     def reset(self) -> None:
         """Nothing to forget: Method B looks at one frame at a time."""

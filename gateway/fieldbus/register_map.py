@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Literal
 
 from gateway import __version__
+from gateway.detection import DETECTORS, detector_code
 from gateway.faults import FAULT_INFO, FAULTS, Fault, fault_names
 from gateway.profile import Profile
 from gateway.telegram import MAX_ZONES, REGISTER_COUNT, STATUS_BLOCK, Telegram
@@ -59,7 +60,7 @@ class Point:
 
 
 # Codes of the configuration read-back (holding registers). 0 is never used: it means "unknown".
-DETECTOR_CODES: dict[str, int] = {"presence": 1, "motion": 2, "regions": 3, "hybrid": 4, "mog2": 5}
+DETECTOR_CODES: dict[str, int] = {kind: entry.code for kind, entry in DETECTORS.items()}  # from the registry
 RESTART_CODES: dict[str, int] = {"auto": 1, "manual": 2}
 
 INPUT_REGISTERS: tuple[Point, ...] = tuple(
@@ -192,7 +193,7 @@ def holding_values(profile: Profile, zone_set: int = 0) -> list[int]:
         "protective_zone_bits": [role_bits["protective"]],
         "warning_zone_bits": [role_bits["warning"]],
         "monitor_zone_bits": [role_bits["monitor"]],
-        "detector_kind": [DETECTOR_CODES.get(profile.detector.kind, 0)],
+        "detector_kind": [detector_code(profile.detector.kind)],
         "restart_mode": [RESTART_CODES.get(profile.safety.restart, 0)],
         "clear_time_ms": [_ms(profile.safety.clear_time_s)],
         "frame_timeout_ms": [_ms(profile.safety.frame_timeout_s)],

@@ -8,12 +8,15 @@ A source is opened once, then `read(timeout)` returns the next Frame, None when 
 
 from __future__ import annotations
 
-import importlib
-import inspect
-from typing import Protocol
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
+from gateway.config import PluginConfig, PluginSections
 from gateway.frame import Frame
-from gateway.profile import SourceConfig
+from gateway.plugins import lookup
+
+if TYPE_CHECKING:
+    from gateway.events import EventLog
 
 
 class SourceError(RuntimeError):
@@ -24,11 +27,27 @@ class EndOfStream(Exception):
     """A finite recording has no more frames."""
 
 
+class ZoneOutline(Protocol):
+    """A zone as a source that reports ground truth per zone needs it (gateway.profile.ZoneConfig is one)."""
+
+    name: str
+    normalized: bool
+
+    def points(self) -> list[tuple[float, float]]: ...
+
+
 class FrameSource(Protocol):
     """What every source provides."""
 
     kind: str
     fps: float
+    config_model: ClassVar[type[PluginConfig] | None]  # its own section, source.<kind>
+
+    @classmethod
+    def from_config(cls, config: Any, *, zones: Sequence[ZoneOutline] = (),
+                    events: EventLog | None = None) -> FrameSource:
+        """Build it (not open) from its section (an instance of `config_model`); `zones` for ground truth per
+        zone, `events` for the gateway's event log."""
 
     def open(self) -> None: ...
 
@@ -37,7 +56,8 @@ class FrameSource(Protocol):
     def close(self) -> None: ...
 
 
-# kind -> "module:Class"; adding a source touches one new module and one entry here.
+# kind -> "module:Class"; adding a source is one new module and one entry here (the profile's
+# source.kind and source.<kind> follow). The first is the default.
 SOURCES: dict[str, str] = {
     "synthetic": "gateway.sources.synthetic:SyntheticSource",
     "replay": "gateway.sources.replay:ReplaySource",
@@ -45,13 +65,17 @@ SOURCES: dict[str, str] = {
 }
 
 
-def make_source(config: SourceConfig, zones: list | None = None) -> FrameSource:
-    """Build (not open) the source named by config.kind.
+def source_class(kind: str) -> type[FrameSource]:
+    """The class registered as `kind` (ValueError listing the allowed kinds when there is none)."""
+    cls: type[FrameSource] = lookup(SOURCES, kind, "source")
+    return cls
 
-    `zones` (the profile's zone list) goes to sources that report ground truth per zone (synthetic).
+
+def make_source(config: PluginSections, zones: Sequence[ZoneOutline] | None = None,
+                events: EventLog | None = None) -> FrameSource:
+    """Build (not open) the source named by config.kind from its section.
+
+    `zones` (the profile's zone list) goes to sources that report ground truth per zone (synthetic);
+    `events` is the gateway's event log (the camera's discovery and recovery steps go there).
     """
-    module_name, cls_name = SOURCES[config.kind].split(":")
-    cls = getattr(importlib.import_module(module_name), cls_name)
-    if zones is not None and "zones" in inspect.signature(cls).parameters:
-        return cls(getattr(config, config.kind), zones=zones)
-    return cls(getattr(config, config.kind))
+    return source_class(config.kind).from_config(config.selected(), zones=tuple(zones or ()), events=events)

@@ -13,13 +13,14 @@ state (Frame.ffc_imminent / ffc_in_progress), overheat, radiometry settings, and
 
 from __future__ import annotations
 
-import argparse
-import sys
 import threading
 import time
-from collections.abc import Callable
-from typing import TextIO
+from collections.abc import Callable, Sequence
+from typing import Literal
 
+from pydantic import Field
+
+from gateway.config import PluginConfig
 from gateway.events import EventLog
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame, to_celsius
@@ -33,7 +34,7 @@ from gateway.lepton.telemetry import (
     gain_mode,
     split_frame,
 )
-from gateway.lepton.usb import Board, DiscoveryError, find_board, find_boards, reset_board
+from gateway.lepton.usb import Board, DiscoveryError, find_board, reset_board
 from gateway.lepton.uvc import CameraControl, ControlError, V4L2Transport
 from gateway.lepton.v4l2 import (
     V4L2_PIX_FMT_Y16,
@@ -44,8 +45,19 @@ from gateway.lepton.v4l2 import (
     V4L2Error,
     fourcc_name,
 )
-from gateway.profile import PureThermalConfig
-from gateway.sources import SourceError
+from gateway.sources import SourceError, ZoneOutline
+
+
+class PureThermalConfig(PluginConfig):
+    """PureThermal2 board with a Lepton 3.5, over V4L2/UVC."""
+
+    serial: str | None = None  # pick the board by serial; None = the first one found
+    device: str | None = None  # force a /dev/videoN node (skips discovery)
+    telemetry: bool = True  # ask for 160x122 (telemetry rows), fall back to 160x120
+    ffc_mode: Literal["auto", "manual"] = "auto"
+    reopen_after_s: float = Field(2.0, gt=0, le=60)
+    max_backoff_s: float = Field(30.0, gt=0, le=600)
+
 
 LEPTON35_SHAPE = (120, 160)  # image rows, columns of a Lepton 3.5 (without telemetry rows)
 FFC_BLIND_S = 3.0  # without telemetry: how long after our own FFC request the image counts as frozen
@@ -56,6 +68,7 @@ class PureThermalSource:
     """Frames from a PureThermal2 board with a Lepton 3.5, in °C, with telemetry and a recovery ladder."""
 
     kind = "purethermal"
+    config_model = PureThermalConfig
     fps = NOMINAL_FPS
     realtime = True
 
@@ -85,6 +98,11 @@ class PureThermalSource:
         self._warned: set[str] = set()
         self.stats = {"frames": 0, "timeouts": 0, "frozen": 0, "invalid": 0, "driver_errors": 0,
                       "device_errors": 0, "recoveries": 0, "ffc_requests": 0}
+
+    @classmethod
+    def from_config(cls, config: PureThermalConfig, *, zones: Sequence[ZoneOutline] = (),
+                    events: EventLog | None = None) -> PureThermalSource:
+        return cls(config, events=events)
 
     # --- opening ----------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -343,29 +361,3 @@ class PureThermalSource:
     def close(self) -> None:
         with self._lock:
             self._drop_capture()
-
-
-def cmd_devices(args: argparse.Namespace, *, backend=None, sysfs_root: str = "/sys",
-                out: TextIO | None = None) -> int:
-    """`thermal-gateway devices`: list the PureThermal boards (serial, firmware, bus path, /dev node)."""
-    out = out or sys.stdout
-    try:
-        boards = find_boards(backend, sysfs_root)
-    except DiscoveryError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    if not boards:
-        print("no PureThermal board found (USB 1e4e:0100); check the cable and `lsusb`", file=out)
-        return 1
-    rows = [("serial", "firmware", "bus path", "node", "note")]
-    for b in boards:
-        note = "firmware <= 1.3.0: freezes on repeated stream open/close" if b.freezes_on_reopen else ""
-        if b.video_node is None:
-            note = (note + "; " if note else "") + "no V4L2 node (uvcvideo not bound)"
-        rows.append((b.serial or "?", b.firmware or "?", b.bus_path, b.video_node or "-", note))
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    for r in rows:
-        print("  ".join(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)) + ("  " + r[4] if r[4] else ""),
-              file=out)
-    return 0
-

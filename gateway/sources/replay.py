@@ -3,11 +3,35 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Literal
 
+from pydantic import Field
+
+from gateway.config import PluginConfig
 from gateway.frame import Frame
-from gateway.profile import ReplayConfig
 from gateway.recording import Recording, load_recording
-from gateway.sources import EndOfStream
+from gateway.sources import EndOfStream, ZoneOutline
+
+if TYPE_CHECKING:
+    from gateway.events import EventLog
+
+
+class ReplayConfig(PluginConfig):
+    """A recording folder (frames.npy, labels.csv, meta.json), an image sequence or a .y16 file."""
+
+    path: str = ""
+    speed: float = Field(1.0, ge=0, le=1000)
+    loop: bool = False
+    fps: float | None = Field(None, gt=0, le=1000)  # overrides meta.json
+    units: Literal["celsius", "kelvin", "centikelvin", "raw14"] | None = None  # overrides meta.json
+    kelvin_per_count: float = Field(0.04, gt=0, le=1)  # for raw14
+    width: int | None = Field(None, ge=1)  # for raw .y16 files
+    height: int | None = Field(None, ge=1)
+
+    def check_selected(self) -> None:
+        if not self.path:
+            raise ValueError("path: needed when source.kind is replay")
 
 
 class ReplaySource:
@@ -18,6 +42,7 @@ class ReplaySource:
     """
 
     kind = "replay"
+    config_model = ReplayConfig
 
     def __init__(self, config: ReplayConfig, recording: Recording | None = None) -> None:
         self.config = config
@@ -28,6 +53,11 @@ class ReplaySource:
         self._seq = 0
         self._t0 = 0.0
         self._next_due = 0.0
+
+    @classmethod
+    def from_config(cls, config: ReplayConfig, *, zones: Sequence[ZoneOutline] = (),
+                    events: EventLog | None = None) -> ReplaySource:
+        return cls(config)
 
     def open(self) -> None:
         if self.recording is None:

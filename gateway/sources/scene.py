@@ -11,12 +11,13 @@ pixels per metre, so people are larger under a low ceiling and heads larger than
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from gateway.frame import PersonTruth, Truth
-from gateway.profile import ZoneConfig
+from gateway.geometry import polygon_mask
 from gateway.scenario import (
     ConveyorSpec,
     EquipmentSpec,
@@ -27,7 +28,7 @@ from gateway.scenario import (
     Waypoint,
     WindowSpec,
 )
-from gateway.zones import polygon_mask
+from gateway.sources import ZoneOutline
 
 # Body parts seen from above: (forward m, lateral m, half-length m, half-width m, height as a share of the
 # person's height, surface ("clothing" or "skin"), kelvin offset, arm swing sign). Drawn in this order.
@@ -77,10 +78,10 @@ def smooth_wrapped(a: np.ndarray, sigma: float) -> np.ndarray:
     return np.fft.irfft2(np.fft.rfft2(a) * transfer, s=(h, w))
 
 
-def zone_masks(zones: list[ZoneConfig], width: int, height: int) -> list[tuple[str, np.ndarray]]:
+def zone_masks(zones: Sequence[ZoneOutline], width: int, height: int) -> list[tuple[str, np.ndarray]]:
     """(name, H×W mask) for each zone, with `normalized` coordinates scaled to the frame.
 
-    Rasterised by gateway.zones.polygon_mask, the same pixel-centre rule as the gateway's ZoneMap.
+    Rasterised by gateway.geometry.polygon_mask, the same pixel-centre rule as the gateway's ZoneMap.
     """
     out = []
     for z in zones:
@@ -195,7 +196,7 @@ class SceneRenderer:
     """Renders a scenario at a time: background, window, equipment, objects, people; and the truth."""
 
     def __init__(self, scenario: Scenario, width: int, height: int, mounting_height_m: float = 3.0,
-                 hfov_deg: float = 57.0, seed: int = 1, zones: list[ZoneConfig] | None = None) -> None:
+                 hfov_deg: float = 57.0, seed: int = 1, zones: Sequence[ZoneOutline] | None = None) -> None:
         self.scenario = scenario
         self.width, self.height = width, height
         self.mounting_height_m = mounting_height_m

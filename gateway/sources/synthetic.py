@@ -11,15 +11,43 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from pydantic import Field, field_validator
 
+from gateway.config import PluginConfig
 from gateway.frame import KELVIN_OFFSET, Frame, Telemetry
-from gateway.profile import SyntheticConfig, ZoneConfig
 from gateway.scenario import EventSpec, Scenario, load_scenario
-from gateway.sources import EndOfStream, SourceError
+from gateway.sources import EndOfStream, SourceError, ZoneOutline
 from gateway.sources.scene import SceneRenderer
+
+if TYPE_CHECKING:
+    from gateway.events import EventLog
+
+
+class SyntheticConfig(PluginConfig):
+    """Simulated Lepton 3.5 work cell."""
+
+    width: int = Field(160, ge=8, le=1024)
+    height: int = Field(120, ge=6, le=1024)
+    fps: float = Field(8.7, gt=0, le=1000)
+    seed: int = 1
+    scenario: str = "demo"  # a built-in scenario name or a path to a scenario YAML file
+    mounting_height_m: float = Field(3.0, gt=0.5, le=20)
+    speed: float = Field(1.0, ge=0, le=1000)  # 1 = real time, 0 = as fast as possible
+    loop: bool = True
+    hfov_deg: float = Field(57.0, gt=5, lt=170)  # Lepton 3.5: 57 degrees horizontal
+    noise_k: float = Field(0.018, ge=0, le=5)  # temporal noise per pixel and frame (see docs/synthetic.md)
+    ffc_interval_s: float = Field(180.0, ge=0, le=3600)  # automatic FFC period; 0 = only the scenario's FFCs
+
+    @field_validator("scenario")
+    @classmethod
+    def _scenario_loads(cls, v: str) -> str:
+        load_scenario(v)  # a bad scenario is a bad profile (exit 2 before any port opens)
+        return v
 
 FFC_IMMINENT_S = 2.0  # the Lepton raises "FFC imminent" this long before the shutter closes
 FFC_FREEZE_S = (1.0, 3.0)  # shutter closed: the image repeats
@@ -91,8 +119,9 @@ class SyntheticSource:
     """A simulated Lepton 3.5 (8.7 Hz, 160×120 or any size from 16×12) with scripted scene and faults."""
 
     kind = "synthetic"
+    config_model = SyntheticConfig
 
-    def __init__(self, config: SyntheticConfig, zones: list[ZoneConfig] | None = None,
+    def __init__(self, config: SyntheticConfig, zones: Sequence[ZoneOutline] | None = None,
                  scenario: Scenario | None = None) -> None:
         self.config = config
         self.fps = config.fps
@@ -103,6 +132,11 @@ class SyntheticSource:
         self.n_slots = max(1, round(self.scenario.duration_s * self.fps))
         self._opened = False
         self._ffc_requested = False
+
+    @classmethod
+    def from_config(cls, config: SyntheticConfig, *, zones: Sequence[ZoneOutline] = (),
+                    events: EventLog | None = None) -> SyntheticSource:
+        return cls(config, zones=zones)
 
     # --- set-up ------------------------------------------------------------------------------------
 

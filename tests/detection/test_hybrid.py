@@ -30,9 +30,9 @@ def test_hybrid_is_a_or_b_on_every_frame_of_a_sequence():
     rng = np.random.default_rng(7)
     kinds = ["empty", "moving_small", "warm_quadrant"]
     sequence = [kinds[i] for i in rng.integers(0, 3, size=60)]
-    hybrid = HybridDetector(DetectorConfig())
-    motion = MotionDetector(DetectorConfig())
-    regions = RegionsDetector(DetectorConfig())
+    hybrid = HybridDetector.from_config(DetectorConfig())
+    motion = MotionDetector.from_config(DetectorConfig())
+    regions = RegionsDetector.from_config(DetectorConfig())
     for seq, kind in enumerate(sequence):
         px = scene(kind) + rng.normal(0, 0.05, (120, 160)).astype(np.float32)
         h = hybrid.detect(frame(px, seq))
@@ -44,7 +44,7 @@ def test_hybrid_is_a_or_b_on_every_frame_of_a_sequence():
 
 
 def test_b_alone_makes_the_hybrid_positive():
-    det = HybridDetector(DetectorConfig())
+    det = HybridDetector.from_config(DetectorConfig())
     warm = scene("warm_quadrant")
     det.detect(frame(warm))  # A takes the warm scene as reference: only B can see it now
     d = det.detect(frame(warm))
@@ -54,7 +54,7 @@ def test_b_alone_makes_the_hybrid_positive():
 
 
 def test_a_alone_makes_the_hybrid_positive():
-    det = HybridDetector(DetectorConfig())
+    det = HybridDetector.from_config(DetectorConfig())
     det.detect(frame(scene("empty")))
     d = det.detect(frame(scene("moving_small")))
     assert d.present and d.extra["motion_present"] and not d.extra["regions_present"]
@@ -62,7 +62,7 @@ def test_a_alone_makes_the_hybrid_positive():
 
 
 def test_motion_reference_keeps_advancing_while_b_is_positive():
-    det = HybridDetector(DetectorConfig())
+    det = HybridDetector.from_config(DetectorConfig())
     warm = scene("warm_quadrant")
     det.detect(frame(warm))
     # B is positive on every frame; A sees 0.3 K steps (below 0.5 K) and stays negative only if its
@@ -73,7 +73,7 @@ def test_motion_reference_keeps_advancing_while_b_is_positive():
 
 
 def test_first_frame_is_not_ready():
-    d = HybridDetector(DetectorConfig()).detect(frame(scene("warm_quadrant")))
+    d = HybridDetector.from_config(DetectorConfig()).detect(frame(scene("warm_quadrant")))
     assert d.present and not d.ready
 
 

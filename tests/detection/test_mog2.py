@@ -13,7 +13,7 @@ from tests.detection.test_presence import Scene  # noqa: E402
 
 
 def warmed(shape=(120, 160)):
-    det = Mog2Detector(DetectorConfig())
+    det = Mog2Detector.from_config(DetectorConfig())
     scene = Scene(shape)
     out = [det.detect(scene.frame()) for _ in range(30)]
     return det, scene, out

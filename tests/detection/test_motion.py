@@ -24,13 +24,13 @@ def with_active(n_active: int, shape=(120, 160), delta: float = 2.0, base: float
 
 
 def primed(shape=(120, 160), **motion) -> MotionDetector:
-    det = MotionDetector(DetectorConfig(motion=motion))
+    det = MotionDetector.from_config(DetectorConfig(motion=motion))
     det.detect(frame(np.full(shape, 20.0)))
     return det
 
 
 def test_first_frame_becomes_the_reference_and_is_negative_and_not_ready():
-    det = MotionDetector(DetectorConfig())
+    det = MotionDetector.from_config(DetectorConfig())
     d = det.detect(frame(with_active(5000)))
     assert d.present is False and d.ready is False
     assert not d.mask.any()

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from gateway.detection import make_detector
-from gateway.detection.presence import PresenceDetector
+from gateway.detection.presence import PresenceConfig, PresenceDetector
 from gateway.frame import Frame
-from gateway.profile import DetectorConfig, PresenceConfig
+from gateway.profile import DetectorConfig
 from gateway.recording import load_recording
 
 FPS = 8.7
@@ -52,7 +52,7 @@ def run(det, scene, n, **kw):
 
 
 def warmed(shape=(120, 160), **cfg) -> tuple[PresenceDetector, Scene]:
-    det = PresenceDetector(DetectorConfig(presence=PresenceConfig(**cfg)))
+    det = PresenceDetector.from_config(DetectorConfig(presence=PresenceConfig(**cfg)))
     scene = Scene(shape)
     out = run(det, scene, 12)
     assert out[-1].ready and not out[-1].present
@@ -70,7 +70,7 @@ def test_registered_as_kind_presence_with_the_detector_interface():
 
 
 def test_empty_scene_is_clear_and_ready_after_a_short_warm_up():
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     scene = Scene()
     out = run(det, scene, 60)
     assert not out[0].ready  # warming up: the safety logic holds STOP
@@ -107,7 +107,7 @@ def test_person_standing_still_for_ten_minutes_stays_detected():
 
 
 def test_person_sitting_still_at_low_contrast_on_a_16x12_sensor_stays_detected():
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     scene = Scene((12, 16), noise_k=0.3)  # like the MLX90641 recording: 0.3 K noise, 2.5-3.5 K contrast
     run(det, scene, 20)
     for x in np.linspace(16, 2, 10):
@@ -118,7 +118,7 @@ def test_person_sitting_still_at_low_contrast_on_a_16x12_sensor_stays_detected()
 
 
 def test_person_present_at_start_up_is_detected_from_the_first_frame():
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     scene = Scene()
     out = []
     for i in range(80):  # a real person is never perfectly still: a little sway
@@ -135,7 +135,7 @@ def test_person_present_at_start_up_is_detected_from_the_first_frame():
 
 
 def test_person_present_at_start_who_leaves_leaves_no_ghost():
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     scene = Scene()
     run(det, scene, 3, people=[(60.0, 60.0)])
     out = run(det, scene, 30)
@@ -146,7 +146,7 @@ def test_warm_equipment_present_at_start_up_is_learned_and_ready_follows():
     def monitor(px):
         px[100:114, 40:58] = 35.0
 
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     scene = Scene()
     out = run(det, scene, 60, extra=monitor)
     assert not any(d.present for d in out)  # smaller than half a person: held, not called a person
@@ -161,7 +161,7 @@ def test_large_warm_static_body_at_start_up_counts_as_present_until_resolved():
     def panel(px):
         px[20:60, 20:70] = 33.0  # person-sized and in the human band: cannot be told from a person yet
 
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     scene = Scene()
     out = run(det, scene, 40, extra=panel)
     assert out[0].present and not out[0].ready
@@ -282,7 +282,7 @@ def test_reset_forgets_the_background():
 
 def test_mlx90641_recording_meets_the_targets(shared_data):
     rec = load_recording(shared_data / "mlx90641-den")
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     tp = fp = tn = fn = 0
     for i in range(len(rec)):
         d = det.detect(Frame(pixels=rec.frames[i], seq=i, t=i / rec.fps))
@@ -297,7 +297,7 @@ def test_mlx90641_recording_meets_the_targets(shared_data):
 
 def test_empty_lepton_recording_has_no_false_alarm(shared_data):
     rec = load_recording(shared_data / "lepton-background")
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     assert not any(det.detect(Frame(pixels=rec.frames[i], seq=i, t=i / rec.fps)).present
                    for i in range(len(rec)))
 

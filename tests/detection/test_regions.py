@@ -27,7 +27,7 @@ def quadrant_at(temp_c: float, quadrant: int = 3, shape=(120, 160), base: float 
 
 def test_a_quadrant_at_26_c_in_a_20_c_frame_fires():
     # frame mean = (3 × 20 + 26) / 4 = 21.5 °C; 1.2 × 21.5 = 25.8 °C <= 26 °C
-    d = RegionsDetector(DetectorConfig()).detect(frame(quadrant_at(26.0, quadrant=3)))
+    d = RegionsDetector.from_config(DetectorConfig()).detect(frame(quadrant_at(26.0, quadrant=3)))
     assert d.present
     assert d.regions == (False, False, False, True)
     assert d.mask[60:, 80:].all() and not d.mask[:60].any() and not d.mask[:, :80].any()
@@ -38,7 +38,7 @@ def test_a_quadrant_at_26_c_in_a_20_c_frame_fires():
 
 def test_a_quadrant_at_25_c_in_a_20_c_frame_does_not_fire():
     # frame mean = 21.25 °C; 1.2 × 21.25 = 25.5 °C > 25 °C
-    d = RegionsDetector(DetectorConfig()).detect(frame(quadrant_at(25.0, quadrant=0)))
+    d = RegionsDetector.from_config(DetectorConfig()).detect(frame(quadrant_at(25.0, quadrant=0)))
     assert not d.present
     assert d.regions == (False,) * 4
     assert not d.mask.any() and d.blobs == ()
@@ -46,7 +46,7 @@ def test_a_quadrant_at_25_c_in_a_20_c_frame_does_not_fire():
 
 @pytest.mark.parametrize("quadrant", range(4))
 def test_each_quadrant_is_numbered_row_major_from_the_top_left(quadrant):
-    d = RegionsDetector(DetectorConfig()).detect(frame(quadrant_at(30.0, quadrant=quadrant)))
+    d = RegionsDetector.from_config(DetectorConfig()).detect(frame(quadrant_at(30.0, quadrant=quadrant)))
     assert d.regions == tuple(i == quadrant for i in range(4))
 
 
@@ -55,7 +55,7 @@ def test_the_rule_is_exactly_the_ratio_threshold():
     # make the frame mean exactly 25 °C with one quadrant at 30: then the threshold is exactly 30 °C
     px[:] = 70.0 / 3.0
     px[:60, :80] = 30.0
-    d = RegionsDetector(DetectorConfig()).detect(frame(px))
+    d = RegionsDetector.from_config(DetectorConfig()).detect(frame(px))
     assert d.extra["frame_mean_c"] == pytest.approx(25.0, abs=1e-4)
     assert d.present == (d.extra["region_means_c"][0] >= 1.2 * d.extra["frame_mean_c"])
 
@@ -63,11 +63,11 @@ def test_the_rule_is_exactly_the_ratio_threshold():
 def test_in_kelvin_the_same_scene_would_never_fire():
     # documented reason for °C: 26 °C over 20 °C is only 2 % more in kelvin
     kelvin = quadrant_at(26.0) + 273.15
-    assert not RegionsDetector(DetectorConfig()).detect(frame(kelvin)).present
+    assert not RegionsDetector.from_config(DetectorConfig()).detect(frame(kelvin)).present
 
 
 def test_the_grid_size_comes_from_the_profile():
-    det = RegionsDetector(DetectorConfig(regions={"rows": 3, "cols": 4}))
+    det = RegionsDetector.from_config(DetectorConfig(regions={"rows": 3, "cols": 4}))
     px = np.full((120, 160), 20.0, dtype=np.float32)
     px[40:80, 80:120] = 40.0  # region row 1, column 2
     d = det.detect(frame(px))
@@ -99,7 +99,7 @@ def test_every_frame_size_works(shape):
 def test_non_finite_frame_is_not_ready():
     px = np.full((120, 160), 20.0, dtype=np.float32)
     px[0, 0] = np.inf
-    d = RegionsDetector(DetectorConfig()).detect(frame(px))
+    d = RegionsDetector.from_config(DetectorConfig()).detect(frame(px))
     assert not d.present and not d.ready
 
 

@@ -7,9 +7,9 @@ import pytest
 
 from gateway.detection.presence import PresenceDetector
 from gateway.detection.teach import TaughtModel, TeachError
-from gateway.profile import DetectorConfig, SyntheticConfig
+from gateway.profile import DetectorConfig
 from gateway.sources import EndOfStream
-from gateway.sources.synthetic import SyntheticSource
+from gateway.sources.synthetic import SyntheticConfig, SyntheticSource
 
 
 def frames_of(scenario: str, n: int | None = None):
@@ -28,7 +28,7 @@ def frames_of(scenario: str, n: int | None = None):
 
 def taught_detector(scenario: str, teach_frames: int = 261):
     """A detector taught on the first frames of `scenario` through the live path; the rest of the frames."""
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     frames = frames_of(scenario)
     first = next(frames)
     det.teach_start(first.t)
@@ -85,14 +85,14 @@ def test_corrupt_or_foreign_files_are_teach_errors(tmp_path, cobot_model):
     broken = TaughtModel(detector="presence", shape=(120, 160), frames=3, duration_s=1.0,
                          arrays={"floor": np.zeros((4, 4), np.float32)})
     with pytest.raises(TeachError):
-        PresenceDetector(DetectorConfig()).load_taught(broken)  # arrays that do not make a cell model
+        PresenceDetector.from_config(DetectorConfig()).load_taught(broken)  # arrays that do not make a cell model
     other = TaughtModel(detector="mog2", shape=(120, 160), frames=3, duration_s=1.0)
     with pytest.raises(TeachError, match="mog2"):
-        PresenceDetector(DetectorConfig()).load_taught(other)
+        PresenceDetector.from_config(DetectorConfig()).load_taught(other)
 
 
 def test_a_person_walking_through_the_teach_in_refuses_it():
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     frames = list(frames_of("cobot-approach", 522))  # 40 s empty, then the operator walks in
     det.teach_start(frames[261].t)
     for f in frames[261:]:
@@ -104,7 +104,7 @@ def test_a_person_walking_through_the_teach_in_refuses_it():
 
 
 def test_teach_cancel_keeps_the_model_in_use(cobot_model):
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     det.load_taught(cobot_model)
     det.teach_start(0.0)
     assert det.teaching
@@ -143,7 +143,7 @@ def test_camera_moved_after_teach_in_is_a_scene_shift():
 def test_a_model_for_another_frame_size_is_a_scene_shift(cobot_model):
     from gateway.frame import Frame
 
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     det.load_taught(cobot_model)
     rng = np.random.default_rng(1)
     d = det.detect(Frame(pixels=(22 + rng.normal(0, 0.05, (60, 80))).astype(np.float32), seq=1, t=0.0))
@@ -151,14 +151,14 @@ def test_a_model_for_another_frame_size_is_a_scene_shift(cobot_model):
 
 
 def test_teach_off_ignores_a_loaded_model(cobot_model):
-    det = PresenceDetector(DetectorConfig(presence={"teach": "off"}))
+    det = PresenceDetector.from_config(DetectorConfig(presence={"teach": "off"}))
     det.load_taught(cobot_model)
     out = [det.detect(f) for f in frames_of("cobot-empty", 60)]
     assert sum(d.present for d in out[20:]) > 30  # the arm is a person again: nothing explains it
 
 
 def test_blanking_is_never_foreground():
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     blank = np.zeros((120, 160), dtype=bool)
     blank[:, 60:] = True  # the whole right part, where the operator walks in cobot-approach after 40 s
     det.configure_zones(blank, None)
@@ -169,7 +169,7 @@ def test_blanking_is_never_foreground():
 def test_a_frame_size_change_during_the_teach_in_refuses_it():
     from gateway.frame import Frame
 
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     rng = np.random.default_rng(2)
     det.teach_start(0.0)
     for i in range(30):

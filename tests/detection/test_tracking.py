@@ -23,7 +23,7 @@ def blob(x, y, label=1, people=1, half=10):
 
 
 def warmed_presence():
-    det = PresenceDetector(DetectorConfig())
+    det = PresenceDetector.from_config(DetectorConfig())
     scene = Scene()
     for _ in range(12):
         det.detect(scene.frame())

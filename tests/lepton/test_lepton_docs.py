@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 
 from gateway.lepton import telemetry, uvc
-from gateway.profile import PureThermalConfig
+from gateway.sources.purethermal import PureThermalConfig
 
 ROOT = Path(__file__).resolve().parents[2]
 DOC = (ROOT / "docs" / "hardware.md").read_text(encoding="utf-8")

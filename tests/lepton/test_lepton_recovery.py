@@ -58,7 +58,7 @@ def test_healthy_frames_never_trigger_a_step():
 
 
 def test_with_the_profile_defaults_the_camera_is_lost_about_90_s_after_the_last_frame():
-    from gateway.profile import PureThermalConfig
+    from gateway.sources.purethermal import PureThermalConfig
 
     c = PureThermalConfig()
     ladder = RecoveryLadder(c.reopen_after_s, c.max_backoff_s)

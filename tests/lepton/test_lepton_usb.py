@@ -11,8 +11,8 @@ from fakes.camera import FakeLepton
 from fakes.sysfs import add_usb_camera
 from fakes.usb import FakeUsbBackend, FakeUsbDevice
 
+from gateway.cli.devices import cmd_devices
 from gateway.lepton.usb import Board, DiscoveryError, find_board, find_boards, reset_board, video_node
-from gateway.sources.purethermal import cmd_devices
 
 
 def test_a_board_is_listed_with_serial_firmware_bus_path_and_capture_node(tmp_path):

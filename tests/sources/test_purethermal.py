@@ -16,9 +16,9 @@ from gateway.faults import Fault
 from gateway.frame import to_celsius
 from gateway.lepton.telemetry import FFC_COMPLETE, FFC_IN_PROGRESS
 from gateway.pipeline import Pipeline
-from gateway.profile import PureThermalConfig, SourceConfig, load_profile
+from gateway.profile import SourceConfig, load_profile
 from gateway.sources import SourceError, make_source
-from gateway.sources.purethermal import PureThermalSource
+from gateway.sources.purethermal import PureThermalConfig, PureThermalSource
 from gateway.telegram import SafetyState
 
 

@@ -7,11 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gateway.profile import SourceConfig, SyntheticConfig, ZoneConfig, load_profile
+from gateway.profile import SourceConfig, ZoneConfig, load_profile
 from gateway.recording import load_recording
 from gateway.scenario import scenario_from_dict
 from gateway.sources import EndOfStream, SourceError, make_source
-from gateway.sources.synthetic import SyntheticSource, noise_statistics
+from gateway.sources.synthetic import SyntheticConfig, SyntheticSource, noise_statistics
 from tests.conftest import ROOT
 
 FPS = 8.7
