@@ -1,8 +1,9 @@
 """The web side's cost on the gateway loop and what a browser receives.
 
 Run: `python benchmarks/bench_web.py [--seconds 5]` (or `thermal-gateway bench web`).
-1. Building one live message (160×120 frame quantised to 16 bit + JSON header): µs per message and bytes.
-2. Rendering /metrics: µs per scrape.
+1. Building one live message (160×120 frame quantised to 16 bit + JSON header) from a snapshot: µs per
+   message and bytes (the web server over a fixed snapshot, tests/web/view.py: no runtime).
+2. Rendering /metrics from that snapshot: µs per scrape.
 3. A real gateway (synthetic camera, real time, Modbus off) runs for --seconds with one WebSocket client
    and one /healthz poller on 127.0.0.1: live messages per second received, /healthz round trip p50/p99.
 4. Never-reading live-view clients (--flood N, web.live_max_clients = --flood-limit, default the profile's
@@ -46,16 +47,18 @@ def _profile(*extra: str):
 
 
 def bench_build(n: int = 300) -> None:
-    gateway = Gateway(_profile())
-    server = gateway.publisher("web")
+    from tests.web.view import web_server
+
+    server = web_server(_profile())
     rng = np.random.default_rng(1)
     frame = Frame(pixels=(22 + rng.normal(0, 0.05, (120, 160))).astype(np.float32), seq=1, t=0.0)
-    gateway.pipeline.last_frame = frame
     telegram = Telegram(state=SafetyState.RUN, zone_clear_bits=7, counter=1, reason="clear")
-    server.live_message(telegram)
+    server.view.update(frame=frame, telegram=telegram)
+    snap = server.view.snapshot()
+    server.live_message(snap, telegram)
     t0 = time.perf_counter()
     for _ in range(n):
-        message = server.live_message(telegram)
+        message = server.live_message(snap, telegram)
     per = (time.perf_counter() - t0) / n
     print(f"live message build (160x120): {per * 1e6:.0f} us per message, {len(message)} bytes "
           f"({len(message) * 10 / 1024:.0f} KiB/s per client at 10 Hz)")
@@ -101,7 +104,7 @@ async def bench_running(seconds: float) -> None:
                 await asyncio.sleep(0.05)
 
         await asyncio.gather(live(), health())
-    fps = gateway.stats.fps()
+    fps = gateway.snapshot().stats.fps
     gateway.request_stop()
     await task
     rtts.sort()
@@ -140,7 +143,13 @@ def bench_flood(n: int, seconds: float, limit: int | None) -> None:
         f"web.port={_free_port()}", f"modbus.port={modbus_port}", "logging.event_log=''",
         "source.synthetic.speed=1", *([f"web.live_max_clients={limit}"] if limit else [])])
     gateway = Gateway(profile)
-    thread = threading.Thread(target=lambda: asyncio.run(gateway.run()), daemon=True)
+    loops: list[asyncio.AbstractEventLoop] = []
+
+    async def run() -> None:
+        loops.append(asyncio.get_running_loop())
+        await gateway.run()
+
+    thread = threading.Thread(target=lambda: asyncio.run(run()), daemon=True)
     thread.start()
     client = ModbusTcpClient("127.0.0.1", port=modbus_port)
     for _ in range(100):
@@ -168,15 +177,21 @@ def bench_flood(n: int, seconds: float, limit: int | None) -> None:
     socks = [_never_reading_client(profile.web.port) for _ in range(n)]
     flooded = poll(seconds)
     rss1 = _rss_mib()
-    server = gateway.publisher("web")
+    from gateway.web.server import WebStats
+
+    async def web_stats():  # the snapshot is taken on the gateway's loop
+        return gateway.snapshot().publishers["web"]
+
+    web = asyncio.run_coroutine_threadsafe(web_stats(), loops[0]).result(timeout=5)
+    assert isinstance(web, WebStats)
     print(f"Modbus without live clients: {figures(quiet)}")
-    print(f"Modbus with {n} never-reading live clients (limit {server.max_clients}): {figures(flooded)}; "
-          f"RSS {rss0:.0f} -> {rss1:.0f} MiB; {server.live_refused} refused, {server.slow_dropped} dropped as too "
-          f"slow, {len(server._clients)} still connected")
+    print(f"Modbus with {n} never-reading live clients (limit {profile.web.live_max_clients}): {figures(flooded)}; "
+          f"RSS {rss0:.0f} -> {rss1:.0f} MiB; {web.live_refused} refused, {web.slow_clients_dropped} dropped as "
+          f"too slow, {web.clients} still connected")
     for s in socks:
         s.close()
     client.close()
-    gateway._loop.call_soon_threadsafe(gateway.request_stop)
+    loops[0].call_soon_threadsafe(gateway.request_stop)
     thread.join(timeout=10)
 
 

@@ -59,15 +59,15 @@ def _add_profile_args(p: argparse.ArgumentParser) -> None:
 
 # subcommand -> "module:function" taking the parsed args and returning an exit status (gateway.plugins)
 HANDLERS: dict[str, str] = {
-    "run": "gateway.runtime:cmd_run",
+    "run": "gateway.cli.run:cmd_run",
     "check": "gateway.cli.check:cmd_check",
     "eval": "gateway.cli.eval:cmd_eval",
     "record": "gateway.cli.record:cmd_record",
     "eds": "gateway.cli.eds:cmd_eds",
     "events": "gateway.cli.events:cmd_events",
     "devices": "gateway.cli.devices:cmd_devices",
-    "health": "gateway.web.server:cmd_health",
-    "teach": "gateway.web.client:cmd_teach",
+    "health": "gateway.cli.health:cmd_health",
+    "teach": "gateway.cli.teach:cmd_teach",
     "bench": "gateway.cli.bench:cmd_bench",
     "fleet": "gateway.fleet:cmd_fleet",
 }

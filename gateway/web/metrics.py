@@ -1,17 +1,27 @@
-"""Prometheus metrics of one gateway, on a registry of its own (several gateways can live in one process)."""
+"""Prometheus metrics of one gateway, on a registry of its own (several gateways can live in one process).
+
+Everything is read from a `GatewaySnapshot` at scrape time (no second bookkeeping of the same numbers),
+except the processing histogram, which the web server feeds with every processed frame's telegram.
+"""
 
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import re
-from typing import Any
+from collections.abc import Iterator, Mapping
+from typing import TYPE_CHECKING
 
 from prometheus_client import CollectorRegistry, generate_latest
-from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, HistogramMetricFamily
+from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, HistogramMetricFamily, Metric
 from prometheus_client.registry import Collector
 
 from gateway.faults import FAULTS
 from gateway.telegram import SafetyState
+from gateway.view import GatewayView, PublisherStats
+
+if TYPE_CHECKING:
+    from gateway.events import EventLog
 
 CONTENT_TYPE = "text/plain; version=0.0.4; charset=utf-8"
 PREFIX = "thermal_gateway"
@@ -23,34 +33,37 @@ def _metric_name(text: str) -> str:
     return re.sub(r"[^a-zA-Z0-9_]", "_", text).strip("_").lower()
 
 
-def numeric_items(stats: dict, prefix: str = "") -> list[tuple[str, float]]:
-    """Flatten a publisher's stats() into (name, number) pairs; nested dicts join with '_'."""
+def numeric_items(stats: PublisherStats | Mapping[str, object], prefix: str = "") -> list[tuple[str, float]]:
+    """A publisher's stats as (name, number) pairs: its dataclass fields (nested dataclasses and mappings
+    join with '_'); text and sequences are not numbers and are left out."""
+    if isinstance(stats, Mapping):
+        items = [(str(k), v) for k, v in stats.items()]
+    else:
+        items = [(f.name, getattr(stats, f.name)) for f in dataclasses.fields(stats)]
     out: list[tuple[str, float]] = []
-    for key, value in stats.items():
-        name = f"{prefix}_{key}" if prefix else str(key)
-        if isinstance(value, bool):
+    for key, value in items:
+        name = f"{prefix}_{key}" if prefix else key
+        if isinstance(value, bool | int | float):
             out.append((_metric_name(name), float(value)))
-        elif isinstance(value, int | float):
-            out.append((_metric_name(name), float(value)))
-        elif isinstance(value, dict):
+        elif isinstance(value, PublisherStats | Mapping):
             out.extend(numeric_items(value, name))
     return out
 
 
 class GatewayCollector(Collector):
-    """Reads the gateway's counters at scrape time (no second bookkeeping of the same numbers)."""
+    """Reads one snapshot of the gateway and the event log's counters at scrape time."""
 
-    def __init__(self, gateway: Any, zone_names: Any) -> None:
-        self.gateway = gateway
-        self.zone_names = zone_names  # callable -> list of zone names of the active set
+    def __init__(self, view: GatewayView, events: EventLog) -> None:
+        self.view = view
+        self.events = events
 
-    def collect(self):
-        g = self.gateway
-        stats = g.stats
-        yield GaugeMetricFamily(f"{PREFIX}_fps", "Processed frames per second (recent window)", value=stats.fps())
+    def collect(self) -> Iterator[Metric]:
+        snap = self.view.snapshot()
+        stats = snap.stats
+        yield GaugeMetricFamily(f"{PREFIX}_fps", "Processed frames per second (recent window)", value=stats.fps)
         yield CounterMetricFamily(f"{PREFIX}_frames", "Frames processed", value=stats.frames)
         yield CounterMetricFamily(f"{PREFIX}_dropped_frames", "Frames dropped because the loop was busy",
-                                  value=g.slot.dropped)
+                                  value=stats.dropped)
         yield CounterMetricFamily(f"{PREFIX}_telegrams", "Status telegrams published", value=stats.telegrams)
         yield CounterMetricFamily(f"{PREFIX}_watchdog_stops", "STOP telegrams published by the watchdog",
                                   value=stats.watchdog_stops)
@@ -58,18 +71,15 @@ class GatewayCollector(Collector):
                                   value=stats.source_errors)
         yield CounterMetricFamily(f"{PREFIX}_late_telegrams",
                                   "Telegrams published later than the safety timing allows",
-                                  value=getattr(stats, "late_telegrams", 0))
-        events = g.events
+                                  value=stats.late_telegrams)
+        events = self.events.stats()  # one consistent reading of the log's condition
         yield CounterMetricFamily(f"{PREFIX}_event_log_write_errors", "Failed writes of the persisted event log",
-                                  value=getattr(events, "write_errors", 0))
+                                  value=events.write_errors)
         yield CounterMetricFamily(f"{PREFIX}_event_log_dropped_events", "Events lost because the disk refused them",
-                                  value=getattr(events, "dropped_events", 0))
-        persist_ok = getattr(events, "persist_ok", None)
-        if persist_ok is None:  # until the event log says so itself: nothing failed, or it was retried
-            persist_ok = not (getattr(events, "write_errors", 0) and getattr(events, "_pending", None))
+                                  value=events.dropped_events)
         yield GaugeMetricFamily(f"{PREFIX}_event_log_ok", "1 while the event log is written (0 = write errors)",
-                                value=1.0 if persist_ok else 0.0)
-        t = g.last_telegram
+                                value=1.0 if events.persist_ok else 0.0)
+        t = snap.telegram
         state = int(t.state) if t is not None else int(SafetyState.STOP)
         fault_bits = t.fault_bits if t is not None else 0
         yield GaugeMetricFamily(f"{PREFIX}_safety_state", "Safety state: 0 = STOP, 1 = SLOW, 2 = RUN", value=state)
@@ -81,27 +91,24 @@ class GatewayCollector(Collector):
                                 value=fault_bits)
         faults = GaugeMetricFamily(f"{PREFIX}_fault_active", "1 while the fault is active", labels=["fault"])
         for info in FAULTS:
-            faults.add_metric([info.fault.name.lower()], 1.0 if fault_bits & int(info.fault) else 0.0)
+            faults.add_metric([str(info.fault.name).lower()], 1.0 if fault_bits & int(info.fault) else 0.0)
         yield faults
         yield GaugeMetricFamily(f"{PREFIX}_people", "People counted in all zones", value=t.people if t else 0)
         clear = GaugeMetricFamily(f"{PREFIX}_zone_clear", "1 when the zone is clear (0 = occupied or unknown)",
                                   labels=["zone"])
         people = GaugeMetricFamily(f"{PREFIX}_zone_people", "People counted in the zone", labels=["zone"])
-        for i, name in enumerate(self.zone_names()):
-            clear.add_metric([name], float(bool(t and t.zone_clear_bits >> i & 1)))
-            people.add_metric([name], float(t.zone_people[i] if t and i < len(t.zone_people) else 0))
+        for z in snap.zones:
+            i = z.index
+            clear.add_metric([z.name], float(bool(t and t.zone_clear_bits >> i & 1)))
+            people.add_metric([z.name], float(t.zone_people[i] if t and i < len(t.zone_people) else 0))
         yield clear
         yield people
         yield GaugeMetricFamily(f"{PREFIX}_frame_age_seconds", "Age of the frame behind the last telegram",
                                 value=(t.frame_age_ms / 1000.0) if t else 0.0)
-        for pub in list(g.publishers):
-            try:
-                items = numeric_items(pub.stats())
-            except Exception:  # a publisher's stats must not break the scrape
-                continue
-            for key, value in items:
-                yield GaugeMetricFamily(f"{PREFIX}_{_metric_name(pub.name)}_{key}",
-                                        f"{pub.name} publisher: {key}", value=value)
+        for name, pub_stats in snap.publishers.items():
+            for key, value in numeric_items(pub_stats):
+                yield GaugeMetricFamily(f"{PREFIX}_{_metric_name(name)}_{key}", f"{name} publisher: {key}",
+                                        value=value)
 
 
 class ProcessingHistogram(Collector):
@@ -116,21 +123,21 @@ class ProcessingHistogram(Collector):
         self.counts[bisect.bisect_left(self.buckets, seconds)] += 1
         self.total += seconds
 
-    def collect(self):
+    def collect(self) -> Iterator[Metric]:
         cumulative, running = [], 0
         for bound, n in zip((*map(str, self.buckets), "+Inf"), self.counts, strict=True):
             running += n
-            cumulative.append((bound, running))
+            cumulative.append((bound, float(running)))
         yield HistogramMetricFamily(f"{PREFIX}_processing_seconds", "Processing time of one frame",
                                     buckets=cumulative, sum_value=self.total)
 
 
 class Metrics:
-    """The /metrics registry of one web server: collector over the gateway plus the processing histogram."""
+    """The /metrics registry of one web server: the snapshot collector plus the processing histogram."""
 
-    def __init__(self, gateway: Any, zone_names: Any) -> None:
+    def __init__(self, view: GatewayView, events: EventLog) -> None:
         self.registry = CollectorRegistry(auto_describe=False)
-        self.registry.register(GatewayCollector(gateway, zone_names))
+        self.registry.register(GatewayCollector(view, events))
         self.processing = ProcessingHistogram()
         self.registry.register(self.processing)
 

@@ -1,11 +1,13 @@
 """The gateway's HTTP server: /healthz, /status, /metrics, the commissioning page and its JSON API.
 
-One aiohttp application on the gateway's own loop, bound to web.host:web.port (127.0.0.1 by default). The
-live view is a WebSocket: one binary message per throttled telegram (JSON header + the frame as 16-bit
-samples between the frame's min and max), newest message wins for a slow client, a client that takes
-nothing for a while is dropped. The zone editor goes through two steps (validate -> apply), validates
-exactly like a profile file plus the start-up layout check, lists the protection an edit removes (to be
-confirmed exactly) and logs `profile_changed` with before/after geometry.
+One aiohttp application on the gateway's own loop, bound to web.host:web.port (127.0.0.1 by default). It is a
+publisher like the fieldbuses: it sees the gateway only through `gateway.view` (a snapshot per request or
+live message) and acts only through `GatewayCommands` and the event log. The live view is a WebSocket: one
+binary message per throttled telegram (JSON header + the frame as 16-bit samples between the frame's min and
+max), newest message wins for a slow client, a client that takes nothing for a while is dropped. The zone
+editor goes through two steps (validate -> apply), validates exactly like a profile file plus the start-up
+layout check, lists the protection an edit removes (to be confirmed exactly) and logs `profile_changed`
+with before/after geometry.
 
 Access: every request's Host header must name this gateway (bind address, loopback names,
 web.allowed_hosts: DNS rebinding); every write is a non-simple request (JSON body + the X-Gateway-Client
@@ -19,10 +21,10 @@ it in a same-site cookie) or that cookie; it is compared as a SHA-256 digest, an
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import csv
+import functools
 import hashlib
 import hmac
 import io
@@ -36,38 +38,46 @@ import secrets
 import socket
 import stat
 import struct
-import sys
 import tempfile
 import time
-import urllib.error
-import urllib.request
+from collections.abc import Awaitable, Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from aiohttp import WSMsgType, web
 
 from gateway import iso13855
-from gateway.events import read_events, write_csv
+from gateway.events import EventLog, read_events, write_csv
 from gateway.faults import FAULTS, fault_names
+from gateway.geometry import pixel_to_floor
 from gateway.profile import (
     MAX_POLYGON_POINTS,  # the schema's cap, checked here before anything is parsed
     MAX_ZONES,
     Profile,
     ProfileError,
     WebConfig,
-    _is_loopback,
+    is_loopback,
     profile_from_dict,
     read_yaml,
 )
-from gateway.telegram import STATUS_BLOCK, Flag, SafetyState, Telegram
+from gateway.publisher import PublisherContext
+from gateway.telegram import REGISTER_COUNT, STATUS_BLOCK, Flag, SafetyState, Telegram
+from gateway.view import GatewayCommands, GatewaySnapshot, GatewayView, PublisherStats, status_dict
 from gateway.web.metrics import CONTENT_TYPE, Metrics
 from gateway.zones import zone_specs
 
+if TYPE_CHECKING:
+    from gateway.fieldbus.pdo import PdoMap
+
 log = logging.getLogger("gateway.web")
+
+Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
 
 STATIC_DIR = Path(__file__).parent / "static"
 LIVE_MAX_HZ = 10.0  # a browser needs no more; the Lepton gives 8.7 Hz
+LEPTON_FPS = 8.7  # the nominal frame rate when a replay states none and nothing is measured yet
 COOKIE = "gateway_token"
 MAX_BODY = 256 * 1024
 PROPOSAL_TTL_S = 600.0
@@ -81,7 +91,6 @@ SLOW_CLIENT_SKIPS = 20  # live messages a client left untaken in a row (2 s at 1
 MAX_SEND_BUFFER = 256 * 1024  # bytes waiting in one client's transport: beyond this it is dropped
 LIVE_SNDBUF = 128 * 1024  # kernel send buffer of a live-view socket (about three messages)
 TEACH_CONFIRMATION = "the cell is empty and the machinery runs its normal cycle"
-
 
 # --- pure helpers -------------------------------------------------------------------------------------
 
@@ -162,16 +171,9 @@ def filter_events(events: list[dict], kind: str = "", text: str = "", limit: int
     return out[-limit:] if limit > 0 else out
 
 
-def p99(values: Any) -> float:
-    vals = sorted(values)
-    if not vals:
-        return 0.0
-    return float(vals[min(len(vals) - 1, math.ceil(0.99 * len(vals)) - 1)])
-
-
 # --- access: token, Host allow-list -----------------------------------------------------------------
 
-def token_secret(cfg: WebConfig, environ: Any = None) -> str:
+def token_secret(cfg: WebConfig, environ: Mapping[str, str] | None = None) -> str:
     """The token in clear where this process can know it ($THERMAL_GATEWAY_TOKEN, web.token_file, the
     deprecated web.token), else '' (web.token_sha256 alone: only the digest is known)."""
     env = os.environ if environ is None else environ
@@ -189,7 +191,7 @@ def token_secret(cfg: WebConfig, environ: Any = None) -> str:
     return cfg.token
 
 
-def token_digest(cfg: WebConfig, environ: Any = None) -> bytes | None:
+def token_digest(cfg: WebConfig, environ: Mapping[str, str] | None = None) -> bytes | None:
     """SHA-256 of the access token (first of: environment, token_file, token_sha256, token), None = no token."""
     env = os.environ if environ is None else environ
     if not env.get(TOKEN_ENV, "").strip() and not cfg.token_file and cfg.token_sha256:
@@ -299,12 +301,8 @@ def floor_homography(profile: Profile, shape: tuple[int, int]) -> list[list[floa
     """3×3 matrix (row-major) taking pixel (x, y, 1) to floor metres, fitted to gateway.geometry.pixel_to_floor
     (exact for its pinhole model), so the page converts without a second copy of the geometry; None without
     `mounting` or when the fit does not reproduce pixel_to_floor within 1 mm."""
-    mounting = getattr(profile, "mounting", None)
+    mounting = profile.mounting
     if mounting is None:
-        return None
-    try:
-        from gateway.geometry import pixel_to_floor
-    except ImportError:
         return None
     h, w = shape
     src, dst = [], []
@@ -346,7 +344,7 @@ def apply_homography(hm: list[list[float]], x: float, y: float) -> tuple[float, 
 class _LiveClient:
     """One WebSocket of the live view: the newest message waits in a slot of one."""
 
-    def __init__(self, ws: web.WebSocketResponse, can_write: bool, transport: Any) -> None:
+    def __init__(self, ws: web.WebSocketResponse, can_write: bool, transport: asyncio.Transport | None) -> None:
         self.ws = ws
         self.can_write = can_write
         self.transport = transport
@@ -382,44 +380,78 @@ class _LiveClient:
         self.wake.set()
 
 
+@dataclass(frozen=True, slots=True)
+class WebStats(PublisherStats):
+    """The web page's own counters (/status `publishers.web`, /metrics `thermal_gateway_web_*`)."""
+
+    clients: int = 0
+    requests: int = 0
+    rejected: int = 0
+    live_messages: int = 0
+    live_refused: int = 0
+    slow_clients_dropped: int = 0
+    profile_changes: int = 0
+    proposals: int = 0
+
+
+@dataclass(slots=True)
+class _Proposal:
+    """A validated zone edit waiting for its apply (the profile it was checked against, what it removes)."""
+
+    new: Profile
+    zones: list[Any]
+    fences: Any
+    masks: Any
+    zone_set: int
+    base_crc: int
+    lost: list[str]
+    changes: list[Any]
+    protective_changed: bool
+    t: float = 0.0
+
+
 class WebServer:
     """HTTP publisher: health, status, Prometheus metrics and the commissioning page of one gateway."""
 
     name = "web"
 
-    def __init__(self, gateway: Any) -> None:
-        self.gateway = gateway
-        cfg = gateway.profile.web
+    def __init__(self, profile: Profile, view: GatewayView, commands: GatewayCommands, events: EventLog) -> None:
+        self.view = view
+        self.commands = commands
+        self.events = events
+        self.profile = profile  # the one it was built with: host, port and token hold until a restart
+        cfg = profile.web
         self.host = cfg.host
         self.port = cfg.port
         self._digest = token_digest(cfg)  # ProfileError (web.token_file unreadable) before any port opens
         self.token_set = self._digest is not None
-        self.token_everywhere = self.token_set and not _is_loopback(self.host)
+        self.token_everywhere = self.token_set and not is_loopback(self.host)
         self.allowed_hosts = allowed_host_names(cfg)
         self.wildcard_bind = cfg.host in ("0.0.0.0", "::", "")
         self.max_clients = cfg.live_max_clients
-        self.metrics = Metrics(gateway, self._zone_names)
+        self.metrics = Metrics(view, events)
         self._clients: set[_LiveClient] = set()
         self._runner: web.AppRunner | None = None
-        self.clock = time.monotonic  # the live-view throttle's clock (tests replace it)
+        self.clock: Callable[[], float] = time.monotonic  # the live-view throttle's clock (tests replace it)
         self._last_push = -math.inf
         self._last_pushed_state: tuple[int, int] | None = None
-        self._last_frames = -1
-        self._proposals: dict[str, dict] = {}
+        self._proposals: dict[str, _Proposal] = {}
         self.requests = 0
         self.rejected = 0
         self.live_messages = 0
         self.live_refused = 0
         self.slow_dropped = 0
         self.profile_changes = 0
-        self._od_cache: dict = {}
-        self._zones_cache: tuple[tuple, list[dict]] | None = None
         self.app = self._build_app()
+
+    @classmethod
+    def from_context(cls, context: PublisherContext) -> WebServer:
+        return cls(context.profile, context.view, context.commands, context.events)
 
     # --- publisher interface ----------------------------------------------------------------------
 
     async def start(self) -> None:
-        if self.gateway.profile.web.token:
+        if self.profile.web.token:
             log.warning("web.token holds the token in clear (deprecated): use web.token_sha256, web.token_file"
                         " or $%s", TOKEN_ENV)
         self._runner = web.AppRunner(self.app, access_log=None, handle_signals=False)
@@ -430,20 +462,17 @@ class WebServer:
                  "required" if self.token_everywhere else ("for writes" if self.token_set else "not set"))
 
     def publish(self, telegram: Telegram) -> None:
-        frames = self.gateway.stats.frames
-        if frames != self._last_frames:  # a telegram of a processed frame, not a watchdog STOP
-            self._last_frames = frames
-            if telegram.processing_us > 0:
-                self.metrics.observe_processing_us(telegram.processing_us)
+        if telegram.processing_us > 0:  # a processed frame's telegram (watchdog and fault STOPs carry 0)
+            self.metrics.observe_processing_us(telegram.processing_us)
         if not self._clients:
-            return
+            return  # nothing is built, and no snapshot taken, without a live-view client
         now = self.clock()
         changed = (telegram.state, telegram.fault_bits) != self._last_pushed_state  # a new STOP shows at once
         if now - self._last_push < 1.0 / LIVE_MAX_HZ and not changed:
             return
         self._last_push = now
         self._last_pushed_state = (telegram.state, telegram.fault_bits)
-        message = self.live_message(telegram)
+        message = self.live_message(self.view.snapshot(), telegram)
         self.live_messages += 1
         for client in list(self._clients):
             if client.too_slow():  # never let a client that does not read hold memory or loop time
@@ -464,173 +493,122 @@ class WebServer:
             await self._runner.cleanup()
             self._runner = None
 
-    def stats(self) -> dict:
-        return {"clients": len(self._clients), "requests": self.requests, "rejected": self.rejected,
-                "live_messages": self.live_messages, "live_refused": self.live_refused,
-                "slow_clients_dropped": self.slow_dropped, "profile_changes": self.profile_changes,
-                "proposals": len(self._proposals)}
+    def stats(self) -> WebStats:
+        return WebStats(clients=len(self._clients), requests=self.requests, rejected=self.rejected,
+                        live_messages=self.live_messages, live_refused=self.live_refused,
+                        slow_clients_dropped=self.slow_dropped, profile_changes=self.profile_changes,
+                        proposals=len(self._proposals))
 
-    # --- gateway views (defensive: the pipeline may not have a frame yet) ---------------------------
+    def linger_s(self) -> float:
+        # The final STOP skips the live view's throttle (a state change goes out at once) and the runtime's
+        # shutdown grace covers its send; no PLC reads this page, so nothing needs to be served longer.
+        return 0.0
 
-    def _pipeline(self) -> Any:
-        return getattr(self.gateway, "pipeline", None)
+    def apply_profile(self, profile: Profile) -> None:
+        """Zones, fences and sets come from each snapshot; the HTTP side (host, port, token) holds until a
+        restart, which is said rather than done silently."""
+        if profile.web != self.profile.web:
+            log.warning("web: the changed web section (host, port, token, limits) takes effect at the next start")
+        self.profile = profile
 
-    def _active_set(self) -> int:
-        t = self.gateway.last_telegram
-        value = getattr(t, "active_zone_set", None)  # the safety logic's own answer, when telegrams carry it
-        if isinstance(value, int) and t is not None and hasattr(t, "teach_crc"):
-            return value
-        pipe = self._pipeline()
-        for attr in ("active_zone_set", "active_set", "zone_set_index"):
-            value = getattr(pipe, attr, None)
-            if isinstance(value, int):
-                return value
-        return 0
+    # --- what the page shows of a snapshot ----------------------------------------------------------
 
-    def _frame_size(self) -> tuple[int, int]:
-        shape = getattr(self._pipeline(), "shape", None)
-        if isinstance(shape, tuple) and len(shape) == 2:
-            return int(shape[1]), int(shape[0])
-        frame = getattr(self._pipeline(), "last_frame", None)
-        if frame is not None:
-            h, w = frame.pixels.shape[:2]
-            return int(w), int(h)
-        src = self.gateway.profile.source
-        if src.kind == "synthetic":
-            return src.synthetic.width, src.synthetic.height
-        return 160, 120
+    @staticmethod
+    def zones(snap: GatewaySnapshot) -> list[dict[str, Any]]:
+        """Zones of the active set, in telegram bit order, as pixel polygons with their roles (fresh dicts)."""
+        return [{"name": z.name, "role": z.role, "points": [[float(x), float(y)] for x, y in z.points]}
+                for z in snap.zones]
 
-    def zones(self) -> list[dict]:
-        """Zones of the active set, in telegram bit order, as pixel polygons with their roles (fresh copies)."""
-        w, h = self._frame_size()
-        # the objects themselves (not their ids) so that a replaced profile or zone map is never mistaken
-        key = (self.gateway.profile, getattr(self._pipeline(), "zone_map", None), self._active_set(), w, h)
-        old = self._zones_cache[0] if self._zones_cache is not None else None
-        if old is None or old[0] is not key[0] or old[1] is not key[1] or old[2:] != key[2:]:
-            resolved = self._pipeline_zones()
-            if resolved is None:
-                resolved = zone_outlines(self.gateway.profile, self._active_set(), w, h)
-            self._zones_cache = (key, resolved)
-        return [dict(z) for z in self._zones_cache[1]]
-
-    def _pipeline_zones(self) -> list[dict] | None:
-        pipe = self._pipeline()
-        sets = getattr(pipe, "zone_sets", None)
-        if not sets:
-            return None
-        try:
-            zs = sets[self._active_set()] if isinstance(sets, list | tuple) else sets
-            zones = getattr(zs, "zones", zs)
-            out = []
-            for z in zones:
-                pts = getattr(z, "polygon", None)
-                if pts is None:
-                    pts = getattr(z, "points", None)
-                name, role = getattr(z, "name", None), getattr(z, "role", None)
-                if pts is None or name is None:
-                    return None
-                out.append({"name": str(name), "role": str(getattr(role, "value", role)),
-                            "points": [[float(x), float(y)] for x, y in np.asarray(pts, dtype=float).reshape(-1, 2)]})
-            return out
-        except Exception:
-            return None
-
-    def _zone_names(self) -> list[str]:
-        return [z["name"] for z in self.zones()]
-
-    def zone_sets(self) -> list[dict]:
+    @staticmethod
+    def zone_sets(profile: Profile, shape: tuple[int, int]) -> list[dict[str, Any]]:
         """Every zone set of the profile (for the editor), pixel polygons, masks and whether it can be edited."""
-        profile = self.gateway.profile
-        w, h = self._frame_size()
-        out = []
-        for i, zs in enumerate(profile.zone_set_list()):
-            out.append({"index": i, "name": zs.name, "preset": zs.preset, "editable": not zs.preset,
-                        "zones": zone_outlines(profile, i, w, h),
-                        "masks": [[[float(x), float(y)] for x, y in m] for m in getattr(zs, "masks", [])]})
-        return out
+        h, w = shape
+        return [{"index": i, "name": zs.name, "preset": zs.preset, "editable": not zs.preset,
+                 "zones": zone_outlines(profile, i, w, h),
+                 "masks": [[[float(x), float(y)] for x, y in m] for m in zs.masks]}
+                for i, zs in enumerate(profile.zone_set_list())]
 
-    def teach_info(self) -> dict | None:
-        info = getattr(self._pipeline(), "teach_info", None)
-        if not callable(info):
-            return None
-        try:
-            value = info()
-        except Exception:
-            log.exception("Pipeline.teach_info failed")
-            return None
-        if not isinstance(value, dict):
-            return None
-        out = {str(k): _plain(v) for k, v in value.items()}
-        running = getattr(self._pipeline(), "teaching", None)
-        start = getattr(running, "start_t", None)
-        if out.get("teaching") and isinstance(start, int | float):  # progress for the page
-            total = float(self.gateway.profile.detector.presence.teach_duration_s)
-            elapsed = max(0.0, self.gateway.now() - start)
+    @staticmethod
+    def teach_info(snap: GatewaySnapshot) -> dict[str, Any]:
+        """Pipeline.teach_info() as plain data, with the progress of a running teach-in."""
+        teach = snap.teach
+        out = {str(k): _plain(v) for k, v in teach.info.items()}
+        out["teaching"] = teach.running
+        if teach.running:
+            total = float(teach.duration_s)
+            elapsed = max(0.0, teach.elapsed_s)
             out.update(elapsed_s=round(elapsed, 1), total_s=total,
                        progress=round(min(1.0, elapsed / total), 3) if total > 0 else None)
         return out
 
-    def _blobs(self) -> list[dict]:
-        det = getattr(self._pipeline(), "last_detection", None)
-        out = []
-        for b in getattr(det, "blobs", ()) or ():
-            x, y = b.centroid
-            out.append({"id": int(getattr(b, "track_id", 0)), "x": round(float(x), 1), "y": round(float(y), 1),
-                        "bbox": [int(v) for v in b.bbox], "peak_c": round(float(b.peak_c), 1),
-                        "people": int(getattr(b, "people", 1))})
-        return out
+    @staticmethod
+    def blobs(snap: GatewaySnapshot) -> list[dict[str, Any]]:
+        return [{"id": b.track_id, "x": round(b.x, 1), "y": round(b.y, 1), "bbox": list(b.bbox),
+                 "peak_c": round(b.peak_c, 1), "people": b.people} for b in snap.blobs]
 
-    def processing_p99_s(self) -> float:
-        return p99(self.gateway.stats.processing_us) / 1e6
+    @staticmethod
+    def processing_p99_s(snap: GatewaySnapshot) -> float:
+        return snap.stats.processing_p99_us / 1e6
 
-    def frame_period_s(self) -> float:
-        fps = self.gateway.stats.fps()
-        if fps > 0:
-            return 1.0 / fps
-        src = self.gateway.profile.source
-        nominal = src.synthetic.fps if src.kind == "synthetic" else (src.replay.fps or 8.7)
+    @staticmethod
+    def frame_period_s(snap: GatewaySnapshot) -> float:
+        """The measured frame period, else the source's nominal one (nothing measured yet)."""
+        if snap.stats.fps > 0:
+            return 1.0 / snap.stats.fps
+        src = snap.profile.source
+        nominal = src.synthetic.fps if src.kind == "synthetic" else (src.replay.fps or LEPTON_FPS)
         return 1.0 / nominal
 
-    def live_message(self, telegram: Telegram | None) -> bytes:
-        t = telegram
-        frame = getattr(self._pipeline(), "last_frame", None)
-        zones = self.zones()
-        for i, z in enumerate(zones):
-            z["clear"] = bool(t and t.zone_clear_bits >> i & 1)
-            z["people"] = int(t.zone_people[i]) if t and i < len(t.zone_people) else 0
-        w, h = self._frame_size()
+    def live_message(self, snap: GatewaySnapshot, telegram: Telegram | None = None) -> bytes:
+        """One live-view message: JSON header (telegram, zones, fences, blobs, teach-in) + the frame."""
+        t = telegram if telegram is not None else snap.telegram
+        zones = self.zones(snap)
+        for z, zv in zip(zones, snap.zones, strict=True):
+            z["clear"] = bool(t and t.zone_clear_bits >> zv.index & 1)
+            z["people"] = int(t.zone_people[zv.index]) if t and zv.index < len(t.zone_people) else 0
+        h, w = snap.shape
+        fences = fence_outlines(snap.profile, w, h)
+        counts = t.fence_counts if t is not None else ()
         header: dict[str, Any] = {
             "state": SafetyState(t.state).name if t else "STOP",
             "reason": t.reason if t else "no telegram yet",
             "faults": fault_names(t.fault_bits) if t else [],
             "fault_bits": t.fault_bits if t else 0,
-            "flags": [f.name.lower() for f in Flag if f and t and t.flags & f] if t else [],
+            "flags": [str(f.name).lower() for f in Flag if f and t and t.flags & f] if t else [],
             "people": t.people if t else 0,
             "counter": t.counter if t else 0,
             "registers": t.registers() if t else [],
             "frame_age_ms": t.frame_age_ms if t else 0,
             "processing_us": t.processing_us if t else 0,
             "latency_ms": round((t.frame_age_ms + t.processing_us / 1000.0), 1) if t else 0,
-            "fps": round(self.gateway.stats.fps(), 2),
-            "dropped": self.gateway.slot.dropped,
-            "frames": self.gateway.stats.frames,
+            "fps": round(snap.stats.fps, 2),
+            "dropped": snap.stats.dropped,
+            "frames": snap.stats.frames,
             "profile_crc": f"{t.profile_crc:#010x}" if t else None,
-            "zone_set": self._active_set(),
+            "zone_set": snap.active_zone_set,
             "zones": zones,
-            "fences": [{**f, "counts": list(c) if c else [0, 0]} for f, c in zip(
-                fence_outlines(self.gateway.profile, w, h),
-                [*getattr(t, "fence_counts", ()), *([None] * len(self.gateway.profile.fences))], strict=False)],
-            "blobs": self._blobs(),
-            "teach": self.teach_info(),
+            "fences": [{**f, "counts": list(counts[i]) if i < len(counts) else [0, 0]} for i, f in enumerate(fences)],
+            "blobs": self.blobs(snap),
+            "teach": self.teach_info(snap),
             "clients": len(self._clients),
             "w": 0, "h": 0, "tmin": 0.0, "tmax": 0.0, "seq": None,
         }
         samples = b""
+        frame = snap.frame
         if frame is not None:
-            h, w = frame.pixels.shape[:2]
+            fh, fw = frame.pixels.shape[:2]
             lo, hi, samples = quantize(frame.pixels)
-            header.update(w=int(w), h=int(h), tmin=round(lo, 3), tmax=round(hi, 3), seq=int(frame.seq))
+            header.update(w=int(fw), h=int(fh), tmin=round(lo, 3), tmax=round(hi, 3), seq=int(frame.seq))
         return pack_live(header, samples)
+
+    def status_body(self, snap: GatewaySnapshot) -> dict[str, Any]:
+        """/status: the current telegram, the loop's figures, the profile, every publisher's stats."""
+        return {
+            **status_dict(snap),
+            "clients": len(self._clients),
+            "teach": self.teach_info(snap),
+            "degraded": self.degraded(),
+        }
 
     # --- access -----------------------------------------------------------------------------------
 
@@ -650,7 +628,7 @@ class WebServer:
     @staticmethod
     def _local_health_probe(request: web.Request) -> bool:
         """/healthz asked from this host (the Docker HEALTHCHECK, whose profile may not carry the token)."""
-        return request.path == "/healthz" and request.method in ("GET", "HEAD") and _is_loopback(request.remote or "")
+        return request.path == "/healthz" and request.method in ("GET", "HEAD") and is_loopback(request.remote or "")
 
     def can_write(self, request: web.Request) -> bool:
         return self._token_ok(request)
@@ -676,7 +654,7 @@ class WebServer:
         return web.json_response({"ok": False, "error": error}, status=status, headers=headers or None)
 
     @web.middleware
-    async def _guard(self, request: web.Request, handler):
+    async def _guard(self, request: web.Request, handler: Handler) -> web.StreamResponse:
         self.requests += 1
         if not self._host_ok(request):
             return self._refuse(421, f"Host {request.headers.get('Host')!r} does not name this gateway "
@@ -692,6 +670,7 @@ class WebServer:
                                          f" the {CLIENT_HEADER} header")
             if not self.can_write(request):
                 return self._refuse(403, "read-only: writing needs the token")
+        response: web.StreamResponse
         try:
             response = await handler(request)
         except RecursionError:
@@ -731,47 +710,42 @@ class WebServer:
 
     def degraded(self) -> list[str]:
         """Why the gateway works but not fully (it still protects): the event log cannot be written."""
-        events = self.gateway.events
-        reasons = []
-        persist_ok = getattr(events, "persist_ok", None)
-        if persist_ok is False or (persist_ok is None and getattr(events, "_pending", None)
-                                   and getattr(events, "write_errors", 0)):
-            detail = getattr(events, "last_write_error", "")
-            reasons.append(f"the event log cannot be written ({getattr(events, 'write_errors', 0)} write errors"
-                           f"{': ' + detail if detail else ''}, {getattr(events, 'dropped_events', 0)} events lost)")
-        return reasons
+        ev = self.events.stats()
+        if ev.persist_ok:
+            return []
+        detail = ev.last_write_error
+        return [f"the event log cannot be written ({ev.write_errors} write errors"
+                f"{': ' + detail if detail else ''}, {ev.dropped_events} events lost)"]
 
     async def healthz(self, request: web.Request) -> web.Response:
-        ok, age = healthy(self.gateway.stats.last_publish, self.gateway.profile.safety.frame_timeout_s,
-                          time.monotonic())
-        t = self.gateway.last_telegram
+        snap = self.view.snapshot()
+        limit = snap.profile.safety.frame_timeout_s
+        ok, age = healthy(snap.stats.last_publish, limit, time.monotonic())
+        t = snap.telegram
         degraded = self.degraded() if ok else []
         body = {"healthy": ok, "status": "unhealthy" if not ok else "degraded" if degraded else "ok",
                 "degraded": degraded, "last_publish_age_s": None if age is None else round(age, 3),
-                "limit_s": 2.0 * self.gateway.profile.safety.frame_timeout_s,
-                "state": SafetyState(t.state).name if t else "STOP"}
+                "limit_s": 2.0 * limit, "state": SafetyState(t.state).name if t else "STOP"}
         return web.json_response(body, status=200 if ok else 503)
 
     async def status(self, request: web.Request) -> web.Response:
-        body = {**self.gateway.status(), "clients": len(self._clients), "teach": self.teach_info(),
-                "degraded": self.degraded()}
-        return web.json_response(body, dumps=lambda d: json.dumps(d, default=str))
+        return web.json_response(self.status_body(self.view.snapshot()), dumps=_dumps)
 
     async def metrics_text(self, request: web.Request) -> web.Response:
         return web.Response(body=self.metrics.render(), headers={"Content-Type": CONTENT_TYPE})
 
-    async def _filtered_events(self, request: web.Request, history: bool = False) -> list[dict]:
+    async def _filtered_events(self, request: web.Request, history: bool = False) -> list[dict[str, Any]]:
         """Recent events (in memory), or with `history` the whole persisted log read off the loop."""
         try:
             limit = int(request.query.get("limit", "1000" if not history else "0"))
         except ValueError:
             raise web.HTTPBadRequest(text="limit: expected an integer") from None
-        log_ = self.gateway.events
-        path = getattr(log_, "path", None)
+        log_ = self.events
+        path = log_.path
         if history and path is not None:
-            def read() -> list[dict]:
+            def read() -> list[dict[str, Any]]:
                 log_.flush()
-                if Path(path).is_dir():
+                if path.is_dir():
                     raise IsADirectoryError(f"logging.event_log: {path} is a directory, not a file")
                 return list(read_events(path))
             try:
@@ -779,7 +753,7 @@ class WebServer:
             except (OSError, ValueError) as err:
                 raise web.HTTPBadRequest(text=f"the event log cannot be read: {err}") from None
         else:
-            events = list(log_.recent)
+            events = list(log_.recent())
         return filter_events(events, request.query.get("kind", ""), request.query.get("q", ""), limit)
 
     async def events_json(self, request: web.Request) -> web.Response:
@@ -793,9 +767,9 @@ class WebServer:
         if page_size > 0:  # newest first in pages: offset 0 is the newest page
             end = max(0, total - offset)
             events = events[max(0, end - page_size):end]
-        kinds = sorted({str(e.get("kind")) for e in self.gateway.events.recent})
+        kinds = sorted({str(e.get("kind")) for e in self.events.recent()})
         return web.json_response({"events": events, "kinds": kinds, "total": total, "offset": offset},
-                                 dumps=lambda d: json.dumps(d, default=str))
+                                 dumps=_dumps)
 
     async def events_csv(self, request: web.Request) -> web.Response:
         return web.Response(text=events_csv(await self._filtered_events(request, history=True)),
@@ -803,46 +777,53 @@ class WebServer:
                             headers={"Content-Disposition": 'attachment; filename="events.csv"'})
 
     async def config(self, request: web.Request) -> web.Response:
-        profile = self.gateway.profile
-        w, h = self._frame_size()
-        t = self.gateway.last_telegram
-        regs = t.registers() if t else [0] * 28
+        snap = self.view.snapshot()
+        profile = snap.profile
+        h, w = snap.shape
+        try:
+            zone_sets = self.zone_sets(profile, snap.shape)
+        except (ProfileError, ValueError) as err:  # a profile that validated but cannot be drawn: said, not hidden
+            log.exception("web: the zone sets of profile %s cannot be drawn", profile.name)
+            return web.json_response({"ok": False, "error": f"the zone sets cannot be drawn: {err}"}, status=500)
+        t = snap.telegram
+        regs = t.registers() if t else [0] * REGISTER_COUNT
         block = [{"name": f.name, "address": f.address, "words": f.words, "meaning": f.meaning,
                   "value": regs[f.address:f.address + f.words]} for f in STATUS_BLOCK]
-        mounting = getattr(profile, "mounting", None)
+        mounting = profile.mounting
         body = {
             "profile": redacted(profile.resolved()),
-            "crc32": f"{profile.crc32():#010x}",
-            "profile_path": getattr(self.gateway, "profile_path", None),
-            "zone_set": self._active_set(),
-            "zones": self.zones(),
-            "zone_sets": self.zone_sets(),
+            "crc32": f"{snap.identity.crc32:#010x}",
+            "profile_path": snap.identity.path,
+            "zone_set": snap.active_zone_set,
+            "zones": self.zones(snap),
+            "zone_sets": zone_sets,
             "fences": fence_outlines(profile, w, h),
             "width": w, "height": h,
             "can_write": self.can_write(request),
             "token_set": self.token_set,
             "status_block": block,
             "modbus": modbus_map(),
-            "canopen": canopen_map(self.gateway, self._od_cache),
-            "faults": [{"bit": int(i.fault).bit_length() - 1, "name": i.fault.name.lower(), "title": i.title,
+            "canopen": canopen_map(snap),
+            "faults": [{"bit": int(i.fault).bit_length() - 1, "name": str(i.fault.name).lower(), "title": i.title,
                         "meaning": i.meaning, "emcy": f"{i.emcy_code:#06x}"} for i in FAULTS],
             "iso13855": {"k_mm_s": iso13855.K_MM_S, "c_min_mm": iso13855.C_MIN_MM,
-                         "frame_period_s": self.frame_period_s(), "processing_p99_s": self.processing_p99_s()},
+                         "frame_period_s": self.frame_period_s(snap), "processing_p99_s": self.processing_p99_s(snap)},
             "mounting": _plain(mounting.model_dump()) if mounting is not None else None,
             "floor_homography": floor_homography(profile, (h, w)),
             "roles": list(ROLE_ORDER),
-            "teach": self.teach_info(),
+            "teach": self.teach_info(snap),
             "teach_confirmation": TEACH_CONFIRMATION,
             "limits": {"polygon_points": MAX_POLYGON_POINTS, "zones": MAX_ZONES, "fences": MAX_FENCES},
         }
-        return web.json_response(body, dumps=lambda d: json.dumps(d, default=str))
+        return web.json_response(body, dumps=_dumps)
 
     async def canopen(self, request: web.Request) -> web.Response:
-        return web.json_response(canopen_map(self.gateway, self._od_cache))
+        return web.json_response(canopen_map(self.view.snapshot()))
 
     async def min_distance(self, request: web.Request) -> web.Response:
         """ISO 13855 S (parallel approach) from the measured response, and optionally the zone check."""
         q = request.query
+        snap = self.view.snapshot()
 
         def number(name: str, default: float | None = None) -> float | None:
             text = q.get(name, "").strip()
@@ -856,7 +837,7 @@ class WebServer:
         try:
             stop_ms = number("stopping_time_ms")
             inputs = iso13855.Inputs(
-                frame_period_s=self.frame_period_s(), processing_p99_s=self.processing_p99_s(),
+                frame_period_s=self.frame_period_s(snap), processing_p99_s=self.processing_p99_s(snap),
                 stopping_time_s=None if stop_ms is None else stop_ms / 1000.0,
                 plc_poll_s=(number("plc_poll_ms", 0.0) or 0.0) / 1000.0,
                 plc_cycle_s=(number("plc_cycle_ms", 0.0) or 0.0) / 1000.0,
@@ -866,20 +847,22 @@ class WebServer:
             result.update(frame_period_s=inputs.frame_period_s, processing_p99_s=inputs.processing_p99_s)
             hx, hy = number("hazard_x_m"), number("hazard_y_m")
             if hx is not None and hy is not None:
-                result["zones"] = self._zone_distances((hx, hy), result["s_mm"], q.get("zone_set"))
+                result["zones"] = self._zone_distances(snap, (hx, hy), result["s_mm"], q.get("zone_set"))
         except iso13855.Iso13855Error as err:
             return web.json_response({"error": str(err)}, status=400)
         result["note"] = "Supplementary, non-certified sensor: for commissioning only, not a safety calculation."
         return web.json_response(result)
 
-    def _zone_distances(self, hazard: tuple[float, float], s_mm: float, zone_set: str | None) -> list[dict]:
-        profile = self.gateway.profile
-        w, h = self._frame_size()
+    @staticmethod
+    def _zone_distances(snap: GatewaySnapshot, hazard: tuple[float, float], s_mm: float,
+                        zone_set: str | None) -> list[dict[str, Any]]:
+        profile = snap.profile
+        h, w = snap.shape
         hm = floor_homography(profile, (h, w))
         if hm is None:
             raise iso13855.Iso13855Error("mounting: the distance check needs the camera's mounting geometry "
                                          "(profile key `mounting`)")
-        index = self._active_set() if not zone_set else int(zone_set) if zone_set.isdigit() else -1
+        index = snap.active_zone_set if not zone_set else int(zone_set) if zone_set.isdigit() else -1
         if not 0 <= index < len(profile.zone_set_list()):
             raise iso13855.Iso13855Error(f"zone_set: {zone_set!r} does not exist")
         out = []
@@ -892,7 +875,7 @@ class WebServer:
 
     # --- reset and teach-in -----------------------------------------------------------------------
 
-    async def _json_body(self, request: web.Request) -> dict:
+    async def _json_body(self, request: web.Request) -> dict[str, Any]:
         try:
             text = await request.text()
             body = json.loads(text) if text.strip() else {}
@@ -904,22 +887,14 @@ class WebServer:
             raise web.HTTPBadRequest(text="the request body must be a JSON object")
         return body
 
-    def _refusal(self, method: str) -> str | None:
-        """The pipeline's synchronous precondition answer ('' = would be accepted), None = not available."""
-        check = getattr(self._pipeline(), method, None)
-        if not callable(check):
-            return None
-        return str(check() or "")
-
     async def reset(self, request: web.Request) -> web.Response:
         """The reset button: the same preconditions and refusal reasons as Modbus coil 0."""
         await self._json_body(request)
-        refusal = self._refusal("reset_refusal")
+        refusal = self.commands.reset_refusal()
         if refusal:
             return web.json_response({"ok": False, "error": refusal}, status=409)
-        self.gateway.inbox.request_reset("web")
-        note = "" if refusal is not None else " (the safety logic decides; a refusal goes to the event log)"
-        return web.json_response({"ok": True, "message": "reset requested" + note}, status=202)
+        self.commands.request_reset("web")
+        return web.json_response({"ok": True, "message": "reset requested"}, status=202)
 
     async def teach(self, request: web.Request) -> web.Response:
         """Teach-in start/cancel; starting requires the requester's confirmation that the cell is empty."""
@@ -927,31 +902,27 @@ class WebServer:
         action = body.get("action")
         if action not in ("start", "cancel"):
             return web.json_response({"ok": False, "error": "action: expected 'start' or 'cancel'"}, status=400)
-        request_teach = getattr(self.gateway.inbox, "request_teach", None)
-        if not callable(request_teach) or not callable(getattr(self._pipeline(), "teach_refusal", None)):
-            return web.json_response({"ok": False, "error": "teach-in is not available in this build"}, status=501)
         if action == "start":
             if body.get("confirm_empty") is not True:
                 return web.json_response({"ok": False, "error": "confirm_empty: a teach-in needs the confirmation "
                                           f"that {TEACH_CONFIRMATION} (\"confirm_empty\": true)"}, status=400)
-            refusal = self._refusal("teach_refusal")
+            refusal = self.commands.teach_refusal()
             if refusal:
                 return web.json_response({"ok": False, "error": refusal}, status=409)
-        else:
-            info = self.teach_info() or {}
-            if info.get("teaching") is False:
-                return web.json_response({"ok": False, "error": "no teach-in is running"}, status=409)
-        request_teach(action, "web")
+        elif not self.view.snapshot().teach.running:
+            return web.json_response({"ok": False, "error": "no teach-in is running"}, status=409)
+        self.commands.request_teach(action, "web")
         return web.json_response({"ok": True, "action": action, "message": f"teach-in {action} requested"},
                                  status=202)
 
     # --- zone editor ------------------------------------------------------------------------------
 
-    def _editor_zones(self, raw: Any, old_zones: list[dict]) -> list[dict]:
+    @staticmethod
+    def _editor_zones(raw: Any, old_zones: list[dict[str, Any]]) -> list[Any]:
         if not isinstance(raw, list):
             raise ProfileError("zones: expected a list of zones")
         by_name = {z.get("name"): z for z in old_zones if isinstance(z, dict)}
-        out = []
+        out: list[Any] = []
         for z in raw:
             if not isinstance(z, dict):
                 out.append(z)  # let the schema name the problem
@@ -963,8 +934,11 @@ class WebServer:
             out.append(zone)
         return out
 
-    def _propose(self, body: dict, profile: Profile, zone_set: int, shape: tuple[int, int]) -> dict:
+    def _propose(self, body: dict[str, Any], profile: Profile, zone_set: int, shape: tuple[int, int]) -> _Proposal:
         """Build and check the proposed profile (runs in a worker thread, never on the gateway's loop)."""
+        from gateway.layout import check_layout  # late: the layout check needs the detectors
+        from gateway.protection import protection_changes
+
         data = profile.resolved()
         sets = profile.zone_set_list()
         old = [z.model_dump(mode="json") for z in sets[zone_set].zones]
@@ -977,37 +951,21 @@ class WebServer:
         if masks is not None:
             set_masks(data, zone_set, masks)
         new = profile_from_dict(data, "zone editor")
-        try:
-            from gateway.layout import check_layout
-        except ImportError:
-            check_layout = None
-        if check_layout is not None:
-            check_layout(new, shape)
-        lost: list[str] = []
-        changes: list[dict] = []
-        protective_changed = None
-        try:
-            from gateway.protection import protection_changes
-        except ImportError:
-            protection_changes = None
-        if protection_changes is not None:
-            diff = protection_changes(profile, new, shape)
-            lost, changes = list(diff.lost), list(diff.changes)
-            protective_changed = bool(diff.protective_changed)
-        else:  # until gateway.protection lands: the geometry of the edited set, before and after
-            changes = [{"zone_set": zone_set, "before": old, "after": zones}]
-        return {"new": new, "zones": zones, "fences": fences, "masks": masks, "zone_set": zone_set,
-                "base_crc": profile.crc32(), "lost": lost, "changes": changes,
-                "protective_changed": protective_changed}
+        check_layout(new, shape)
+        diff = protection_changes(profile, new, shape)
+        return _Proposal(new=new, zones=zones, fences=fences, masks=masks, zone_set=zone_set,
+                         base_crc=profile.crc32(), lost=list(diff.lost), changes=list(diff.changes),
+                         protective_changed=bool(diff.protective_changed))
 
     async def zones_validate(self, request: web.Request) -> web.Response:
         body = await self._json_body(request)
         problems = editor_input_problems(body)  # refused before anything is parsed: bounded time and memory
         if problems:
             return web.json_response({"ok": False, "errors": problems}, status=422)
-        profile = self.gateway.profile
+        snap = self.view.snapshot()
+        profile = snap.profile
         sets = profile.zone_set_list()
-        zone_set = body.get("zone_set", self._active_set())
+        zone_set = body.get("zone_set", snap.active_zone_set)
         if not isinstance(zone_set, int) or isinstance(zone_set, bool) or not 0 <= zone_set < len(sets):
             return web.json_response({"ok": False, "errors": [
                 {"path": "zone_set", "message": f"zone set {zone_set!r} does not exist (0..{len(sets) - 1})"}]},
@@ -1016,10 +974,9 @@ class WebServer:
             return web.json_response({"ok": False, "errors": [
                 {"path": f"zone_sets[{zone_set}].preset", "message": f"zone set {zone_set} uses the preset "
                  f"{sets[zone_set].preset!r}; edit it in the profile file"}]}, status=422)
-        w, h = self._frame_size()
         loop = asyncio.get_running_loop()
         try:
-            entry = await loop.run_in_executor(None, self._propose, body, profile, zone_set, (h, w))
+            entry = await loop.run_in_executor(None, self._propose, body, profile, zone_set, snap.shape)
         except ProfileError as err:
             return web.json_response({"ok": False, "errors": error_list(err)}, status=422)
         except (IndexError, KeyError, TypeError, ValueError) as err:
@@ -1027,19 +984,18 @@ class WebServer:
         except RecursionError:
             return web.json_response({"ok": False, "error": "the request is nested too deeply"}, status=400)
         now = time.monotonic()
-        self._proposals = {k: v for k, v in self._proposals.items() if now - v["t"] < PROPOSAL_TTL_S}
+        self._proposals = {k: v for k, v in self._proposals.items() if now - v.t < PROPOSAL_TTL_S}
         while len(self._proposals) >= MAX_PROPOSALS:  # the oldest validated edit gives way
             self._proposals.pop(next(iter(self._proposals)))
         proposal = secrets.token_hex(8)
-        entry["t"] = now
+        entry.t = now
         self._proposals[proposal] = entry
-        new = entry["new"]
-        return web.json_response({"ok": True, "proposal": proposal, "crc32": f"{new.crc32():#010x}",
+        return web.json_response({"ok": True, "proposal": proposal, "crc32": f"{entry.new.crc32():#010x}",
                                   "current_crc32": f"{profile.crc32():#010x}", "zone_set": zone_set,
-                                  "zones": [z["name"] for z in entry["zones"]],
-                                  "lost": entry["lost"], "needs_confirmation": bool(entry["lost"]),
-                                  "protective_changed": entry["protective_changed"],
-                                  "saves_to": getattr(self.gateway, "profile_path", None)})
+                                  "zones": [z["name"] for z in entry.zones if isinstance(z, dict)],
+                                  "lost": entry.lost, "needs_confirmation": bool(entry.lost),
+                                  "protective_changed": entry.protective_changed,
+                                  "saves_to": snap.identity.path})
 
     async def zones_apply(self, request: web.Request) -> web.Response:
         body = await self._json_body(request)
@@ -1048,40 +1004,41 @@ class WebServer:
         if entry is None:
             return web.json_response({"ok": False, "error": "unknown or expired proposal: validate first"},
                                      status=409)
-        new = entry["new"]
-        old = self.gateway.profile
-        if old.crc32() != entry["base_crc"]:
+        new = entry.new
+        snap = self.view.snapshot()
+        old = snap.profile
+        if old.crc32() != entry.base_crc:
             self._proposals.pop(key, None)
             return web.json_response({"ok": False, "error": "the profile changed since validation: validate again"},
                                      status=409)
         if body.get("crc32") not in (None, f"{new.crc32():#010x}"):
             return web.json_response({"ok": False, "error": "CRC does not match the validated proposal"},
                                      status=409)
-        if entry["lost"] and body.get("confirm_lost") != entry["lost"]:  # the proposal stays: confirm and retry
-            return web.json_response({"ok": False, "lost": entry["lost"], "error": "this edit removes protection;"
+        if entry.lost and body.get("confirm_lost") != entry.lost:  # the proposal stays: confirm and retry
+            return web.json_response({"ok": False, "lost": entry.lost, "error": "this edit removes protection;"
                                       " confirm exactly the listed losses (confirm_lost) to apply it"}, status=409)
         self._proposals.pop(key, None)
-        zone_set = entry["zone_set"]
+        zone_set = entry.zone_set
         try:
-            self.gateway.apply_profile(new, origin="web")  # pipeline, profile CRC, every publisher
-        except Exception as err:
-            log.exception("applying the edited profile failed")
+            self.commands.apply_profile(new, self.name)  # pipeline, profile CRC, every publisher
+        except ProfileError as err:
             return web.json_response({"ok": False, "error": f"the gateway refused the profile: {err}"}, status=422)
-        path = getattr(self.gateway, "profile_path", None)
+        path = snap.identity.path
         saved, save_error = None, None
         if path:
             try:
                 await asyncio.get_running_loop().run_in_executor(
-                    None, write_zones_to_file, Path(path), zone_set, entry["zones"], entry["fences"], entry["masks"])
+                    None, write_zones_to_file, Path(path), zone_set, entry.zones, entry.fences, entry.masks)
                 saved = str(path)
             except (OSError, ProfileError, ValueError, IndexError, KeyError, TypeError) as err:
+                log.error("web: the applied profile was not saved to %s: %s", path, err)
                 save_error = f"applied, but not saved to {path}: {err}"
         self.profile_changes += 1
-        self.gateway.events.emit("profile_changed", source="web", previous_crc32=f"{old.crc32():#010x}",
-                                 crc32=f"{new.crc32():#010x}", zone_set=zone_set,
-                                 zones=[z["name"] for z in entry["zones"]], lost=entry["lost"],
-                                 confirmed=bool(entry["lost"]), protective_changed=entry["protective_changed"],
-                                 changes=entry["changes"], saved_to=saved, error=save_error)
+        self.events.emit("profile_changed", source="web", previous_crc32=f"{old.crc32():#010x}",
+                         crc32=f"{new.crc32():#010x}", zone_set=zone_set,
+                         zones=[z["name"] for z in entry.zones if isinstance(z, dict)], lost=entry.lost,
+                         confirmed=bool(entry.lost), protective_changed=entry.protective_changed,
+                         changes=entry.changes, saved_to=saved, error=save_error)
         message = (f"Saved to {saved}." if saved else save_error if save_error
                    else "Applied in memory only: the gateway was started without a profile file.")
         return web.json_response({"ok": True, "crc32": f"{new.crc32():#010x}", "saved_to": saved,
@@ -1104,9 +1061,9 @@ class WebServer:
         await ws.prepare(request)
         client = _LiveClient(ws, self.can_write(request), request.transport)
         self._clients.add(client)
-        self.gateway.events.emit("web_client", action="connected", peer=request.remote)
+        self.events.emit("web_client", action="connected", peer=request.remote)
         sender = asyncio.create_task(self._send_loop(client))
-        client.offer(self.live_message(self.gateway.last_telegram))
+        client.offer(self.live_message(self.view.snapshot()))
         try:
             async for msg in ws:
                 if msg.type in (WSMsgType.ERROR, WSMsgType.CLOSE):
@@ -1116,7 +1073,7 @@ class WebServer:
             sender.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await sender
-            self.gateway.events.emit("web_client", action="disconnected", peer=request.remote)
+            self.events.emit("web_client", action="disconnected", peer=request.remote)
         return ws
 
     async def _send_loop(self, client: _LiveClient) -> None:
@@ -1134,79 +1091,88 @@ class WebServer:
                 return
 
 
+def _dumps(data: Any) -> str:
+    return json.dumps(data, default=str)
+
+
 # --- definitions shared with the docs ----------------------------------------------------------------
 
-def modbus_map() -> dict:
-    """The Modbus register map for the integrator view, from the fieldbus module's definitions if present."""
-    out: dict[str, Any] = {"input_registers": [{"name": f.name, "address": f.address, "words": f.words,
-                                                "meaning": f.meaning} for f in STATUS_BLOCK]}
-    try:
-        from gateway.fieldbus import register_map as rm
-    except Exception:
-        return out
-    for attr in ("COILS", "HOLDING_REGISTERS", "INPUT_REGISTERS", "DISCRETE_INPUTS"):
-        defs = getattr(rm, attr, None)
-        if defs:
-            out[attr.lower()] = [_definition(d) for d in defs]
+def modbus_map() -> dict[str, Any]:
+    """The Modbus register map for the integrator view (gateway.fieldbus.register_map)."""
+    from gateway.fieldbus import register_map as rm
+
+    tables = {"coils": rm.COILS, "holding_registers": rm.HOLDING_REGISTERS, "input_registers": rm.INPUT_REGISTERS,
+              "discrete_inputs": rm.DISCRETE_INPUTS}
+    return {name: [_plain(asdict(p)) for p in points] for name, points in tables.items()}
+
+
+@functools.cache
+def eds_tpdos(node_id: int) -> tuple[PdoMap, ...]:
+    """Every TPDO of the EDS (CiA 301: communication 0x1800 + n, mapping 0x1A00 + n), as read for `node_id`."""
+    from gateway.fieldbus import eds, pdo
+
+    od = eds.load_object_dictionary(node_id)
+    return tuple(pdo.read_map(od, f"TPDO{n + 1}", 0x1800 + n, 0x1A00 + n)
+                 for n in range(512) if 0x1800 + n in od and 0x1A00 + n in od)
+
+
+def tpdo_view(node_id: int, maps: Sequence[PdoMap], payloads: Mapping[str, str] | None) -> list[dict[str, Any]]:
+    """Each TPDO of `maps` with byte offsets, objects and their EDS names; with `payloads` (TPDO name -> hex
+    of the last one sent, '' = none yet) the payload, each object's value and whether its check value holds."""
+    from gateway.fieldbus import eds, pdo
+
+    od = eds.load_object_dictionary(node_id)
+    out = []
+    for m in maps:
+        hex_payload = (payloads or {}).get(m.name)
+        payload = bytes.fromhex(hex_payload) if hex_payload else None
+        values: dict[tuple[int, int], int] = {}
+        short = payload is not None and len(payload) < m.length
+        if payload is not None and not short:
+            values = pdo.unpack(m, payload)
+        entries, offset = [], 0
+        for e in m.entries:
+            size = e.bits // 8
+            try:
+                name = eds.od_variable(od, e.index, e.subindex).name
+            except KeyError:  # said in the table, not hidden: a mapping the EDS does not describe
+                name = "(not in the EDS)"
+            entries.append({"bytes": f"{offset}" if size == 1 else f"{offset}-{offset + size - 1}",
+                            "object": f"0x{e.index:04X}sub{e.subindex}", "name": name, "bits": e.bits,
+                            "value": values.get((e.index, e.subindex))})
+            offset += size
+        row: dict[str, Any] = {"name": m.name, "cob_id": f"0x{m.cob_id:03X}", "length": m.length,
+                               "payload": payload.hex(" ") if payload is not None else None, "entries": entries}
+        if payload is not None:
+            row["check_ok"] = pdo.check_ok(m, payload, node_id)
+        if short:
+            row["note"] = f"{len(payload or b'')} bytes sent, the mapping needs {m.length}: values not decoded"
+        out.append(row)
     return out
 
 
-def canopen_map(gateway: Any, od_cache: dict | None = None) -> dict:
-    """TPDO mappings (from the EDS, as the CANopen module reads them) with live values when the node runs."""
-    try:
-        from canopen import objectdictionary
+def canopen_map(snap: GatewaySnapshot) -> dict[str, Any]:
+    """The TPDOs with the last payloads and their values when the CANopen node runs (its `CanopenStats`: the
+    node ID, NMT state, live mapping and payloads), else the EDS's mapping for the profile's node ID."""
+    from gateway.fieldbus.canopen import CanopenStats
 
-        from gateway.fieldbus import canopen as co
-        from gateway.fieldbus import pdo
-    except Exception:
-        return {"available": False}
-    pub = gateway.publisher("canopen")
-    node_id = int(getattr(pub, "node_id", gateway.profile.canopen.node_id))
-    od = getattr(pub, "od", None)
-    maps = getattr(pub, "tpdos", None)
-    if od is None or not maps:
-        cache = od_cache if od_cache is not None else {}
-        if node_id not in cache:
-            od = co.load_object_dictionary(node_id)
-            cache[node_id] = (od, tuple(pdo.read_map(od, f"TPDO{n + 1}", co.TPDO_COMM[n], co.TPDO_MAP[n])
-                                        for n in range(len(co.TPDO_COMM))))
-        od, maps = cache[node_id]
-    value_of = getattr(pub, "value_of", None)  # the node's current object values (public API)
-    tpdos = []
-    for m in maps:
-        payload = pdo.pack(m, value_of, node_id) if value_of is not None else None
-        values = pdo.unpack(m, payload) if payload is not None else {}
-        entries, offset = [], 0
-        for e in m.entries:
-            var = od[e.index]
-            var = var if isinstance(var, objectdictionary.ODVariable) else var[e.subindex]
-            size = e.bits // 8
-            entries.append({"bytes": f"{offset}" if size == 1 else f"{offset}-{offset + size - 1}",
-                            "object": f"0x{e.index:04X}sub{e.subindex}", "name": var.name, "bits": e.bits,
-                            "value": values.get((e.index, e.subindex))})
-            offset += size
-        tpdos.append({"name": m.name, "cob_id": f"0x{m.cob_id:03X}", "length": m.length,
-                      "payload": payload.hex(" ") if payload is not None else None, "entries": entries})
-    return {"available": True, "live": value_of is not None, "node_id": node_id,
-            "state": str(getattr(getattr(pub, "state", None), "name", "")) if pub is not None else "",
-            "tpdos": tpdos}
-
-
-def _definition(d: Any) -> Any:
-    if isinstance(d, dict):
-        return _plain(d)
-    if hasattr(d, "__dataclass_fields__"):
-        return {k: _plain(getattr(d, k)) for k in d.__dataclass_fields__}
-    return _plain(d)
+    stats = snap.publishers.get("canopen")
+    live = stats if isinstance(stats, CanopenStats) else None
+    if live is None:
+        node_id = snap.profile.canopen.node_id
+        return {"available": True, "live": False, "node_id": node_id, "state": "",
+                "tpdos": tpdo_view(node_id, eds_tpdos(node_id), None)}
+    maps = live.tpdo_maps or eds_tpdos(live.node_id)
+    return {"available": True, "live": True, "node_id": live.node_id, "state": live.nmt_state,
+            "tpdos": tpdo_view(live.node_id, maps, dict(live.tpdo_payloads))}
 
 
 def _plain(v: Any) -> Any:
-    if isinstance(v, dict):
+    """JSON-ready data: mappings, sequences and scalars as they are, anything else as its text."""
+    if isinstance(v, Mapping):
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
         return [_plain(x) for x in v]
-    if hasattr(v, "__dataclass_fields__"):
-        return _definition(v)
     if isinstance(v, int | float | str | bool) or v is None:
         return v
     return str(v)
@@ -1286,106 +1252,3 @@ def _short(v: Any) -> Any:
         r = round(v, 1)
         return int(r) if r == int(r) else r
     return v
-
-
-# --- `thermal-gateway health` ------------------------------------------------------------------------
-
-def health_url(profile: Profile) -> str:
-    host = profile.web.host
-    if host in ("0.0.0.0", "", "::"):
-        host = "127.0.0.1"  # a wildcard bind is reached on loopback
-    if ":" in host:
-        host = f"[{host}]"
-    return f"http://{host}:{profile.web.port}/healthz"
-
-
-def _add_recorded_run_args(args: argparse.Namespace) -> None:
-    """Adds the --profile/--set the container entry point started `run` with ($THERMAL_GATEWAY_RUN_ARGS,
-    NUL-separated) to `args`, so the HEALTHCHECK probes the ports the gateway really uses; health's own
-    --profile wins and its own --set come last."""
-    path = os.environ.get("THERMAL_GATEWAY_RUN_ARGS")
-    if not path:
-        return
-    try:
-        recorded = [a for a in Path(path).read_text().split("\0") if a]
-    except OSError:
-        return  # not started by the entry point: the profile alone
-    from gateway.cli import build_parser
-
-    try:
-        run_args, _ = build_parser().parse_known_args(["run", *recorded])
-    except SystemExit:
-        return
-    if not getattr(args, "profile", None):
-        args.profile = run_args.profile
-    args.set = [*run_args.set, *(getattr(args, "set", None) or [])]
-
-
-def _modbus_health(profile: Profile, timeout: float) -> int:
-    """Health when the web server is disabled: the Modbus status block answers with a valid telegram and
-    its counter moves within min(timeout, 2 x safety.frame_timeout_s)."""
-    from pymodbus.client import ModbusTcpClient
-    from pymodbus.exceptions import ModbusException
-
-    from gateway.cli import EXIT_FAIL, EXIT_OK
-    from gateway.telegram import REGISTER_COUNT, TelegramError, decode
-
-    m = profile.modbus
-    if not m.enabled:
-        print("unhealthy: web and modbus are both disabled, nothing to probe", file=sys.stderr)
-        return EXIT_FAIL
-    host = "127.0.0.1" if m.host in ("0.0.0.0", "", "::") else m.host
-    where = f"modbus://{host}:{m.port} unit {m.unit_id}"
-    deadline = time.monotonic() + min(timeout, 2.0 * profile.safety.frame_timeout_s)
-    client = ModbusTcpClient(host, port=m.port, timeout=timeout, retries=0)
-    first = None
-    try:
-        if not client.connect():
-            print(f"unhealthy: {where} unreachable", file=sys.stderr)
-            return EXIT_FAIL
-        while True:
-            rr = client.read_input_registers(0, count=REGISTER_COUNT, device_id=m.unit_id)
-            if rr.isError():
-                print(f"unhealthy: {where} answered {rr}", file=sys.stderr)
-                return EXIT_FAIL
-            t = decode(rr.registers)
-            if first is None:
-                first = t.counter
-            elif t.counter != first:
-                print(f"healthy: {where} counter {first} -> {t.counter}, state {SafetyState(t.state).name}")
-                return EXIT_OK
-            if time.monotonic() >= deadline:
-                print(f"unhealthy: {where} counter stuck at {t.counter}", file=sys.stderr)
-                return EXIT_FAIL
-            time.sleep(0.05)
-    except (ModbusException, TelegramError, OSError) as err:
-        print(f"unhealthy: {where} {err}", file=sys.stderr)
-        return EXIT_FAIL
-    finally:
-        client.close()
-
-
-def cmd_health(args: argparse.Namespace) -> int:
-    """Exit 0 when /healthz answers 200, 1 otherwise (the Docker HEALTHCHECK)."""
-    from gateway.cli import EXIT_FAIL, EXIT_OK, resolve_profile
-
-    _add_recorded_run_args(args)
-    profile = resolve_profile(args)
-    if not args.url and not profile.web.enabled:
-        return _modbus_health(profile, args.timeout)
-    url = args.url or health_url(profile)
-    request = urllib.request.Request(url)
-    token = token_secret(profile.web)
-    if token:
-        request.add_header("Authorization", f"Bearer {token}")
-    try:
-        with urllib.request.urlopen(request, timeout=args.timeout) as response:  # noqa: S310 (local URL)
-            body = response.read().decode(errors="replace")
-            print(f"healthy: {url} {response.status} {body}")
-            return EXIT_OK
-    except urllib.error.HTTPError as err:
-        print(f"unhealthy: {url} {err.code} {err.read().decode(errors='replace')}", file=sys.stderr)
-    except (urllib.error.URLError, OSError, TimeoutError) as err:
-        reason = getattr(err, "reason", err)
-        print(f"unhealthy: {url} unreachable ({reason})", file=sys.stderr)
-    return EXIT_FAIL

@@ -1,7 +1,8 @@
 """Attacks on the web side (issue 19 points 4, 5, 7, 11, 12): token disclosure, DNS rebinding and CSRF,
 live-view floods, unbounded editor input, hostile JSON, a broken event log path, CSV formula injection.
 
-Every test talks to a real gateway (replay of a real Lepton recording) over 127.0.0.1.
+Every test talks over 127.0.0.1 to a web server over a snapshot the test sets (tests/web/view.py); the
+flood test runs a real gateway (replay of a real Lepton recording, real Modbus server) on the same loop.
 """
 
 from __future__ import annotations
@@ -17,10 +18,11 @@ import time
 
 import pytest
 
+from gateway.events import EventLog
 from gateway.profile import ProfileError
-from gateway.runtime import Gateway
 from gateway.web.server import MAX_POLYGON_POINTS, MAX_PROPOSALS, MAX_SEND_BUFFER, csv_safe
-from tests.web.test_web import GatewayThread, http, idle_profile, replay_profile
+from tests.web.test_web import GatewayThread, http, page_profile, published, replay_profile
+from tests.web.view import ServerThread, web_server
 
 SECRET = "s3cret-token-value"
 SHA = hashlib.sha256(SECRET.encode()).hexdigest()
@@ -29,9 +31,8 @@ ZONE = {"name": "a", "role": "protective", "polygon": [[0, 0], [60, 0], [60, 60]
 
 # --- point 4: the token is never served, never needed in clear ---------------------------------------
 
-def test_no_endpoint_serves_the_token_or_its_digest(shared_data, tmp_path):
-    profile = replay_profile(shared_data, tmp_path, f"web.token={SECRET}")
-    with GatewayThread(profile) as gt:
+def test_no_endpoint_serves_the_token_or_its_digest():
+    with ServerThread(web_server(page_profile(f"web.token={SECRET}"))) as gt:
         for path in ("/api/config", "/status", "/api/events", "/events.csv", "/metrics", "/"):
             for headers in ({}, {"X-Gateway-Token": SECRET}):
                 status, body, _ = http("GET", gt.url(path), headers=headers)
@@ -41,14 +42,14 @@ def test_no_endpoint_serves_the_token_or_its_digest(shared_data, tmp_path):
         assert config["profile"]["web"]["token"] == "<set, not shown>" and config["token_set"] is True
 
 
-def test_token_sha256_token_file_and_environment_each_unlock_writes(shared_data, tmp_path, monkeypatch):
+def test_token_sha256_token_file_and_environment_each_unlock_writes(tmp_path, monkeypatch):
     token_file = tmp_path / "token"
     token_file.write_text(SECRET + "\n")
     variants = [(f"web.token_sha256={SHA}",), (f"web.token_file={token_file}",), ()]
     for extra in variants:
         if not extra:
             monkeypatch.setenv("THERMAL_GATEWAY_TOKEN", SECRET)
-        with GatewayThread(replay_profile(shared_data, tmp_path, *extra)) as gt:
+        with ServerThread(web_server(page_profile(*extra))) as gt:
             url = gt.url("/api/zones/validate")
             assert http("POST", url, {"zones": [ZONE]})[0] == 403
             assert http("POST", url, {"zones": [ZONE]}, headers={"X-Gateway-Token": "wrong"})[0] == 403
@@ -58,13 +59,13 @@ def test_token_sha256_token_file_and_environment_each_unlock_writes(shared_data,
     monkeypatch.delenv("THERMAL_GATEWAY_TOKEN")
 
 
-def test_an_unreadable_token_file_is_a_profile_error_before_any_port_opens(shared_data, tmp_path):
+def test_an_unreadable_token_file_is_a_profile_error_before_any_port_opens(tmp_path):
     from gateway.cli import main as cli_main
     with pytest.raises(ProfileError, match="web.token_file"):
-        Gateway(idle_profile(shared_data, f"web.token_file={tmp_path / 'absent'}"))
+        web_server(page_profile(f"web.token_file={tmp_path / 'absent'}"))
     (tmp_path / "empty").write_text("\n")
     with pytest.raises(ProfileError, match="is empty"):
-        Gateway(idle_profile(shared_data, f"web.token_file={tmp_path / 'empty'}"))
+        web_server(page_profile(f"web.token_file={tmp_path / 'empty'}"))
     assert cli_main(["run", "--profile", "profiles/demo.yaml", "--set", f"web.token_file={tmp_path / 'absent'}",
                      "--set", "modbus.enabled=false", "--frames", "1"]) == 2
 
@@ -81,28 +82,28 @@ def test_off_loopback_the_profile_needs_some_token_source(monkeypatch):
 
 # --- point 5: DNS rebinding, CSRF, the live view ------------------------------------------------------
 
-def test_a_forged_host_is_refused_for_reads_and_writes_even_with_a_matching_origin(running_gateway):
-    gt = running_gateway
+def test_a_forged_host_is_refused_for_reads_and_writes_even_with_a_matching_origin(web_page):
+    gt = web_page
     evil = {"Host": "evil.example", "Origin": "http://evil.example"}
     for method, path, body in (("GET", "/api/config", None), ("GET", "/status", None),
                                ("POST", "/api/zones/validate", {"zones": [ZONE]}), ("POST", "/api/reset", {})):
         status, body_, _ = http(method, gt.url(path), body, headers=evil)
         assert status == 421 and b"DNS rebinding" in body_, path
-    changes = [e for e in gt.gateway.events.recent if e["kind"] == "profile_changed"]
-    assert changes == []
+    changes = [e for e in gt.events.recent() if e["kind"] == "profile_changed"]
+    assert changes == [] and gt.commands.applied == []
     port = gt.web_port
     for host in (f"127.0.0.1:{port}", f"localhost:{port}", f"[::1]:{port}"):
         assert http("GET", gt.url("/status"), headers={"Host": host})[0] == 200
 
 
-def test_allowed_hosts_admit_a_configured_name(shared_data, tmp_path):
-    with GatewayThread(replay_profile(shared_data, tmp_path, "web.allowed_hosts=[cell7.plant.example]")) as gt:
+def test_allowed_hosts_admit_a_configured_name():
+    with ServerThread(web_server(page_profile("web.allowed_hosts=[cell7.plant.example]"))) as gt:
         assert http("GET", gt.url("/status"), headers={"Host": "cell7.plant.example:8080"})[0] == 200
         assert http("GET", gt.url("/status"), headers={"Host": "cell8.plant.example"})[0] == 421
 
 
-def test_writes_must_be_non_simple_requests(running_gateway):
-    url = running_gateway.url("/api/zones/validate")
+def test_writes_must_be_non_simple_requests(web_page):
+    url = web_page.url("/api/zones/validate")
     body = json.dumps({"zones": [ZONE]}).encode()
     # what a form or a no-cors fetch from another page can send without a preflight
     for headers in ({"Content-Type": "text/plain"}, {"Content-Type": "application/x-www-form-urlencoded"},
@@ -112,7 +113,7 @@ def test_writes_must_be_non_simple_requests(running_gateway):
     assert http("POST", url, body, headers={"Content-Type": "application/json", "X-Gateway-Client": "x"},
                 page=False)[0] == 200
     status, _, _ = http("POST", url, {"zones": [ZONE]},
-                        headers={"Origin": f"http://127.0.0.1:{running_gateway.web_port + 1}"})
+                        headers={"Origin": f"http://127.0.0.1:{web_page.web_port + 1}"})
     assert status == 403  # another origin on this very host
 
 
@@ -134,8 +135,8 @@ def _ws_handshake(port: int, origin: str | None = None, rcvbuf: int | None = Non
     return s, head
 
 
-def test_live_view_checks_origin_and_limits_clients(shared_data, tmp_path):
-    with GatewayThread(replay_profile(shared_data, tmp_path, "web.live_max_clients=2")) as gt:
+def test_live_view_checks_origin_and_limits_clients():
+    with ServerThread(web_server(page_profile("web.live_max_clients=2"))) as gt:
         s, head = _ws_handshake(gt.web_port, origin="http://evil.example")
         s.close()
         assert b" 403 " in head
@@ -197,21 +198,21 @@ def test_never_reading_live_clients_are_dropped_with_bounded_buffers_while_modbu
 
 # --- point 7: editor input is bounded and never resolved on the loop --------------------------------
 
-def test_a_15000_point_polygon_is_refused_before_it_is_parsed(running_gateway):
+def test_a_15000_point_polygon_is_refused_before_it_is_parsed(web_page):
     big = {"zones": [{"name": "a", "role": "protective",
                       "polygon": [[80 + 50 * (i % 2), 60 + (i % 97) * 0.5] for i in range(15000)]}]}
-    status, body, _ = http("POST", running_gateway.url("/api/zones/validate"), big)
+    status, body, _ = http("POST", web_page.url("/api/zones/validate"), big)
     errors = json.loads(body)["errors"]
     assert status == 422 and errors[0]["path"] == "zones[0].polygon"
     assert f"at most {MAX_POLYGON_POINTS}" in errors[0]["message"]
     too_many = {"zones": [dict(ZONE, name=f"z{i}") for i in range(40)]}
-    status, body, _ = http("POST", running_gateway.url("/api/zones/validate"), too_many)
+    status, body, _ = http("POST", web_page.url("/api/zones/validate"), too_many)
     assert status == 422 and json.loads(body)["errors"][0]["path"] == "zones"
 
 
-def test_proposals_are_capped_and_resolved_off_the_event_loop(running_gateway):
-    gt = running_gateway
-    server = gt.gateway.publisher("web")
+def test_proposals_are_capped_and_resolved_off_the_event_loop(web_page):
+    gt = web_page
+    server = gt.server
     threads = []
     original = server._propose
 
@@ -239,20 +240,19 @@ def test_proposals_are_capped_and_resolved_off_the_event_loop(running_gateway):
 
 # --- point 11: hostile JSON and a broken event log path ---------------------------------------------
 
-def test_deeply_nested_json_is_a_400_not_a_500(running_gateway):
-    url = running_gateway.url("/api/zones/validate")
+def test_deeply_nested_json_is_a_400_not_a_500(web_page):
+    url = web_page.url("/api/zones/validate")
     for raw in ("[" * 50000 + "]" * 50000, '{"zones": ' + "[" * 50000 + "]" * 50000 + "}"):
         status, body, _ = http("POST", url, raw.encode(), headers={"Content-Type": "application/json"})
         assert status == 400 and b"nested too deeply" in body
-    assert http("GET", running_gateway.url("/healthz"))[0] == 200
+    assert http("GET", web_page.url("/healthz"))[0] == 200
 
 
-def test_events_csv_with_a_directory_as_log_path_is_a_clear_error(shared_data, tmp_path):
+def test_events_csv_with_a_directory_as_log_path_is_a_clear_error(tmp_path):
     from aiohttp.test_utils import TestClient, TestServer
     log_dir = tmp_path / "logdir"
     log_dir.mkdir()
-    gateway = Gateway(idle_profile(shared_data, f"logging.event_log={log_dir}"))
-    server = gateway.publisher("web")
+    server = web_server(page_profile(), events=EventLog(log_dir))
 
     async def scenario():
         async with TestClient(TestServer(server.app, host="127.0.0.1")) as client:
@@ -263,16 +263,16 @@ def test_events_csv_with_a_directory_as_log_path_is_a_clear_error(shared_data, t
     assert status == 400 and "is a directory" in text and str(log_dir) in text
 
 
-def test_healthz_is_degraded_and_metrics_say_so_when_the_event_log_cannot_write(shared_data, tmp_path):
+def test_healthz_is_degraded_and_metrics_say_so_when_the_event_log_cannot_write(tmp_path):
     from aiohttp.test_utils import TestClient, TestServer
     from prometheus_client.parser import text_string_to_metric_families
     log_dir = tmp_path / "logdir"
     log_dir.mkdir()
-    gateway = Gateway(idle_profile(shared_data, f"logging.event_log={log_dir}"))
-    gateway.stats.last_publish = time.monotonic() + 3600
-    gateway.events.emit("state_change", to="STOP")  # written at once: fails on a directory
-    gateway.events.flush()
-    server = gateway.publisher("web")
+    events = EventLog(log_dir)
+    events.emit("state_change", to="STOP")  # written at once: fails on a directory
+    events.flush()
+    server = web_server(page_profile(), events=events)
+    published(server.view)
 
     async def scenario():
         async with TestClient(TestServer(server.app, host="127.0.0.1")) as client:
@@ -290,11 +290,11 @@ def test_healthz_is_degraded_and_metrics_say_so_when_the_event_log_cannot_write(
 
 # --- point 12: CSV formula injection ------------------------------------------------------------------
 
-def test_csv_cells_that_a_spreadsheet_would_run_are_escaped(running_gateway):
+def test_csv_cells_that_a_spreadsheet_would_run_are_escaped(web_page):
     assert csv_safe("=1+1") == "'=1+1" and csv_safe("@SUM(A1)") == "'@SUM(A1)" and csv_safe("+x") == "'+x"
     assert csv_safe("-cmd") == "'-cmd" and csv_safe("-12.5") == "-12.5" and csv_safe("robot") == "robot"
-    gt = running_gateway
-    gt.on_loop(lambda: gt.gateway.events.emit("web_client", action="connected",
+    gt = web_page
+    gt.on_loop(lambda: gt.events.emit("web_client", action="connected",
                                               peer='=HYPERLINK("http://evil.example","x")'))
     status, body, _ = http("GET", gt.url("/events.csv?kind=web_client"))
     text = body.decode()
@@ -306,14 +306,16 @@ def test_csv_cells_that_a_spreadsheet_would_run_are_escaped(running_gateway):
 
 
 @pytest.fixture
-def running_gateway(shared_data, tmp_path):
-    with GatewayThread(replay_profile(shared_data, tmp_path)) as gt:
-        yield gt
+def web_page():
+    """The web server over a snapshot: a published telegram, demo.yaml's zones."""
+    with ServerThread(web_server(page_profile())) as st:
+        published(st.view)
+        yield st
 
 
-def test_the_editor_refuses_layouts_that_cannot_protect_with_the_key_path(running_gateway):
+def test_the_editor_refuses_layouts_that_cannot_protect_with_the_key_path(web_page):
     """Issue 19 point 2 and issue 18: validation runs the start-up layout check (gateway.layout)."""
-    url = running_gateway.url("/api/zones/validate")
+    url = web_page.url("/api/zones/validate")
     cases = {
         "a 5x5 px protective zone (below the smallest person)": [
             {"name": "robot", "role": "protective", "polygon": [[100, 50], [105, 50], [105, 55], [100, 55]]}],
@@ -329,5 +331,4 @@ def test_the_editor_refuses_layouts_that_cannot_protect_with_the_key_path(runnin
         status, body, _ = http("POST", url, {"zones": zones})
         errors = json.loads(body).get("errors")
         assert status == 422 and errors and errors[0]["path"].startswith("zones"), (what, body)
-    assert running_gateway.on_loop(lambda: [z.name for z in running_gateway.gateway.pipeline.active_zones]) == [
-        "robot", "approach", "workbench"]
+    assert web_page.commands.applied == []  # nothing reached the gateway

@@ -1,4 +1,4 @@
-"""Command-line helpers that talk to the running gateway over its HTTP API (`thermal-gateway teach ...`).
+"""`thermal-gateway teach start|cancel|status`: the teach-in of the running gateway, over its HTTP API.
 
 The token never goes on the command line (`ps` shows it): it comes from --token-file, $THERMAL_GATEWAY_TOKEN,
 or the profile's web.token_file (or its deprecated web.token).
@@ -8,22 +8,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import urllib.error
 import urllib.request
-from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
-from gateway.web.server import CLIENT_HEADER, TEACH_CONFIRMATION, TOKEN_ENV, health_url, token_secret
-
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+from gateway.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, resolve_profile
+from gateway.cli.health import health_url
+from gateway.web.server import CLIENT_HEADER, TEACH_CONFIRMATION, TOKEN_ENV, token_secret
 
 
 def base_url(args: argparse.Namespace) -> str:
     """--url, else http://<web.host>:<web.port> of the profile (a wildcard bind is reached on loopback)."""
     if args.url:
-        return args.url.rstrip("/")
-    from gateway.cli import resolve_profile
+        return str(args.url).rstrip("/")
     return health_url(resolve_profile(args)).removesuffix("/healthz")
 
 
@@ -31,20 +31,19 @@ def client_token(args: argparse.Namespace) -> str:
     """--token-file, else $THERMAL_GATEWAY_TOKEN, else what the profile makes known ('' = none)."""
     if args.token_file:
         try:
-            text = Path(args.token_file).read_text(encoding="utf-8").strip()
+            text = args.token_file.read_text(encoding="utf-8").strip()
         except OSError as err:
             raise SystemExit(f"error: --token-file {args.token_file}: {err.strerror}") from None
         if not text:
             raise SystemExit(f"error: --token-file {args.token_file} is empty")
-        return text
-    if args.url and not getattr(args, "profile", None):
-        import os
+        return str(text)
+    if args.url and not args.profile:
         return os.environ.get(TOKEN_ENV, "").strip()
-    from gateway.cli import resolve_profile
     return token_secret(resolve_profile(args).web)
 
 
-def call(method: str, url: str, token: str, body: dict | None = None, timeout: float = 5.0) -> tuple[int, Any]:
+def call(method: str, url: str, token: str, body: Mapping[str, Any] | None = None,
+         timeout: float = 5.0) -> tuple[int, Any]:
     """One request to the gateway; (HTTP status, decoded JSON or text). Raises OSError when unreachable."""
     headers = {"Accept": "application/json"}
     data = None
@@ -71,7 +70,7 @@ def _message(payload: Any) -> str:
     return str(payload).strip()
 
 
-def describe_teach(info: dict | None) -> str:
+def describe_teach(info: Mapping[str, Any] | None) -> str:
     if not info:
         return "teach-in: no information (this gateway's pipeline reports none)"
     parts = [f"{k}={v}" for k, v in info.items() if v not in (None, "")]
@@ -79,13 +78,13 @@ def describe_teach(info: dict | None) -> str:
 
 
 def cmd_teach(args: argparse.Namespace) -> int:
-    """`thermal-gateway teach start|cancel|status`: 0 accepted / shown, 1 refused or unreachable, 2 usage."""
+    """0 accepted / shown, 1 refused or unreachable, 2 usage."""
     url = base_url(args)
     token = client_token(args)
     try:
         if args.action == "status":
             status, payload = call("GET", f"{url}/status", token, timeout=args.timeout)
-            if status != 200:
+            if status != 200 or not isinstance(payload, dict):
                 print(f"error: {url}/status: HTTP {status}: {_message(payload)}", file=sys.stderr)
                 return EXIT_FAIL
             telegram = payload.get("telegram") or {}
@@ -102,11 +101,11 @@ def cmd_teach(args: argparse.Namespace) -> int:
             body["confirm_empty"] = True
         status, payload = call("POST", f"{url}/api/teach", token, body, timeout=args.timeout)
     except (urllib.error.URLError, OSError, TimeoutError) as err:
-        print(f"error: {url} unreachable ({getattr(err, 'reason', err)})", file=sys.stderr)
+        reason = err.reason if isinstance(err, urllib.error.URLError) else err
+        print(f"error: {url} unreachable ({reason})", file=sys.stderr)
         return EXIT_FAIL
     if status == 202:
         print(_message(payload))
         return EXIT_OK
     print(f"refused (HTTP {status}): {_message(payload)}", file=sys.stderr)
     return EXIT_USAGE if status == 400 else EXIT_FAIL
-
