@@ -29,6 +29,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -83,10 +84,11 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
 
     client_proc = None
     publish_us: dict[str, list[float]] = {}
+    steady = [float("inf")]  # capture times from here on count
 
     async def main() -> Gateway:
         nonlocal client_proc
-        gw = Gateway(profile, max_seconds=seconds + 6)
+        gw = Gateway(profile)
         gw.publishers.insert(0, CaptureStamp(gw, capture_t))
         task = asyncio.create_task(gw.run())
         while gw.publisher("opcua") is not None and gw.publisher("opcua").port == 0 and not task.done():
@@ -94,6 +96,8 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
         if hang_broker and broker is not None:
             await asyncio.sleep(1.0)
             os.kill(broker.proc.pid, signal.SIGSTOP)
+        sampler.mark()
+        steady[0] = time.monotonic() + 1.0  # the OPC UA client connects and subscribes in this second
         for pub in gw.publishers:  # the frame loop's share: how long each plant publisher's publish() takes
             if pub.name in ("opcua", "mqtt"):
                 pub.publish = _timed(pub.publish, publish_us.setdefault(pub.name, []))
@@ -102,24 +106,30 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
                                             f"opc.tcp://127.0.0.1:{ua_port}/thermal-gateway/", str(seconds - 1),
                                             str(opcua_client)],
                                            stdout=subprocess.PIPE, text=True)
+        await asyncio.sleep(seconds + 1.0)  # the same steady-state span in every configuration
+        gw.request_stop()
         await task
         return gw
 
-    poller = threading.Thread(target=poll_counters, args=(port, modbus_t, stop), daemon=True)
+    poller = threading.Thread(target=poll_counters, args=(port, modbus_t, stop), name="modbus-poller",
+                              daemon=True)
     poller.start()
-    gw = asyncio.run(main())
+    sampler = CpuSampler()
+    with sampler:
+        gw = asyncio.run(main())
+    cpu = sampler.by_name()
     stop.set()
     poller.join(2)
     if hang_broker and broker is not None:
         os.kill(broker.proc.pid, signal.SIGCONT)
-    counters = sorted(capture_t)[20:]
+    counters = sorted(c for c, t in capture_t.items() if t >= steady[0])
     mod = [modbus_t[c] - capture_t[c] for c in counters if c in modbus_t]
     mq = gw.publisher("mqtt")
-    out = {"modbus": mod, "publish_us": publish_us}
+    out = {"modbus": mod, "publish_us": publish_us, "cpu": cpu}
     if not quiet:
         print(f"{label}: {gw.stats.frames} frames, fps {gw.stats.fps():.1f}, late telegrams {gw.stats.late_telegrams}"
-              + (f", mqtt connected at the end: {mq.stats()['connected']}, pending events "
-                 f"{mq.stats()['events_pending']}" if mq else ""))
+              + (f", mqtt connected at the end: {mq.stats().connected}, pending events "
+                 f"{mq.stats().events_pending}" if mq else ""))
         print(f"  capture -> read by a Modbus client: {latency_text(mod)}")
     for name, us in publish_us.items():
         if us and not quiet:
@@ -135,6 +145,81 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
             print(f"  capture -> OPC UA data change at the client: {latency_text(subs)}")
             print(f"  capture -> OPC UA read at the client ({opcua_client:g} ms loop): {latency_text(reads)}")
     return out
+
+
+class CpuSampler:
+    """CPU seconds (user + system) of this process's threads (by thread name) and of its child processes
+    (by command), sampled every 0.25 s so that threads and processes that end before the run does count."""
+
+    def __init__(self) -> None:
+        self.first: dict[tuple[str, int], float] = {}
+        self.last: dict[tuple[str, int], float] = {}
+        self.names: dict[tuple[str, int], str] = {}
+        self.t_first = self.t_last = time.monotonic()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name="cpu-sampler", daemon=True)
+
+    def __enter__(self) -> CpuSampler:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        self.thread.join(2)
+
+    def _run(self) -> None:
+        while True:
+            self.sample()
+            if self.stop.wait(0.25):
+                self.sample()
+                return
+
+    def sample(self) -> None:
+        self.t_last = time.monotonic()
+        tick = os.sysconf("SC_CLK_TCK")
+        threads = {t.native_id: t.name for t in threading.enumerate()}
+        me = os.getpid()
+        entries: list[tuple[tuple[str, int], str, Path]] = []
+        for task in Path(f"/proc/{me}/task").iterdir():
+            tid = int(task.name)
+            entries.append((("t", tid), threads.get(tid, "other thread"), task / "stat"))
+        for proc in Path("/proc").iterdir():
+            if not proc.name.isdigit():
+                continue
+            try:
+                stat = (proc / "stat").read_text()
+                if int(stat.rsplit(")", 1)[1].split()[1]) != me:
+                    continue
+                cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            except (OSError, IndexError, ValueError):
+                continue
+            label = ("opcua server process" if "gateway.fieldbus.opcua" in cmd else
+                     "mosquitto" if "mosquitto" in cmd else
+                     "opcua client process" if "asyncua" in cmd or "Client" in cmd else cmd[:40])
+            entries.append((("p", int(proc.name)), label, proc / "stat"))
+        for key, name, path in entries:
+            try:
+                fields = path.read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            total = (int(fields[11]) + int(fields[12])) / tick
+            self.first.setdefault(key, total)
+            self.last[key] = total
+            self.names.setdefault(key, name)  # a process that ended (a zombie) has no command line
+
+    def mark(self) -> None:
+        """Count from now on (after start-up: the OPC UA server's first start makes an RSA key)."""
+        self.first = dict(self.last)
+        self.t_first = self.t_last
+
+    def by_name(self) -> dict[str, float]:
+        """% of one core of each thread and child process, from mark() (or the start) to the end."""
+        out: dict[str, float] = {}
+        span = max(1e-9, self.t_last - self.t_first)
+        for key, total in self.last.items():
+            used = total - self.first.get(key, total)
+            out[self.names[key]] = out.get(self.names[key], 0.0) + used / span * 100
+        return out
 
 
 def _timed(fn, sink: list[float]):
@@ -163,7 +248,7 @@ def mqtt_run(n_events: int) -> None:
         profile = Profile(data_dir=str(tmp), mqtt={"enabled": True, "port": broker.port, "gateway_id": "bench",
                                                    "username": USER, "password_file": str(tmp / "pw"),
                                                    "outbox_max_events": max(10_000, 2 * n_events)})
-        pub = MqttPublisher(profile, None, events)  # type: ignore[arg-type]
+        pub = MqttPublisher(profile, None, events)
         top = topics("thermal-gateway", "bench")
         got_state: dict[int, float] = {}
         got_events: list[tuple[int, float]] = []
@@ -198,7 +283,7 @@ def mqtt_run(n_events: int) -> None:
               f"({len(sent) - len(lat)} of {len(sent)} superseded by a newer state before sending)")
         t0 = time.monotonic()
         for i in range(n_events):
-            events.emit("bench_event", i=i)
+            events.emit("command", via="bench", i=i)
         emit_s = time.monotonic() - t0
         deadline = time.monotonic() + 60
         while len(got_events) < n_events and time.monotonic() < deadline:
@@ -215,46 +300,80 @@ def mqtt_run(n_events: int) -> None:
         broker.stop()
 
 
+CONFIGS = ("off", "on", "hung", "opcua", "mqtt")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=15.0)
     parser.add_argument("--events", type=int, default=5000)
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--sources", default="100,8.7", help="frame sources: 100 (replay at 100 Hz), 8.7 "
+                        "(synthetic camera); comma-separated")
+    parser.add_argument("--configs", default="off,on,hung", help=f"frame -> Modbus configurations of {CONFIGS} "
+                        "(opcua / mqtt = only that one on), run interleaved; comma-separated")
+    parser.add_argument("--latency-only", action="store_true", help="only the frame -> Modbus comparison (no "
+                        "MQTT throughput run, no fast OPC UA client run)")
+    parser.add_argument("--cpu", action="store_true", help="print the CPU seconds of each thread and process "
+                        "per configuration")
     args = parser.parse_args()
+    configs = [c for c in args.configs.split(",") if c]
+    if any(c not in CONFIGS for c in configs) or "off" not in configs:
+        parser.error(f"--configs: choose from {', '.join(CONFIGS)}, including off")
     from bench_runtime import _make_recording
 
     from tests.mosquitto import PASSWORD, USER, Broker
 
     rec = Path(tempfile.mkdtemp()) / "rec100"
     _make_recording(rec)
-    mqtt_run(args.events)
+    if not args.latency_only:
+        mqtt_run(args.events)
     tmp = Path(tempfile.mkdtemp())
     broker = Broker(tmp / "broker")
     broker.start()
     (tmp / "pw").write_text(PASSWORD)
-    on = ["opcua.enabled=true", "mqtt.enabled=true", f"mqtt.port={broker.port}", f"mqtt.username={USER}",
-          f"mqtt.password_file={tmp / 'pw'}", "mqtt.gateway_id=bench-gw"]
-    sources = {"replay at 100 Hz": ["source.kind=replay", f"source.replay.path={rec}", "source.replay.speed=1",
-                                    "source.replay.fps=100", "source.replay.loop=true"],
-               "synthetic camera at 8.7 Hz": ["source.synthetic.speed=1"]}
+    opcua_on = ["opcua.enabled=true"]
+    mqtt_on = ["mqtt.enabled=true", f"mqtt.port={broker.port}", f"mqtt.username={USER}",
+               f"mqtt.password_file={tmp / 'pw'}", "mqtt.gateway_id=bench-gw"]
+    on = opcua_on + mqtt_on
+    runs: dict[str, dict[str, Any]] = {"off": {"extra": []}, "on": {"extra": on, "opcua_client": 100},
+            "hung": {"extra": on, "broker": broker, "hang_broker": True},
+            "opcua": {"extra": opcua_on, "opcua_client": 100}, "mqtt": {"extra": mqtt_on}}
+    all_sources = {"100": ("replay at 100 Hz", ["source.kind=replay", f"source.replay.path={rec}",
+                                                "source.replay.speed=1", "source.replay.fps=100",
+                                                "source.replay.loop=true"]),
+                   "8.7": ("synthetic camera at 8.7 Hz", ["source.synthetic.speed=1"])}
     try:
-        for name, source in sources.items():
-            modbus_run(f"{name}, OPC UA and MQTT on, an OPC UA client as fast as it goes (0 ms subscription, "
-                       "1 ms reads)", source, args.seconds, on, opcua_client=0)
-            pooled: dict[str, list[float]] = {"off": [], "on": [], "hung": []}
-            for _ in range(args.rounds):  # interleaved, so a change in the machine's load hits all three
-                pooled["off"] += modbus_run("off", source, args.seconds, [], quiet=True)["modbus"]
-                pooled["on"] += modbus_run("on", source, args.seconds, on, opcua_client=100, quiet=True)["modbus"]
-                pooled["hung"] += modbus_run("hung", source, args.seconds, on, broker=broker, hang_broker=True,
-                                             quiet=True)["modbus"]
+        for key in args.sources.split(","):
+            name, source = all_sources[key]
+            if not args.latency_only:
+                modbus_run(f"{name}, OPC UA and MQTT on, an OPC UA client as fast as it goes (0 ms subscription, "
+                           "1 ms reads)", source, args.seconds, on, opcua_client=0)
+            pooled: dict[str, list[float]] = {c: [] for c in configs}
+            per_round: dict[str, list[float]] = {c: [] for c in configs}
+            cpu: dict[str, dict[str, float]] = {c: {} for c in configs}
+            for _ in range(args.rounds):  # interleaved, so a change in the machine's load hits all of them
+                for c in configs:
+                    r = modbus_run(c, source, args.seconds, quiet=True, **runs[c])
+                    pooled[c] += r["modbus"]
+                    per_round[c].append(float(np.percentile(r["modbus"], 99)) * 1000 if r["modbus"] else float("nan"))
+                    for k, v in r["cpu"].items():
+                        cpu[c][k] = cpu[c].get(k, 0.0) + v
             p99 = {k: float(np.percentile(v, 99)) * 1000 for k, v in pooled.items() if v}
             p50 = {k: float(np.percentile(v, 50)) * 1000 for k, v in pooled.items() if v}
             print(f"{name}, frame -> Modbus ({args.rounds} interleaved rounds of {args.seconds:g} s each; on = an OPC "
                   "UA client subscribed at 100 ms and reading every 100 ms + MQTT to a live broker; hung = the "
                   "broker stopped with SIGSTOP): "
                   + ", ".join(f"{k} p50 {p50[k]:.2f} / p99 {p99[k]:.2f} ms (n={len(pooled[k])})" for k in p99)
-                  + f"; p99 on - off = {p99['on'] - p99['off']:+.2f} ms, hung - off = {p99['hung'] - p99['off']:+.2f} ms"
-                  " (target: <= +0.5 ms)")
+                  + "; p99 " + ", ".join(f"{k} - off = {p99[k] - p99['off']:+.2f} ms" for k in p99 if k != "off")
+                  + " (target: <= +0.5 ms)")
+            print("  p99 per round: " + "; ".join(f"{k} " + " ".join(f"{v:.2f}" for v in vals)
+                                                  for k, vals in per_round.items()) + " ms")
+            if args.cpu:
+                for c in configs:
+                    print(f"  CPU {c} (% of one core, mean of the rounds): " + ", ".join(
+                        f"{k} {v / args.rounds:.1f}" for k, v in sorted(cpu[c].items(), key=lambda kv: -kv[1])
+                        if v / args.rounds >= 0.5))
     finally:
         broker.stop()
 

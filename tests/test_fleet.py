@@ -32,16 +32,16 @@ def _publisher(broker: Broker, tmp_path: Path, gw: str) -> MqttPublisher:
     profile = Profile(data_dir=str(tmp_path / gw), mqtt={
         "enabled": True, "port": broker.port, "gateway_id": gw, "username": USER,
         "password_file": str(tmp_path / "pw")})
-    pub = MqttPublisher(profile, None, EventLog(None))  # type: ignore[arg-type]
+    pub = MqttPublisher(profile, None, EventLog(None))
     asyncio.run(pub.start())
     return pub
 
 
 def _wait_sent(pub: MqttPublisher) -> None:
     deadline = time.monotonic() + 10
-    while pub.stats()["state_messages"] == 0 and time.monotonic() < deadline:
+    while pub.stats().state_messages == 0 and time.monotonic() < deadline:
         time.sleep(0.02)
-    assert pub.stats()["state_messages"] > 0
+    assert pub.stats().state_messages > 0
 
 
 def test_fleet_once_lists_offline_first_then_faults(broker: Broker, tmp_path: Path) -> None:

@@ -1,8 +1,11 @@
 """MQTT fleet reporting (paho-mqtt): retained cell state, events (QoS 1, kept on disk), metrics, birth/will.
 
 Information for the plant, never the protective path: `publish()` runs on the frame loop and only stores
-the telegram and wakes the worker thread (O(1)); everything that touches a socket or a file runs in that
-thread. A dead or slow broker therefore changes no frame timing (benchmarks/bench_plant.py measures it).
+the telegram (O(1)); only a changed state (not the counter) wakes the worker thread, after the loop
+iteration's publishing. Everything that touches a socket or a file runs in that thread, which sleeps in
+select() on the broker's socket (paho's external-loop API) instead of polling, so it wants the GIL only
+when there is something to do. A dead or slow broker therefore changes no frame timing
+(benchmarks/bench_plant.py measures it).
 
 Topics (docs/plant.md), `<p>` = mqtt.topic_prefix, `<gw>` = the gateway id:
     <p>/<gw>/status                      "online" (birth) / "offline" (last will, or a clean stop), retained
@@ -19,25 +22,31 @@ event is sent again, so a subscriber may see a `seq` twice (and drops it).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import logging
 import os
 import random
+import select
+import socket
 import ssl
 import threading
 import time
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import paho.mqtt.client as paho
 
-from gateway.commands import CommandInbox
 from gateway.events import EventLog
 from gateway.faults import fault_names
 from gateway.fieldbus import plant
 from gateway.fieldbus.mqtt_outbox import Outbox
 from gateway.profile import Profile, ProfileError
+from gateway.publisher import PublisherContext
 from gateway.telegram import Telegram
+from gateway.view import GatewayCommands, PublisherStats
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +55,7 @@ WINDOW = 64  # events in flight (sent, not yet acknowledged)
 BACKOFF_MIN_S = 0.5
 CONNECT_TIMEOUT_S = 5.0
 SYNC_INTERVAL_S = 0.2  # the outbox's file and acknowledged position reach the disk this often
+IDLE_WAKE_S = 1.0  # with nothing to do the worker still wakes this often (paho's keep-alive, loop_misc)
 STOP_FLUSH_S = 1.5  # at stop: wait this long at most for the final state, events and `offline` to be acked
 
 
@@ -88,15 +98,33 @@ def outbox_dir(profile: Profile) -> Path:
     return Path(profile.mqtt.outbox_dir) if profile.mqtt.outbox_dir else Path(profile.data_dir) / "mqtt"
 
 
+@dataclass(frozen=True, slots=True)
+class MqttStats(PublisherStats):
+    """Counters of the MQTT publisher and its outbox."""
+
+    telegrams: int = 0
+    state_messages: int = 0
+    events_sent: int = 0
+    events_acked: int = 0
+    connects: int = 0
+    disconnects: int = 0
+    connect_failures: int = 0
+    connected: bool = False
+    events_pending: int = 0
+    events_dropped: int = 0  # the outbox's bound dropped the oldest (mqtt.outbox_max_events)
+    outbox_disk_errors: int = 0
+
+
 class MqttPublisher:
     """Reports one gateway to an MQTT broker; the worker thread owns the connection and the outbox."""
 
     name = "mqtt"
 
-    def __init__(self, profile: Profile, inbox: CommandInbox, events: EventLog | None = None) -> None:
+    def __init__(self, profile: Profile, commands: GatewayCommands | None = None,
+                 events: EventLog | None = None) -> None:
         self.profile = profile
         self.config = profile.mqtt
-        self.inbox = inbox
+        self.commands = commands  # MQTT carries no commands into the gateway
         self.events = events
         self.ident = plant.identity(profile)
         self.cell = plant.cell_names(profile)[0]
@@ -106,11 +134,18 @@ class MqttPublisher:
         self.password = read_password(profile)  # ProfileError before any port opens
         self.ssl = tls_context(profile) if self.config.tls.enabled else None
         self.outbox: Outbox | None = None
-        self._incoming: deque[dict] = deque()  # events from the loop (deque.append is atomic)
+        self._incoming: deque[dict[str, Any]] = deque()  # events from any thread (deque.append is atomic)
         self._latest: Telegram | None = None
-        self._signature: tuple | None = None
+        self._signature: tuple[object, ...] | None = None
         self._state_dirty = False
-        self._wake = threading.Event()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        # the worker sleeps in select() on the broker's socket and this pair: it wakes for traffic, a changed
+        # state, an event or a due timer only (no polling: every wake-up wants the GIL of the frame loop)
+        self._wake_r, self._wake_w = socket.socketpair()
+        for s in (self._wake_r, self._wake_w):
+            s.setblocking(False)
+        self._poked = False
+        self._poke_scheduled = False
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
         self._client: paho.Client | None = None
@@ -119,20 +154,24 @@ class MqttPublisher:
         self._sent_upto = 0  # events of the outbox already sent on this connection (position)
         self._acks: deque[int] = deque()  # PUBACKs from paho's callbacks (same thread)
         self._backoff = BACKOFF_MIN_S
-        self._stats = {key: 0 for key in (
-            "telegrams", "state_messages", "events_sent", "events_acked", "connects", "disconnects",
-            "connect_failures")}
+        self._counts = dict.fromkeys(("telegrams", "state_messages", "events_sent", "events_acked", "connects",
+                                      "disconnects", "connect_failures"), 0)
         self._telegram_times: deque[float] = deque(maxlen=32)
 
-    # --- the interface the runtime calls ------------------------------------------------------------------
+    @classmethod
+    def from_context(cls, context: PublisherContext) -> MqttPublisher:
+        return cls(context.profile, context.commands, context.events)
+
+    # --- the publisher interface --------------------------------------------------------------------------
     async def start(self) -> None:
         if not self.config.enabled:
             return
+        self._loop = asyncio.get_running_loop()
         self.outbox = await asyncio.to_thread(Outbox, outbox_dir(self.profile), self.config.outbox_max_events)
         if self.events is not None:
             # what this process logged before we started (startup, profile_loaded) goes out first
             self._incoming.extend(self.events.recent)
-            self.events.listeners.append(self._on_event)
+            self.events.add_listener(self._on_event)
         self._stopping.clear()
         self._thread = threading.Thread(target=self._run, name="mqtt", daemon=True)
         self._thread.start()
@@ -140,46 +179,104 @@ class MqttPublisher:
                  self.client_id, self.config.topic_prefix, self.ident.gateway_id)
 
     def publish(self, telegram: Telegram) -> None:
-        """Keep the newest telegram for the worker: O(1), never waits for the broker."""
+        """Keep the newest telegram for the worker: O(1), never waits for the broker. Only a changed state
+        wakes the worker, after this loop iteration's publishing (the counter alone is no change)."""
         self._latest = telegram
-        self._stats["telegrams"] += 1
+        self._counts["telegrams"] += 1
         self._telegram_times.append(time.monotonic())
         sig = plant.state_signature(telegram)
-        if sig != self._signature:  # the worker sees it within its 20 ms network loop (no Event.set here:
-            self._signature = sig   # its lock hand-over to a waiting thread can cost the frame loop ms)
+        if sig != self._signature:
+            self._signature = sig
             self._state_dirty = True
+            loop = self._loop
+            if loop is None or loop.is_closed():  # driven without a loop (tests, tools)
+                self._poke()
+            elif not self._poke_scheduled:
+                self._poke_scheduled = True
+                loop.call_soon(self._poke_from_loop)
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile
         self._state_dirty = True  # zone names may have changed
-        self._wake.set()
+        self._poke()
 
     def linger_s(self) -> float:
         return 0.2 if self._connected else 0.0  # the final STOP is flushed by stop() anyway
 
     async def stop(self) -> None:
-        if self.events is not None and self._on_event in self.events.listeners:
-            self.events.listeners.remove(self._on_event)
+        if self.events is not None:
+            self.events.remove_listener(self._on_event)
         if self._thread is None:
             return
         self._stopping.set()
-        self._wake.set()
+        self._poke()
         await asyncio.to_thread(self._thread.join, STOP_FLUSH_S + CONNECT_TIMEOUT_S)
         self._thread = None
 
-    def stats(self) -> dict:
+    def stats(self) -> MqttStats:
         box = self.outbox
-        return {**self._stats, "connected": self._connected,
-                "events_pending": len(box) if box is not None else 0,
-                "events_dropped": box.dropped if box is not None else 0,
-                "outbox_disk_errors": box.disk_errors if box is not None else 0}
+        return MqttStats(**self._counts, connected=self._connected,
+                         events_pending=len(box) if box is not None else 0,
+                         events_dropped=box.dropped if box is not None else 0,
+                         outbox_disk_errors=box.disk_errors if box is not None else 0)
 
-    # --- event-log listener (any thread) ----------------------------------------------------------------
-    def _on_event(self, event: dict) -> None:
+    # --- waking the worker (any thread) -----------------------------------------------------------------
+    def _poke(self) -> None:
+        """Wake the worker: one byte, and none while one is unread (a burst of events is one system call)."""
+        if self._poked:
+            return
+        self._poked = True
+        try:
+            self._wake_w.send(b"\0")
+        except OSError:  # full (it is awake anyway) or closed
+            pass
+
+    def _poke_from_loop(self) -> None:
+        self._poke_scheduled = False
+        self._poke()
+
+    def _on_event(self, event: dict[str, Any]) -> None:
         self._incoming.append(event)
-        self._wake.set()
+        self._poke()
 
     # --- worker thread ----------------------------------------------------------------------------------
+    def _wait(self, client: paho.Client | None, timeout: float) -> None:
+        """Sleep until broker traffic, a poke or the timeout; then let paho read, write and keep alive
+        (its external-loop API: loop_read / loop_write / loop_misc)."""
+        sock = client.socket() if client is not None else None
+        rlist: list[Any] = [self._wake_r]
+        wlist: list[Any] = []
+        pending = 0
+        if client is not None and sock is not None:
+            rlist.append(sock)
+            if client.want_write():
+                wlist.append(sock)
+            if isinstance(sock, ssl.SSLSocket):
+                pending = sock.pending()  # TLS bytes already read from the socket, not yet by paho
+        try:
+            readable = select.select(rlist, wlist, [], 0.0 if pending else max(0.0, timeout))[0]
+        except (OSError, ValueError):  # the socket was closed under us: paho reports the loss below
+            readable = []
+        if self._wake_r in readable:
+            self._poked = False  # first: a poke after this line writes a new byte
+            with contextlib.suppress(OSError):
+                self._wake_r.recv(4096)
+        if client is None or sock is None:
+            return
+        if sock in readable or pending:
+            if client.loop_read() != paho.MQTT_ERR_SUCCESS or client.socket() is None:
+                self._lost(client)
+                return
+        if client.want_write() and client.loop_write() != paho.MQTT_ERR_SUCCESS:
+            self._lost(client)
+            return
+        if client.loop_misc() != paho.MQTT_ERR_SUCCESS:
+            self._lost(client)
+
+    def _lost(self, client: paho.Client) -> None:
+        if self._client is client:  # on_disconnect did not run (a socket error paho only returned)
+            self._on_disconnect(client, None, None, "connection lost", None)
+
     def _run(self) -> None:
         next_attempt = 0.0
         next_state = next_metrics = next_sync = 0.0
@@ -194,11 +291,6 @@ class MqttPublisher:
                     self._backoff = min(self._backoff * 2, self.config.reconnect_max_s)
             client = self._client
             if client is not None:
-                client.loop(timeout=0.02)
-                if self._client is None:  # disconnected inside loop()
-                    next_attempt = time.monotonic() + self._backoff * random.uniform(0.8, 1.2)
-                    self._backoff = min(self._backoff * 2, self.config.reconnect_max_s)
-                    continue
                 self._handle_acks()
                 if self._connected:
                     t = self._latest
@@ -218,12 +310,26 @@ class MqttPublisher:
             if stopping:
                 self._finish()
                 return
-            if self.outbox is not None and now >= next_sync:
+            box = self.outbox
+            if box is not None and now >= next_sync and box.unsynced():
                 next_sync = now + SYNC_INTERVAL_S
-                self.outbox.sync()
+                box.sync()
+            # sleep until the next thing that is due (the keep-alive is paho's: loop_misc at least every second)
+            due = [now + IDLE_WAKE_S]
             if client is None:
-                self._wake.wait(max(0.0, min(0.5, next_attempt - time.monotonic())))
-                self._wake.clear()
+                due.append(next_attempt)
+            elif self._connected:
+                due += [next_state, next_metrics]
+                if self._latest is not None and self._state_dirty:
+                    due.append(now)
+            if box is not None and box.unsynced():
+                due.append(next_sync)
+            if self._incoming:
+                due.append(now)
+            self._wait(self._client, min(due) - time.monotonic())
+            if client is not None and self._client is None:  # disconnected while waiting
+                next_attempt = time.monotonic() + self._backoff * random.uniform(0.8, 1.2)
+                self._backoff = min(self._backoff * 2, self.config.reconnect_max_s)
 
     def _take_events(self) -> None:
         box = self.outbox
@@ -259,8 +365,8 @@ class MqttPublisher:
         try:
             client.connect(self.config.host, self.config.port, keepalive=self.config.keepalive_s)
         except (OSError, ssl.SSLError, ValueError) as err:
-            self._stats["connect_failures"] += 1
-            if self._stats["connect_failures"] in (1, 10) or self._stats["connect_failures"] % 100 == 0:
+            self._counts["connect_failures"] += 1
+            if self._counts["connect_failures"] in (1, 10) or self._counts["connect_failures"] % 100 == 0:
                 log.warning("mqtt: cannot connect to %s:%d: %s (retrying with back-off)", self.config.host,
                             self.config.port, err)
             return False
@@ -269,12 +375,12 @@ class MqttPublisher:
 
     def _on_connect(self, client, userdata, flags, reason_code, properties) -> None:
         if reason_code.is_failure:
-            self._stats["connect_failures"] += 1
+            self._counts["connect_failures"] += 1
             log.warning("mqtt: broker refused the connection: %s", reason_code)
             client.disconnect()
             return
         self._connected = True
-        self._stats["connects"] += 1
+        self._counts["connects"] += 1
         self._backoff = BACKOFF_MIN_S
         self._inflight.clear()
         self._sent_upto = 0  # everything not acknowledged is sent again, in order
@@ -284,7 +390,7 @@ class MqttPublisher:
 
     def _on_disconnect(self, client, userdata, flags, reason_code, properties) -> None:
         if self._connected:
-            self._stats["disconnects"] += 1
+            self._counts["disconnects"] += 1
             log.warning("mqtt: disconnected from the broker (%s)", reason_code)
         self._connected = False
         self._inflight.clear()
@@ -304,7 +410,7 @@ class MqttPublisher:
             box.ack(seq)
             done = before - len(box)
             self._sent_upto = max(0, self._sent_upto - done)
-            self._stats["events_acked"] += done
+            self._counts["events_acked"] += done
 
     def _send(self, topic: str, body: dict, retain: bool = False, qos: int = 1) -> int | None:
         client = self._client
@@ -316,7 +422,7 @@ class MqttPublisher:
     def _send_state(self, t: Telegram) -> None:
         body = plant.cell_state(t, self.profile, gateway_id=self.ident.gateway_id, cell=self.cell, ts=time.time())
         if self._send(self.topics["state"].format(cell=self.cell), body, retain=True) is not None:
-            self._stats["state_messages"] += 1
+            self._counts["state_messages"] += 1
 
     def _send_events(self) -> None:
         box = self.outbox
@@ -332,7 +438,7 @@ class MqttPublisher:
                 return
             self._inflight[info.mid] = seq
             self._sent_upto += 1
-            self._stats["events_sent"] += 1
+            self._counts["events_sent"] += 1
 
     def _health(self, t: Telegram) -> dict:
         return {"camera": self.camera, "health": plant.camera_health(t), "frame_age_ms": t.frame_age_ms,
@@ -343,9 +449,9 @@ class MqttPublisher:
         rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) >= 2 and times[-1] > times[0] else 0.0
         box = self.outbox
         return {"gateway": self.ident.gateway_id, "serial": self.ident.serial, "version": self.ident.software_revision,
-                "telegram_rate": round(rate, 2), "telegrams": self._stats["telegrams"],
-                "events_sent": self._stats["events_sent"], "events_pending": len(box) if box else 0,
-                "events_dropped": box.dropped if box else 0, "reconnects": max(0, self._stats["connects"] - 1),
+                "telegram_rate": round(rate, 2), "telegrams": self._counts["telegrams"],
+                "events_sent": self._counts["events_sent"], "events_pending": len(box) if box else 0,
+                "events_dropped": box.dropped if box else 0, "reconnects": max(0, self._counts["connects"] - 1),
                 "ts": round(time.time(), 3)}
 
     def _finish(self) -> None:

@@ -19,6 +19,7 @@ import os
 import threading
 from collections import deque
 from pathlib import Path
+from typing import BinaryIO
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +41,7 @@ class Outbox:
         self.disk_errors = 0  # failed writes (the events stay in memory)
         self.corrupt_lines = 0  # lines of the file that could not be read at start-up
         self._lines_in_file = 0
-        self._file = None
+        self._file: BinaryIO | None = None
         self._synced: tuple[int, int, int] | None = None
         if self.directory is not None:
             self._load()
@@ -87,6 +88,10 @@ class Outbox:
             self._lines_in_file += 1
         except OSError:
             self.disk_errors += 1
+
+    def unsynced(self) -> bool:
+        """Whether `sync()` has something to write (appended events, a new acknowledged position)."""
+        return self._file is not None and (self.next_seq, self.acked, self.dropped) != self._synced
 
     def sync(self) -> None:
         """Flush appended lines and the acknowledged position to disk (the worker calls it every batch;

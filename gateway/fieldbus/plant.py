@@ -149,4 +149,4 @@ def event_severity(event: dict) -> int:
 
 def fault_table() -> list[tuple[int, str, str]]:
     """(bit, NAME, title) for every fault, in bit order: OPC UA fault variables and docs use it."""
-    return [(int(i.fault).bit_length() - 1, i.fault.name, i.title) for i in FAULTS]
+    return [(int(i.fault).bit_length() - 1, str(i.fault.name), i.title) for i in FAULTS]

@@ -49,8 +49,8 @@ def test_promtool_check_config(tmp_path: Path) -> None:
 def test_every_metric_in_the_rules_exists_in_metrics(tmp_path: Path) -> None:
     profile = Profile(data_dir=str(tmp_path), web={"enabled": False}, logging={"event_log": ""},
                       mqtt={"enabled": True, "port": 1})  # the MQTT publisher's figures too (not started)
-    gateway = Gateway(profile, with_web=False)
-    text = Metrics(gateway, lambda: []).render().decode()
+    gateway = Gateway(profile, enable={"web": False})
+    text = Metrics(gateway, gateway.events).render().decode()
     served = {line.split("{")[0].split()[0] for line in text.splitlines() if line and not line.startswith("#")}
     used = set()
     for path in RULES:

@@ -86,13 +86,13 @@ def _profile(broker: Broker, tmp_path: Path, *, tls: bool = True, **mqtt) -> Pro
 
 def test_retained_state_over_tls_with_password(broker: Broker, tmp_path: Path) -> None:
     profile = _profile(broker, tmp_path)
-    pub = MqttPublisher(profile, None, EventLog(None))  # type: ignore[arg-type]
+    pub = MqttPublisher(profile, None, EventLog(None))
     asyncio.run(pub.start())
     try:
         t = Telegram(state=SafetyState.RUN, zone_clear_bits=1, counter=42, profile_crc=0xDEADBEEF, fault_bits=0)
         pub.publish(t)
         deadline = time.monotonic() + 10
-        while pub.stats()["state_messages"] == 0 and time.monotonic() < deadline:
+        while pub.stats().state_messages == 0 and time.monotonic() < deadline:
             time.sleep(0.02)
         # a subscriber that comes later gets the retained messages
         top = topics("thermal-gateway", "gw-test")
@@ -124,13 +124,13 @@ def test_retained_state_over_tls_with_password(broker: Broker, tmp_path: Path) -
 def test_wrong_password_is_refused_and_retried(broker: Broker, tmp_path: Path) -> None:
     profile = _profile(broker, tmp_path, tls=False)
     (tmp_path / "mqtt.pw").write_text("wrong\n")
-    pub = MqttPublisher(profile, None, EventLog(None))  # type: ignore[arg-type]
+    pub = MqttPublisher(profile, None, EventLog(None))
     asyncio.run(pub.start())
     try:
         deadline = time.monotonic() + 5
-        while pub.stats()["connect_failures"] < 2 and time.monotonic() < deadline:
+        while pub.stats().connect_failures < 2 and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert pub.stats()["connect_failures"] >= 2 and not pub.stats()["connected"]
+        assert pub.stats().connect_failures >= 2 and not pub.stats().connected
     finally:
         asyncio.run(pub.stop())
 
@@ -138,7 +138,7 @@ def test_wrong_password_is_refused_and_retried(broker: Broker, tmp_path: Path) -
 def test_missing_password_file_is_a_profile_error(tmp_path: Path) -> None:
     profile = Profile(mqtt={"enabled": True, "password_file": str(tmp_path / "absent")})
     with pytest.raises(ProfileError, match="mqtt.password_file"):
-        MqttPublisher(profile, None, None)  # type: ignore[arg-type]
+        MqttPublisher(profile, None, None)
 
 
 def test_last_will_when_the_gateway_is_killed(broker: Broker, tmp_path: Path) -> None:
@@ -172,23 +172,23 @@ def test_last_will_when_the_gateway_is_killed(broker: Broker, tmp_path: Path) ->
 def test_1000_events_across_a_broker_restart_complete_and_in_order(broker: Broker, tmp_path: Path) -> None:
     events = EventLog(None)
     profile = _profile(broker, tmp_path, tls=False, reconnect_max_s=1.0)
-    pub = MqttPublisher(profile, None, events)  # type: ignore[arg-type]
+    pub = MqttPublisher(profile, None, events)
     sub = Sub(broker, "thermal-gateway/gw-test/events", client_id="fleet-sub", persistent=True, tls=False)
     asyncio.run(pub.start())
     try:
         deadline = time.monotonic() + 10
-        while not pub.stats()["connected"] and time.monotonic() < deadline:
+        while not pub.stats().connected and time.monotonic() < deadline:
             time.sleep(0.02)
         for i in range(500):
-            events.emit("test_event", i=i)
+            events.emit("command", via="test", i=i)
         deadline = time.monotonic() + 10
-        while pub.stats()["events_pending"] and time.monotonic() < deadline:
+        while pub.stats().events_pending and time.monotonic() < deadline:
             time.sleep(0.02)
         broker.stop()
         for i in range(500, 1000):  # the broker is down: these wait in the outbox on disk
-            events.emit("test_event", i=i)
+            events.emit("command", via="test", i=i)
         time.sleep(0.3)
-        assert not pub.stats()["connected"] and pub.stats()["events_pending"] >= 500
+        assert not pub.stats().connected and pub.stats().events_pending >= 500
         assert (tmp_path / "outbox" / "outbox.jsonl").stat().st_size > 0
         broker.start()
         deadline = time.monotonic() + 30
@@ -204,7 +204,7 @@ def test_1000_events_across_a_broker_restart_complete_and_in_order(broker: Broke
             if i not in first[-WINDOW_CHECK:] and (not first or i > first[-1]):
                 first.append(i)
         assert first == list(range(1000)), f"{len(set(seen))} distinct, first gap near {_gap(first)}"
-        assert pub.stats()["events_dropped"] == 0
+        assert pub.stats().events_dropped == 0
     finally:
         sub.close()
         asyncio.run(pub.stop())
