@@ -443,7 +443,7 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
         mounting = scenario_mounting_config(inp.target, profile)
     for det in detectors:
         if mounting is not None and hasattr(det, "configure_mounting"):
-            det.configure_mounting(mounting)  # type: ignore[attr-defined]
+            det.configure_mounting(mounting)
     teach = teach_frames
     if teach and total is not None and total <= teach:
         teach = 0
@@ -484,7 +484,7 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
             if scored:
                 unscored["teach-in"] = unscored.get("teach-in", 0) + 1
             scored = False
-        actual = bool(frame.truth.human_present) if scored else False
+        actual = bool(frame.truth.human_present) if scored and frame.truth is not None else False
         truth_row.append(int(actual) if scored else -1)
         for i, det in enumerate(detectors):
             if reason is not None:

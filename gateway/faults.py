@@ -108,7 +108,7 @@ def fault_names(bits: int) -> list[str]:
     for n in range(16):
         if bits & (1 << n):
             try:
-                names.append(Fault(1 << n).name.lower())
+                names.append((Fault(1 << n).name or f"bit {n}").lower())
             except ValueError:
                 names.append(f"bit {n}")
     return names

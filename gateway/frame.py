@@ -58,7 +58,7 @@ class Frame:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.pixels.shape  # type: ignore[return-value]
+        return self.pixels.shape
 
 
 UNITS = ("celsius", "kelvin", "centikelvin", "raw14")

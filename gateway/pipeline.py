@@ -19,6 +19,7 @@ import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from gateway.safety import Conditions, SafetyLogic
 from gateway.stream_health import StreamHealth
 from gateway.telegram import Flag, Telegram, config_identity
 from gateway.zones import Occupancy, ResolvedZoneSet, Zone, ZoneMap, polygon_mask
+
+if TYPE_CHECKING:
+    from gateway.detection.teach import TaughtModel
 
 log = logging.getLogger(__name__)
 
@@ -111,7 +115,7 @@ class Pipeline:
         self._layout_problem = ""  # check_layout on the real frame size failed (CONFIG_ERROR)
         self.teaching: _Teaching | None = None
         self._identity: tuple[tuple[int, int], int, int, str | None] | None = None
-        self.taught = None  # the TaughtModel in use (gateway.detection.teach), None = none
+        self.taught: TaughtModel | None = None  # the TaughtModel in use (gateway.detection.teach), None = none
         self._taught_at: str | None = None
         self._teach_problem = ""  # a stored model that cannot be used (CONFIG_ERROR)
         self._load_taught(profile)

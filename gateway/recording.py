@@ -68,7 +68,7 @@ def _parse_labels(path: Path, n: int, truths: list[Truth | None],
                 raise RecordingError(f"{path}: line {row_no}: frame, human_present and count must be integers") from None
             if not 0 <= i < n:
                 raise RecordingError(f"{path}: line {row_no}: frame {i} is outside 0..{n - 1}")
-            people = ()
+            people: tuple[PersonTruth, ...] = ()
             if row.get("people"):
                 try:
                     people = tuple(PersonTruth(x=p["x"], y=p["y"], zones=tuple(p.get("zones", ())))

@@ -51,7 +51,8 @@ class StreamHealth:
 
     def __init__(self, config: SafetyConfig) -> None:
         self.config = config
-        self.shape: tuple[int, int] | None = tuple(config.expected_shape) if config.expected_shape else None
+        expected = config.expected_shape
+        self.shape: tuple[int, int] | None = (int(expected[0]), int(expected[1])) if expected else None
         self._previous: np.ndarray | None = None
         self._identical = 1  # length of the current run of identical frames
         self._previous_counter: int | None = None

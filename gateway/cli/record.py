@@ -32,7 +32,7 @@ def cmd_record(args: argparse.Namespace) -> int:
         print("error: no frames recorded", file=sys.stderr)
         return EXIT_FAIL
     labelled = any(t is not None for t in result.truths)
-    meta = {"sensor": _sensor_name(profile), "source": profile.source.kind, "profile": profile.name,
+    meta: dict[str, object] = {"sensor": _sensor_name(profile), "source": profile.source.kind, "profile": profile.name,
             "profile_crc32": f"{profile.crc32():#010x}", "skipped": result.skipped, "ended": result.ended,
             "labels": "synthetic ground truth" if labelled else "none (no ground truth from this source)"}
     if profile.source.kind == "synthetic":
