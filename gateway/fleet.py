@@ -1,5 +1,6 @@
-"""`thermal-gateway fleet`: subscribe to the plant's MQTT broker and show every gateway and cell (state,
-faults, last seen), offline gateways first, then cells in fault, then the rest. Live, or `--once`.
+"""The fleet view: what a plant's MQTT broker says about every gateway and cell (state, faults, last seen),
+offline gateways first, then cells in fault, then the rest. Pure: fed with topic/payload pairs
+(`thermal-gateway fleet`, gateway/cli/fleet.py, subscribes and feeds it).
 
 Reads the retained topics that gateway.fieldbus.mqtt publishes (status, cells/<cell>/state, metrics), so a
 fleet view started at any time sees every gateway at once. Information only: never the protective path.
@@ -7,18 +8,15 @@ fleet view started at any time sees every gateway at once. Information only: nev
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import threading
-import time
 from dataclasses import dataclass, field
-
-from gateway.profile import ProfileError
 
 
 @dataclass
-class CellView:
+class RemoteCell:
+    """The last retained state of one cell of a gateway."""
+
     state: str = "?"
     faults: list[str] = field(default_factory=list)
     counter: int = 0
@@ -28,10 +26,12 @@ class CellView:
 
 
 @dataclass
-class GatewayView:
+class RemoteGateway:
+    """What the broker last said about one gateway."""
+
     status: str = "?"  # online / offline / ? (no status message yet)
     last_seen: float = 0.0  # wall-clock time of the newest message from it
-    cells: dict[str, CellView] = field(default_factory=dict)
+    cells: dict[str, RemoteCell] = field(default_factory=dict)
     version: str = ""
     events_dropped: int = 0
 
@@ -41,7 +41,7 @@ class Fleet:
 
     def __init__(self, prefix: str) -> None:
         self.prefix = prefix.rstrip("/")
-        self.gateways: dict[str, GatewayView] = {}
+        self.gateways: dict[str, RemoteGateway] = {}
         self.lock = threading.Lock()
         self.changed = threading.Event()
 
@@ -52,7 +52,7 @@ class Fleet:
         if not parts or not parts[0]:
             return
         with self.lock:
-            gw = self.gateways.setdefault(parts[0], GatewayView())
+            gw = self.gateways.setdefault(parts[0], RemoteGateway())
             rest = parts[1:]
             if rest == ["status"]:
                 gw.status = payload.decode("utf-8", "replace").strip() or "?"
@@ -64,7 +64,7 @@ class Fleet:
                 if not isinstance(body, dict):
                     return
                 ts = float(body.get("ts", now)) if isinstance(body.get("ts"), int | float) else now
-                gw.cells[rest[1]] = CellView(state=str(body.get("state", "?")),
+                gw.cells[rest[1]] = RemoteCell(state=str(body.get("state", "?")),
                                              faults=[str(f) for f in body.get("faults", []) or []],
                                              counter=int(body.get("counter", 0) or 0),
                                              people=int(body.get("people", 0) or 0),
@@ -120,96 +120,3 @@ def render(fleet: Fleet, now: float) -> str:
     offline = sum(1 for g in fleet.gateways.values() if g.status != "online")
     lines.append(f"{len(fleet.gateways)} gateways, {offline} offline")
     return "\n".join(lines)
-
-
-def cmd_fleet(args: argparse.Namespace) -> int:
-    import paho.mqtt.client as paho
-
-    from gateway.fieldbus.mqtt import read_password, tls_context
-    from gateway.profile import Profile, load_profile
-
-    try:
-        profile = load_profile(args.profile) if args.profile else Profile()
-    except ProfileError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    cfg = profile.mqtt
-    host = args.host or cfg.host
-    port = args.port or cfg.port
-    prefix = args.prefix or cfg.topic_prefix
-    username = args.username if args.username is not None else cfg.username
-    tls = args.tls or cfg.tls.enabled or bool(args.cafile)
-    try:
-        if args.password_file:
-            profile = profile.model_copy(update={"mqtt": cfg.model_copy(update={"password_file": args.password_file})})
-        password = read_password(profile)
-        if args.cafile:
-            profile.mqtt.tls.cafile = args.cafile
-        ctx = tls_context(profile) if tls else None
-    except ProfileError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    fleet = Fleet(prefix)
-    client = paho.Client(paho.CallbackAPIVersion.VERSION2, client_id="", clean_session=True)
-    if username:
-        client.username_pw_set(username, password)
-    if ctx is not None:
-        client.tls_set_context(ctx)
-    connected = threading.Event()
-    refused: list[str] = []
-
-    def on_connect(c, userdata, flags, reason_code, properties) -> None:
-        if reason_code.is_failure:
-            refused.append(str(reason_code))
-            connected.set()
-            return
-        for topic in ("+/status", "+/cells/+/state", "+/metrics"):
-            c.subscribe(f"{prefix}/{topic}", qos=1)
-        connected.set()
-
-    client.on_connect = on_connect
-    client.on_message = lambda c, u, msg: fleet.update(msg.topic, msg.payload, time.time())
-    try:
-        client.connect(host, port, keepalive=30)
-    except (OSError, ValueError) as err:
-        print(f"error: cannot connect to {host}:{port}: {err}", file=sys.stderr)
-        return 1
-    client.loop_start()
-    try:
-        if not connected.wait(10) or refused:
-            print(f"error: the broker at {host}:{port} refused: {refused[0] if refused else 'no answer'}",
-                  file=sys.stderr)
-            return 1
-        if args.once:
-            time.sleep(args.wait)  # retained messages arrive right after the subscription
-            print(render(fleet, time.time()))
-            return 0
-        while True:
-            fleet.changed.wait(1.0)
-            fleet.changed.clear()
-            text = render(fleet, time.time())
-            if sys.stdout.isatty():
-                sys.stdout.write("\x1b[H\x1b[2J" + text + "\n")
-            else:
-                sys.stdout.write(text + "\n\n")
-            sys.stdout.flush()
-    except KeyboardInterrupt:
-        return 0
-    finally:
-        client.loop_stop()
-        client.disconnect()
-
-
-def add_parser(sub) -> None:
-    """The `fleet` subcommand's arguments (gateway/cli.py registers it)."""
-    p = sub.add_parser("fleet", help="show every gateway and cell reporting to an MQTT broker")
-    p.add_argument("--profile", help="take the broker settings from this profile's mqtt section")
-    p.add_argument("--host")
-    p.add_argument("--port", type=int)
-    p.add_argument("--prefix", help="topic prefix (mqtt.topic_prefix)")
-    p.add_argument("--username")
-    p.add_argument("--password-file")
-    p.add_argument("--tls", action="store_true", help="connect with TLS")
-    p.add_argument("--cafile", help="the broker's CA (implies --tls)")
-    p.add_argument("--once", action="store_true", help="print the retained view once and exit")
-    p.add_argument("--wait", type=float, default=1.5, help="with --once: seconds to collect messages")

@@ -69,7 +69,7 @@ HANDLERS: dict[str, str] = {
     "health": "gateway.cli.health:cmd_health",
     "teach": "gateway.cli.teach:cmd_teach",
     "bench": "gateway.cli.bench:cmd_bench",
-    "fleet": "gateway.fleet:cmd_fleet",
+    "fleet": "gateway.cli.fleet:cmd_fleet",
 }
 
 
@@ -141,8 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="run the benchmarks and print figures")
     p.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
 
-    from gateway.fleet import add_parser as add_fleet_parser  # MQTT fleet view (docs/plant.md)
-    add_fleet_parser(sub)
+    from gateway.cli.fleet import add_arguments as add_fleet_arguments  # MQTT fleet view (docs/plant.md)
+    add_fleet_arguments(sub.add_parser("fleet", help="show every gateway and cell reporting to an MQTT broker"))
     return parser
 
 
