@@ -428,7 +428,9 @@ class Profile(Section):
 
 
 def _registered() -> tuple[object, ...]:
-    return tuple(DETECTORS.items()), tuple(SOURCES.items())
+    """What the schema depends on: every registered plugin class (loaded: a cache hit once imported)."""
+    return (tuple((kind, entry.code, detector_class(kind)) for kind, entry in DETECTORS.items()),
+            tuple((kind, source_class(kind)) for kind in SOURCES))
 
 
 _SCHEMAS: dict[tuple[object, ...], type[Profile]] = {_registered(): Profile}
