@@ -182,9 +182,10 @@ def token_secret(cfg: WebConfig, environ: Mapping[str, str] | None = None) -> st
     if cfg.token_file:
         try:
             text = Path(cfg.token_file).read_text(encoding="utf-8").strip()
-        except (OSError, UnicodeDecodeError) as err:
-            raise ProfileError(f"web.token_file: cannot read {cfg.token_file}: "
-                               f"{getattr(err, 'strerror', None) or err}") from None
+        except OSError as err:
+            raise ProfileError(f"web.token_file: cannot read {cfg.token_file}: {err.strerror or err}") from None
+        except UnicodeDecodeError as err:
+            raise ProfileError(f"web.token_file: cannot read {cfg.token_file}: {err}") from None
         if not text:
             raise ProfileError(f"web.token_file: {cfg.token_file} is empty")
         return text

@@ -223,6 +223,24 @@ def test_two_web_servers_keep_separate_metric_registries():
     assert web_server(profile).metrics.registry is not web_server(profile).metrics.registry
 
 
+def test_the_publisher_table_builds_the_web_server_from_its_context(caplog):
+    from gateway.events import EventLog
+    from gateway.publisher import PUBLISHERS, PublisherContext, build_publishers
+    from gateway.web.server import WebServer, WebStats
+    from tests.web.view import Commands, StaticView
+    profile = page_profile()
+    view = StaticView(profile)
+    context = PublisherContext(profile, Commands(view), EventLog(None), view)
+    (server,) = build_publishers(context, {name: name == "web" for name in PUBLISHERS})
+    assert isinstance(server, WebServer) and server.view is view and server.name == "web"
+    assert server.stats() == WebStats() and server.linger_s() == 0.0
+    server.apply_profile(profile.model_copy(update={"name": "renamed"}))  # zones etc. come from snapshots
+    assert server.profile.name == "renamed" and not caplog.records
+    moved = load_profile(ROOT / "profiles/demo.yaml", [f"web.port={free_port()}"])
+    server.apply_profile(moved)  # host, port and token hold until a restart: said, not done silently
+    assert "takes effect at the next start" in caplog.text and server.port == profile.web.port
+
+
 def test_status_is_the_snapshot_and_the_web_servers_own_stats(page):
     status, body, _ = http("GET", page.url("/status"))
     data = json.loads(body)
