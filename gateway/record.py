@@ -20,6 +20,18 @@ from gateway.sources import EndOfStream, FrameSource, SourceError, make_source
 MAX_IDLE_READS = 1000  # consecutive reads without a frame before giving up
 
 
+@dataclass(slots=True)
+class SkippedFrames:
+    """What a recording run left out, by cause (meta.json `skipped`)."""
+
+    stall: int = 0  # reads that returned no frame
+    error: int = 0  # reads that raised SourceError
+    shape: int = 0  # frames whose size differs from the first frame's
+
+    def as_dict(self) -> dict[str, int]:
+        return {"stall": self.stall, "error": self.error, "shape": self.shape}
+
+
 @dataclass
 class RecordResult:
     """What a recording run produced: the frames, their truth, and what was skipped."""
@@ -27,7 +39,7 @@ class RecordResult:
     frames: np.ndarray  # N×H×W float32 °C
     truths: list[Truth | None]
     fps: float
-    skipped: dict[str, int] = field(default_factory=lambda: {"stall": 0, "error": 0, "shape": 0})
+    skipped: SkippedFrames = field(default_factory=SkippedFrames)
     ended: str = "seconds"  # seconds | end_of_stream | idle
 
 
@@ -63,14 +75,14 @@ def record_frames(source: FrameSource, seconds: float, timeout: float = 1.0) -> 
             result.ended = "end_of_stream"
             break
         except SourceError:
-            result.skipped["error"] += 1
+            result.skipped.error += 1
             idle += 1
             if idle >= MAX_IDLE_READS:
                 result.ended = "idle"
                 break
             continue
         if frame is None:
-            result.skipped["stall"] += 1
+            result.skipped.stall += 1
             idle += 1
             if idle >= MAX_IDLE_READS:
                 result.ended = "idle"
@@ -84,7 +96,7 @@ def record_frames(source: FrameSource, seconds: float, timeout: float = 1.0) -> 
         if buf is None:
             buf = np.empty((capacity, *frame.pixels.shape), dtype=np.float32)
         elif frame.pixels.shape != buf.shape[1:]:
-            result.skipped["shape"] += 1
+            result.skipped.shape += 1
             continue
         if n == buf.shape[0]:
             buf = np.concatenate([buf, np.empty_like(buf)])

@@ -33,7 +33,7 @@ def cmd_record(args: argparse.Namespace) -> int:
         return EXIT_FAIL
     labelled = any(t is not None for t in result.truths)
     meta: dict[str, object] = {"sensor": _sensor_name(profile), "source": profile.source.kind, "profile": profile.name,
-            "profile_crc32": f"{profile.crc32():#010x}", "skipped": result.skipped, "ended": result.ended,
+            "profile_crc32": f"{profile.crc32():#010x}", "skipped": result.skipped.as_dict(), "ended": result.ended,
             "labels": "synthetic ground truth" if labelled else "none (no ground truth from this source)"}
     if profile.source.kind == "synthetic":
         syn = profile.source.synthetic
@@ -44,7 +44,7 @@ def cmd_record(args: argparse.Namespace) -> int:
         (out / "labels.csv").unlink(missing_ok=True)
     elapsed = time.perf_counter() - started
     n, h, w = result.frames.shape
-    skipped = ", ".join(f"{k} {v}" for k, v in result.skipped.items())
+    skipped = ", ".join(f"{k} {v}" for k, v in result.skipped.as_dict().items())
     print(f"{out}: {n} frames {w}x{h} at {result.fps:g} Hz ({n / result.fps:.1f} s) in {elapsed:.2f} s; "
           f"skipped: {skipped}")
     return EXIT_OK
