@@ -353,18 +353,24 @@ class Pipeline:
 
     @property
     def zone_sets(self) -> tuple[ResolvedZoneSet, ...]:
-        """Every zone set placed on the frame (pixel polygons); `active_zone_set` says which one is active."""
+        """Every zone set placed on the frame (pixel polygons); `active_set` says which one is active."""
         return self.zone_map.resolve(self.shape)
 
     @property
+    def active_set(self) -> int:
+        """The index of the zone set the safety logic uses now (Telegram.active_zone_set)."""
+        return self.safety.active_set
+
+    @property
     def active_zone_set(self) -> int:
+        """The same as `active_set` (the older name)."""
         return self.safety.active_set
 
     @property
     def active_zones(self) -> tuple[Zone, ...]:
         """The zones of the active set with pixel polygons."""
         sets = self.zone_sets
-        return sets[self.active_zone_set].zones if self.active_zone_set < len(sets) else ()
+        return sets[self.active_set].zones if self.active_set < len(sets) else ()
 
     # --- steps --------------------------------------------------------------------------------------
 

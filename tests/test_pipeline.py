@@ -287,7 +287,7 @@ def test_zone_sets_switch_by_command_and_the_quadrant_bits_follow():
     rig.frames(8)
     t = rig.frame(commands=Commands(zone_set=1, zone_set_source="plc"))
     assert t.flags & Flag.ZONE_SET_SWITCHING
-    assert rig.pipe.active_zone_set == 1
+    assert rig.pipe.active_set == rig.pipe.active_zone_set == 1
     assert [z.name for z in rig.pipe.active_zones] == ["q0", "q1", "q2", "q3"]
     rig.frames(3)
     t = rig.frame(person=(10, 50))  # bottom-left quadrant
