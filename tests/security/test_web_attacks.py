@@ -175,7 +175,7 @@ def test_never_reading_live_clients_are_dropped_with_bounded_buffers_while_modbu
         reads, worst = 0, 0.0
         deadline = time.monotonic() + 40
         try:
-            while time.monotonic() < deadline and gt.on_loop(lambda: server.slow_dropped) < n:
+            while time.monotonic() < deadline and gt.on_loop(lambda: server.stats().slow_clients_dropped) < n:
                 t0 = time.perf_counter()
                 regs = client.read_input_registers(0, count=28, device_id=1)
                 worst = max(worst, time.perf_counter() - t0)
@@ -188,10 +188,10 @@ def test_never_reading_live_clients_are_dropped_with_bounded_buffers_while_modbu
             watcher.join()
             for s in socks:
                 s.close()
-        dropped = gt.on_loop(lambda: server.slow_dropped)
+        dropped = gt.on_loop(lambda: server.stats().slow_clients_dropped)
         print(f"\n{n} never-reading clients: all dropped after {40 - (deadline - time.monotonic()):.1f} s, "
               f"peak buffered {peak[0] / 1024:.0f} KiB, {reads} Modbus reads meanwhile, worst {worst * 1000:.1f} ms")
-        assert dropped == n and gt.on_loop(lambda: len(server._clients)) == 0
+        assert dropped == n and gt.on_loop(lambda: server.stats().clients) == 0
         assert peak[0] <= n * (MAX_SEND_BUFFER + 64 * 1024)  # bounded per client, whatever they do
         assert reads > 0
 
