@@ -251,15 +251,20 @@ def test_csv_cells_that_a_spreadsheet_would_run_are_quoted(tmp_path, capsys):
 
 
 def test_every_kind_the_code_emits_is_declared():
-    """A static look at every emit: string kinds (also through a helper such as Modbus's _aggregate) and
-    EventKind members; EventLog.emit refuses the rest at run time."""
-    import re
+    """A static look at every call of an emit method (also through a helper such as Modbus's _aggregate):
+    a string kind must be an EventKind value and EventKind.X a member; EventLog.emit refuses the rest at
+    run time."""
+    import ast
 
     strings, members = set(), set()
     for path in (ROOT / "gateway").rglob("*.py"):
-        text = path.read_text(encoding="utf-8")
-        strings |= set(re.findall(r'\b_?(?:emit|aggregate|emit_event)\(\s*"([a-z_]+)"', text))
-        members |= set(re.findall(r"\bEventKind\.([A-Z_]+)\b", text))
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "EventKind":
+                members.add(node.attr)
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.args
+                    and node.func.attr in ("emit", "_emit", "_aggregate", "_queue_locked")
+                    and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
+                strings.add(node.args[0].value)
     assert strings and members
     assert strings - {k.value for k in EventKind} == set()
     assert members - {k.name for k in EventKind} == set()
