@@ -115,14 +115,20 @@ def zone_outlines(profile: Profile, zone_set: int, width: int, height: int) -> l
     return out
 
 
-def set_zones(data: dict, zone_set: int, zones: list[dict]) -> dict:
-    """Put `zones` into zone set `zone_set` of raw profile data (set 0 = top-level `zones` when it has any)."""
+def set_in_zone_set(data: dict, zone_set: int, key: str, value: list) -> dict:
+    """Put `value` as `key` (zones, masks) of zone set `zone_set` of raw profile data; set 0 is the top level
+    when the data has top-level zones (or no zone_sets), else zone_sets[0]."""
     offset = 1 if (data.get("zones") or not data.get("zone_sets")) else 0
     if zone_set < offset:
-        data["zones"] = zones
+        data[key] = value
     else:
-        data["zone_sets"][zone_set - offset]["zones"] = zones
+        data["zone_sets"][zone_set - offset][key] = value
     return data
+
+
+def set_zones(data: dict, zone_set: int, zones: list[dict]) -> dict:
+    """Put `zones` into zone set `zone_set` of raw profile data (set 0 = top-level `zones` when it has any)."""
+    return set_in_zone_set(data, zone_set, "zones", zones)
 
 
 def quantize(pixels: np.ndarray) -> tuple[float, float, bytes]:
@@ -1239,12 +1245,7 @@ def write_zones_to_file(path: Path, zone_set: int, zones: list[dict], fences: li
 
 def set_masks(data: dict, zone_set: int, masks: list) -> dict:
     """Put `masks` into zone set `zone_set` of raw profile data (set 0 = the top-level `masks`)."""
-    offset = 1 if (data.get("zones") or not data.get("zone_sets")) else 0
-    if zone_set < offset:
-        data["masks"] = masks
-    else:
-        data["zone_sets"][zone_set - offset]["masks"] = masks
-    return data
+    return set_in_zone_set(data, zone_set, "masks", masks)
 
 
 def _short(v: Any) -> Any:
