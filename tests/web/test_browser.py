@@ -157,10 +157,15 @@ def centre_of(page, selector: str) -> tuple[float, float]:
     return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
 
 
+def image_to_screen(page, w: int = 160, h: int = 120):
+    """(image pixel x, y) -> the page's screen position on the live image as it is laid out now."""
+    box = page.locator("#thermal").bounding_box()
+    return lambda x, y: (box["x"] + x / w * box["width"], box["y"] + y / h * box["height"])
+
+
 def click_image(page, x: float, y: float, w: int = 160, h: int = 120) -> None:
     """Click the live image at image pixel (x, y)."""
-    box = page.locator("#thermal").bounding_box()
-    page.mouse.click(box["x"] + x / w * box["width"], box["y"] + y / h * box["height"])
+    page.mouse.click(*image_to_screen(page, w, h)(x, y))
 
 
 def test_editor_shows_validation_errors_with_key_paths(browser, shared_data, tmp_path):
@@ -184,8 +189,7 @@ def test_editor_shows_validation_errors_with_key_paths(browser, shared_data, tmp
             op.screenshot("web-editor-error.png")
             # drag the first corner of 'robot' (rect 95,35 - 145,95) to (90, 30)
             page.click("#zone-delete")  # the unfinished zone
-            box = page.locator("#thermal").bounding_box()
-            to_screen = lambda x, y: (box["x"] + x / 160 * box["width"], box["y"] + y / 120 * box["height"])  # noqa: E731
+            to_screen = image_to_screen(page)
             page.mouse.move(*to_screen(95, 35))
             page.mouse.down()
             page.mouse.move(*to_screen(92, 32), steps=3)
@@ -339,7 +343,7 @@ def test_on_a_400px_tablet_the_canvas_scales_and_touch_edits_points(browser, sha
                 assert no_sideways_scroll(page), tab
             page.tap("#edit-start")
             assert page.evaluate("window.gatewayPage.editing[0].points.length") == 4  # robot, a rectangle
-            to_screen = lambda x, y: (box["x"] + x / 160 * box["width"], box["y"] + y / 120 * box["height"])  # noqa: E731
+            to_screen = image_to_screen(page)
             page.tap("#mode-add")
             page.touchscreen.tap(*to_screen(120, 35))  # on robot's top edge
             assert page.evaluate("window.gatewayPage.editing[0].points.length") == 5
@@ -421,8 +425,7 @@ zone_sets:
         try:
             page = open_page(op, gt)
             page.click("#edit-start")
-            box = page.locator("#thermal").bounding_box()
-            to_screen = lambda x, y: (box["x"] + x / 160 * box["width"], box["y"] + y / 120 * box["height"])  # noqa: E731
+            to_screen = image_to_screen(page)
             page.mouse.move(*to_screen(95, 35))
             page.mouse.down()
             page.mouse.move(*to_screen(90, 30), steps=3)
@@ -474,8 +477,7 @@ def test_with_mounting_zones_are_in_metres_and_the_iso_tab_checks_the_distance(b
             bar = page.evaluate("window.gatewayPage.scaleBar")
             assert bar and bar["metres"] > 0 and 50 <= bar["px"] <= 400  # a scale bar is drawn
             page.check("#snap")  # a dragged point lands on the 0.1 m floor grid
-            box = page.locator("#thermal").bounding_box()
-            to_screen = lambda x, y: (box["x"] + x / 160 * box["width"], box["y"] + y / 120 * box["height"])  # noqa: E731
+            to_screen = image_to_screen(page)
             page.mouse.move(*to_screen(145, 95))
             page.mouse.down()
             page.mouse.move(*to_screen(141.3, 91.7), steps=4)
