@@ -19,7 +19,7 @@ import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -74,6 +74,28 @@ def teach_model_path(profile: Profile) -> Path:
     return Path(profile.data_dir) / "teach" / f"{name}.npz"
 
 
+@runtime_checkable
+class TeachableDetector(Protocol):
+    """A detector with a teach-in of the cell (gateway.detection.presence): what the pipeline calls."""
+
+    def teach_start(self, now: float) -> None: ...
+
+    def teach_cancel(self) -> None: ...
+
+    def teach_finish(self, now: float) -> TaughtModel: ...
+
+    def load_taught(self, model: TaughtModel | None) -> None: ...
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class Identity:
+    """The configuration identity the PLC sees: registers 8-9 and the taught model's CRC (registers 28-29)."""
+
+    config: int  # telegram.config_identity(profile CRC, the taught model's SHA-256)
+    teach_crc: int  # CRC-32 of the taught model in use, 0 = none
+    teach_sha256: str | None  # hex, None = none
+
+
 @dataclasses.dataclass(slots=True)
 class _Teaching:
     """A teach-in in progress."""
@@ -114,7 +136,7 @@ class Pipeline:
         self._zones_key: tuple | None = None  # (shape, active set, previous set, map) given to configure_zones
         self._layout_problem = ""  # check_layout on the real frame size failed (CONFIG_ERROR)
         self.teaching: _Teaching | None = None
-        self._identity: tuple[tuple[int, int], int, int, str | None] | None = None
+        self._identity = Identity(config=0, teach_crc=0, teach_sha256=None)  # set by _configure_safety
         self.taught: TaughtModel | None = None  # the TaughtModel in use (gateway.detection.teach), None = none
         self._taught_at: str | None = None
         self._teach_problem = ""  # a stored model that cannot be used (CONFIG_ERROR)
@@ -123,8 +145,12 @@ class Pipeline:
 
     # --- teach-in -----------------------------------------------------------------------------------
 
+    def _teacher(self) -> TeachableDetector | None:
+        """The detector, when it has a teach-in."""
+        return self.detector if isinstance(self.detector, TeachableDetector) else None
+
     def _teach_capable(self) -> bool:
-        return self.detector is not None and callable(getattr(self.detector, "teach_start", None))
+        return self._teacher() is not None
 
     def _teach_mode(self) -> str:
         p = self.profile.detector
@@ -135,7 +161,8 @@ class Pipeline:
     def _load_taught(self, profile: Profile) -> None:
         """Load the stored cell model at start-up (or after a profile change); a bad file is a fault."""
         self.taught, self._taught_at, self._teach_problem = None, None, ""
-        if self._teach_mode() == "off" or not self._teach_capable():
+        teacher = self._teacher()
+        if self._teach_mode() == "off" or teacher is None:
             return
         path = teach_model_path(profile)
         if not path.exists():
@@ -144,7 +171,7 @@ class Pipeline:
             from gateway.detection.teach import TaughtModel  # late: only detectors with teach-in need it
 
             model = TaughtModel.load(path)
-            self.detector.load_taught(model)  # type: ignore[union-attr]
+            teacher.load_taught(model)
         except Exception as err:  # corrupt, incompatible or unreadable: STOP with the reason, never a crash
             self._teach_problem = f"taught cell model {path} cannot be used: {err}"
             log.error("%s", self._teach_problem)
@@ -197,8 +224,11 @@ class Pipeline:
             if refusal:
                 self._emit(EventKind.TEACH_REFUSED, now, source=cmds.teach_source, reason=refusal)
                 return
+            teacher = self._teacher()
             try:
-                self.detector.teach_start(now)  # type: ignore[union-attr]
+                if teacher is None:  # teach_refusal() said so already: not reached
+                    raise RuntimeError("the detector has no teach-in")
+                teacher.teach_start(now)
             except Exception as err:  # the detector refused to start: logged, the cell stays as it was
                 log.exception("the detector failed to start a teach-in")
                 self._emit(EventKind.TEACH_FAILED, now, source=cmds.teach_source, reason=f"{type(err).__name__}: {err}",
@@ -214,8 +244,10 @@ class Pipeline:
             self._teach_abort(now, "cancelled", source=cmds.teach_source)
 
     def _teach_abort(self, now: float, reason: str, source: str = "") -> None:
+        teacher = self._teacher()
         try:
-            self.detector.teach_cancel()  # type: ignore[union-attr]
+            if teacher is not None:
+                teacher.teach_cancel()
         except Exception:
             log.exception("the detector failed to cancel its teach-in")
         teaching, self.teaching = self.teaching, None
@@ -228,13 +260,17 @@ class Pipeline:
         assert teaching is not None
         self.teaching = None
         path = teach_model_path(self.profile)
+        teacher = self._teacher()
         try:
-            model = self.detector.teach_finish(now)  # type: ignore[union-attr]
+            if teacher is None:  # a teach-in runs only on a detector that has one: not reached
+                raise RuntimeError("the detector has no teach-in")
+            model = teacher.teach_finish(now)
             model.save(path)
-            self.detector.load_taught(model)  # type: ignore[union-attr]
+            teacher.load_taught(model)
         except Exception as err:  # TeachError (too few frames, ...) or a disk error: the old model stays
             try:
-                self.detector.load_taught(self.taught)  # type: ignore[union-attr]
+                if teacher is not None:
+                    teacher.load_taught(self.taught)
             except Exception:
                 log.exception("the detector failed to reload the previous taught model")
             self._emit(EventKind.TEACH_FAILED, now, source=teaching.source, reason=f"{type(err).__name__}: {err}",
@@ -251,28 +287,17 @@ class Pipeline:
     @property
     def identity(self) -> int:
         """The configuration identity in registers 8-9: profile CRC, and the taught model when one is in use."""
-        return self._identities()[0]
+        return self._identity.config
 
     @property
     def teach_crc(self) -> int:
         """CRC-32 of the taught cell model in use, 0 = none (Telegram.teach_crc)."""
-        return self._identities()[1]
-
-    def _identities(self) -> tuple[int, int]:
-        # the profile CRC (~0.1 ms) and the model's SHA-256 (over every array) are computed once per change
-        key = (id(self.profile), id(self.taught))
-        if self._identity is None or self._identity[0] != key:
-            m = self.taught
-            sha = m.sha256 if m is not None else None
-            teach_crc = m.crc32 if m is not None else 0
-            self._identity = (key, config_identity(self.profile.crc32(), sha), teach_crc, sha.hex() if sha else None)
-        return self._identity[1], self._identity[2]
+        return self._identity.teach_crc
 
     @property
     def teach_sha256(self) -> str | None:
         """SHA-256 (hex) of the taught cell model in use, None = none."""
-        self._identities()
-        return self._identity[3]  # type: ignore[index]
+        return self._identity.teach_sha256
 
     def _teach_conditions(self, conditions: int, messages: dict[int, str]) -> int:
         if self._teach_problem:
@@ -411,8 +436,14 @@ class Pipeline:
         return ""
 
     def _configure_safety(self) -> None:
-        """The safety settings and the configuration identity (profile CRC and taught model) of every telegram."""
-        self.safety.configure(self.profile.safety, self.identity, self.teach_crc)
+        """The safety settings and the configuration identity (profile CRC and taught model) of every
+        telegram; called whenever the profile or the taught model changes (the CRC costs ~0.1 ms)."""
+        m = self.taught
+        sha = m.sha256 if m is not None else None
+        self._identity = Identity(config=config_identity(self.profile.crc32(), sha),
+                                  teach_crc=m.crc32 if m is not None else 0,
+                                  teach_sha256=sha.hex() if sha else None)
+        self.safety.configure(self.profile.safety, self._identity.config, self._identity.teach_crc)
 
     def _step(self, now: float, conditions: Conditions) -> Telegram:
         telegram = self.safety.step(now, conditions)
@@ -474,7 +505,7 @@ class Pipeline:
                 occupancy = self.zone_map.update(detection)
                 if self.teaching is not None:
                     self.teaching.frames += 1
-                elif getattr(detection, "scene_shift", False):
+                elif detection.scene_shift:
                     conditions |= Fault.SCENE_SHIFT
                     messages[int(Fault.SCENE_SHIFT)] = "the taught cell model no longer matches the scene"
             except Exception as err:
