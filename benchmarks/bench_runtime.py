@@ -31,6 +31,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from gateway.view import PublisherStats  # noqa: E402
+
 NODE_ID = 0x20
 
 
@@ -71,8 +73,13 @@ class CaptureStamp:
 
     async def stop(self) -> None: ...
 
-    def stats(self) -> dict:
-        return {}
+    def stats(self) -> PublisherStats:
+        return PublisherStats()
+
+    def linger_s(self) -> float:
+        return 0.0
+
+    def apply_profile(self, profile) -> None: ...
 
     def publish(self, telegram) -> None:
         frame = self.gw.pipeline.last_frame

@@ -3,62 +3,51 @@
 One asyncio loop. The blocking capture runs in a thread and hands frames over through a slot of one (the
 newest frame wins; dropped frames are counted). Detection and safety run on the loop. A watchdog task
 publishes STOP when no frame arrives in time, so a hung source still stops the machine.
+
+The publishers come from the one table, `gateway.publisher.PUBLISHERS`; the runtime knows none of them by
+name. It gives each a `PublisherContext`: the `GatewayCommands` it may send and itself as the read-only
+`GatewayView` (`snapshot()`).
 """
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
-import importlib
 import logging
+import math
 import signal
-import sys
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any
 
 from gateway.commands import CommandInbox
+from gateway.detection import Detection
 from gateway.events import EventLog
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
+from gateway.pipeline import Pipeline
 from gateway.profile import Profile
+from gateway.publisher import Publisher, PublisherContext, build_publishers
 from gateway.sources import EndOfStream, FrameSource, SourceError, make_source
 from gateway.telegram import SafetyState, Telegram
+from gateway.view import (
+    BlobView,
+    GatewayCommands,
+    GatewaySnapshot,
+    LoopStats,
+    ProfileIdentity,
+    TeachView,
+    ZoneView,
+    status_dict,
+)
+from gateway.zones import ResolvedZoneSet
 
 log = logging.getLogger("gateway")
 
-
-class Publisher(Protocol):
-    """Anything that carries telegrams to the outside: Modbus, CANopen, the web page."""
-
-    name: str
-
-    async def start(self) -> None: ...
-
-    def publish(self, telegram: Telegram) -> None: ...
-
-    async def stop(self) -> None: ...
-
-    def stats(self) -> dict: ...
-
-    # Optional: `linger_s() -> float`, how long the publisher must go on serving the final STOP telegram
-    # before `stop()` (Modbus: two poll periods of every connected client). See `Gateway.shutdown_grace_s`.
-
-
 DEFAULT_SHUTDOWN_GRACE_S = 0.3  # when the profile has no safety.shutdown_grace_s
 MAX_SHUTDOWN_GRACE_S = 5.0  # a publisher asking for more is capped here (a stop must not hang)
-
-
-# profile section -> "module:Class"; each is built only when `<section>.enabled` is true.
-PUBLISHERS: dict[str, str] = {
-    "modbus": "gateway.fieldbus.modbus:ModbusPublisher",
-    "canopen": "gateway.fieldbus.canopen:CanopenPublisher",
-    "opcua": "gateway.fieldbus.opcua:OpcuaPublisher",
-    "mqtt": "gateway.fieldbus.mqtt:MqttPublisher",
-}
 
 
 class FrameSlot:
@@ -94,9 +83,17 @@ class FrameSlot:
             return frame, error
 
 
+def p99(values: Any) -> float:
+    """The 99th percentile (nearest rank) of `values`, 0.0 when empty."""
+    vals = sorted(values)
+    if not vals:
+        return 0.0
+    return float(vals[min(len(vals) - 1, math.ceil(0.99 * len(vals)) - 1)])
+
+
 @dataclass
 class RuntimeStats:
-    """Counters and rates of the running loop, for the status line, /status and /metrics."""
+    """The loop's own mutable counters; what leaves the runtime is `loop_stats()` (a frozen LoopStats)."""
 
     frames: int = 0
     telegrams: int = 0
@@ -107,9 +104,10 @@ class RuntimeStats:
     late_telegrams: int = 0
     source_errors: int = 0
     started: float = field(default_factory=time.monotonic)
-    processing_us: deque = field(default_factory=lambda: deque(maxlen=1000))
-    frame_times: deque = field(default_factory=lambda: deque(maxlen=64))
+    processing_us: deque[int] = field(default_factory=lambda: deque(maxlen=1000))
+    frame_times: deque[float] = field(default_factory=lambda: deque(maxlen=64))
     last_publish: float | None = None
+    _p99: tuple[int, float] = (-1, 0.0)  # (frames, p99) so a snapshot per WebSocket frame sorts once per frame
 
     def fps(self) -> float:
         if len(self.frame_times) < 2:
@@ -117,75 +115,72 @@ class RuntimeStats:
         span = self.frame_times[-1] - self.frame_times[0]
         return (len(self.frame_times) - 1) / span if span > 0 else 0.0
 
+    def processing_p99_us(self) -> float:
+        if self._p99[0] != self.frames:
+            self._p99 = (self.frames, p99(self.processing_us))
+        return self._p99[1]
+
+    def loop_stats(self, slot: FrameSlot, now: float) -> LoopStats:
+        return LoopStats(frames=self.frames, telegrams=self.telegrams, captured=slot.captured, dropped=slot.dropped,
+                         watchdog_stops=self.watchdog_stops, late_telegrams=self.late_telegrams,
+                         source_errors=self.source_errors, fps=self.fps(), uptime_s=now - self.started,
+                         processing_p99_us=self.processing_p99_us(), last_publish=self.last_publish)
+
 
 class Gateway:
-    """The running gateway: one profile, one source, one pipeline, every enabled publisher."""
+    """The running gateway: one profile, one source, one pipeline, every enabled publisher (a GatewayView)."""
 
     def __init__(self, profile: Profile, *, source: FrameSource | None = None, events: EventLog | None = None,
                  max_frames: int | None = None, max_seconds: float | None = None,
-                 publishers: list[Publisher] | None = None, with_web: bool | None = None,
+                 publishers: list[Publisher] | None = None, enable: dict[str, bool] | None = None,
                  profile_path: str | None = None) -> None:
-        from gateway.pipeline import Pipeline
-
+        """`publishers` replaces the table (tests); `enable` overrides the profile's `<name>.enabled` per name."""
         self.profile = profile
+        self._profile_crc = profile.crc32()  # ~0.1 ms: once per profile, not per snapshot
         self.profile_path = profile_path  # where the zone editor saves; None = in memory only
         self.inbox = CommandInbox()
         self.events = events if events is not None else EventLog(
             profile.logging.event_log or None, max_events=profile.logging.max_events)
-        self.source = source if source is not None else make_source(profile.source, zones=profile.zones)
-        if source is None and isinstance(getattr(self.source, "events", None), EventLog):  # camera recovery log
-            self.source.events = self.events
-        self.realtime = bool(getattr(self.source, "realtime", True))
-        self.pipeline = Pipeline(profile, self.events, request_ffc=getattr(self.source, "request_ffc", None))
+        # the camera's discovery and recovery steps go to the gateway's event log
+        self.source = source if source is not None else make_source(profile.source, zones=profile.zones,
+                                                                     events=self.events)
+        self.realtime = _source_realtime(self.source)
+        self.pipeline = Pipeline(profile, self.events, request_ffc=_source_ffc(self.source))
         self.max_frames = max_frames
         self.max_seconds = max_seconds
         self.slot = FrameSlot()
         self.stats = RuntimeStats()
         self.last_telegram: Telegram | None = None
-        self.publishers: list[Publisher] = publishers if publishers is not None else self._build_publishers()
-        if with_web if with_web is not None else profile.web.enabled:
-            from gateway.web.server import WebServer
-            self.publishers.append(WebServer(self))
-        for pub in self.publishers:  # publishers that change the profile (CANopen SDO) go through us
-            if hasattr(pub, "request_profile"):
-                pub.request_profile = lambda new, origin=pub.name: self.apply_profile(new, origin)
-            if hasattr(pub, "teach_refusal"):  # publishers that answer a teach-in start at once (CANopen SDO)
-                pub.teach_refusal = getattr(self.pipeline, "teach_refusal", None)
-            if hasattr(pub, "reset_refusal"):  # ... and a reset (OPC UA Reset method)
-                pub.reset_refusal = getattr(self.pipeline, "reset_refusal", None)
+        self._zone_views: tuple[tuple[ResolvedZoneSet, ...], int, tuple[ZoneView, ...]] | None = None
+        self._blob_views: tuple[Detection | None, tuple[BlobView, ...]] = (None, ())
+        self.commands = GatewayCommands(self.inbox, apply_profile=self.apply_profile,
+                                        reset_refusal=self.pipeline.reset_refusal,
+                                        teach_refusal=self.pipeline.teach_refusal)
         self._stop = asyncio.Event()
         self._wake: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._capture_stop = threading.Event()
         self._end_of_stream = False
         self.exit_status = 0
-
-    # --- construction -------------------------------------------------------------------------------
-
-    def _build_publishers(self) -> list[Publisher]:
-        pubs: list[Publisher] = []
-        for section, target in PUBLISHERS.items():
-            if not getattr(self.profile, section).enabled:
-                continue
-            module_name, cls_name = target.split(":")
-            cls = getattr(importlib.import_module(module_name), cls_name)
-            pubs.append(cls(self.profile, self.inbox, self.events))
-        return pubs
+        # last: a publisher may look at the view while it is built
+        context = PublisherContext(profile=profile, commands=self.commands, events=self.events, view=self)
+        self.publishers: list[Publisher] = (publishers if publishers is not None
+                                            else build_publishers(context, enable))
 
     def apply_profile(self, new: Profile, origin: str) -> None:
         """A changed profile (zone editor, CANopen threshold write) takes effect everywhere at once:
         the pipeline (zones, thresholds, the profile CRC in every telegram) and every publisher."""
         self.pipeline.apply_profile(new, self.now())
         self.profile = new
+        self._profile_crc = new.crc32()
         for pub in self.publishers:
-            update = getattr(pub, "apply_profile", None)
-            if callable(update):
-                try:
-                    update(new)
-                except Exception:
-                    log.exception("publisher %s failed to take the new profile (from %s)", pub.name, origin)
+            try:
+                pub.apply_profile(new)
+            except Exception:
+                log.exception("publisher %s failed to take the new profile (from %s)", pub.name, origin)
 
     def publisher(self, name: str) -> Publisher | None:
+        """The running publisher called `name` (None when it is not enabled)."""
         return next((p for p in self.publishers if p.name == name), None)
 
     # --- clock ------------------------------------------------------------------------------------------
@@ -197,6 +192,64 @@ class Gateway:
         if not self.realtime and self.pipeline.last_frame is not None:
             return self.pipeline.last_frame.t
         return time.monotonic()
+
+    # --- the view ---------------------------------------------------------------------------------------
+
+    def snapshot(self) -> GatewaySnapshot:
+        """What a publisher may read, now. Cheap (called per WebSocket frame): no pixel copies; zone and
+        blob views are rebuilt only when the pipeline's zone sets or detection change."""
+        p = self.pipeline
+        now = self.now()
+        teaching = p.teaching
+        started = teaching.start_t if teaching is not None else None
+        return GatewaySnapshot(
+            now=now,
+            telegram=self.last_telegram,
+            profile=self.profile,
+            identity=ProfileIdentity(name=self.profile.name, crc32=self._profile_crc, teach_crc=p.teach_crc,
+                                     teach_sha256=p.teach_sha256, path=self.profile_path),
+            shape=p.shape,
+            frame=p.last_frame,
+            active_zone_set=p.active_zone_set,
+            zones=self._zones(),
+            blobs=self._blobs(),
+            teach=TeachView(running=teaching is not None, started_t=started,
+                            duration_s=float(self.profile.detector.presence.teach_duration_s),
+                            elapsed_s=max(0.0, now - started) if started is not None else 0.0,
+                            info=p.teach_info()),
+            stats=self.stats.loop_stats(self.slot, time.monotonic()),
+            publishers={pub.name: pub.stats() for pub in self.publishers},
+        )
+
+    def _zones(self) -> tuple[ZoneView, ...]:
+        sets, active = self.pipeline.zone_sets, self.pipeline.active_zone_set
+        cached = self._zone_views
+        if cached is None or cached[0] is not sets or cached[1] != active:
+            zones = sets[active].zones if active < len(sets) else ()
+            views = tuple(ZoneView(index=z.index, name=z.name, role=z.role, points=z.polygon) for z in zones)
+            self._zone_views = cached = (sets, active, views)
+        return cached[2]
+
+    def _blobs(self) -> tuple[BlobView, ...]:
+        detection = self.pipeline.last_detection
+        if self._blob_views[0] is not detection:
+            views = tuple(BlobView(track_id=b.track_id, x=float(b.centroid[0]), y=float(b.centroid[1]),
+                                   bbox=b.bbox, peak_c=float(b.peak_c), people=b.people)
+                          for b in (detection.blobs if detection is not None else ()))
+            self._blob_views = (detection, views)
+        return self._blob_views[1]
+
+    def status_line(self) -> str:
+        t = self.last_telegram
+        state = SafetyState(t.state).name if t else "STOP"
+        faults = ",".join(fault_names(t.fault_bits)) if t and t.fault_bits else "-"
+        return (f"state={state} people={t.people if t else 0} faults={faults} fps={self.stats.fps():.1f} "
+                f"frames={self.stats.frames} dropped={self.slot.dropped} "
+                f"reason={t.reason if t and t.reason else '-'}")
+
+    def status(self) -> dict[str, Any]:
+        """The current telegram and loop figures as plain data (/status), from `snapshot()`."""
+        return status_dict(self.snapshot())
 
     # --- publishing -------------------------------------------------------------------------------------
 
@@ -214,8 +267,8 @@ class Gateway:
 
     def _capture(self, opened: bool) -> None:
         loop = self._loop
-        assert loop is not None
         wake = self._wake
+        assert loop is not None and wake is not None
         backoff = 0.5
         while not self._capture_stop.is_set():
             if not opened:  # the camera was absent at start: stay up in STOP and keep looking for it
@@ -322,39 +375,15 @@ class Gateway:
                 next_status += interval
                 log.info(self.status_line())
 
-    def status_line(self) -> str:
-        t = self.last_telegram
-        state = SafetyState(t.state).name if t else "STOP"
-        faults = ",".join(fault_names(t.fault_bits)) if t and t.fault_bits else "-"
-        return (f"state={state} people={t.people if t else 0} faults={faults} fps={self.stats.fps():.1f} "
-                f"frames={self.stats.frames} dropped={self.slot.dropped} "
-                f"reason={t.reason if t and t.reason else '-'}")
-
-    def status(self) -> dict:
-        """The current telegram and loop figures as plain data (for /status and the web page)."""
-        t = self.last_telegram
-        return {
-            "telegram": telegram_dict(t) if t else None,
-            "fps": round(self.stats.fps(), 2),
-            "frames": self.stats.frames,
-            "dropped": self.slot.dropped,
-            "telegrams": self.stats.telegrams,
-            "uptime_s": round(time.monotonic() - self.stats.started, 1),
-            "profile": {"name": self.profile.name, "crc32": f"{self.profile.crc32():#010x}"},
-            "publishers": {p.name: p.stats() for p in self.publishers},
-        }
-
     def shutdown_grace_s(self, publishers: list[Publisher] | None = None) -> float:
         """How long the final STOP telegram is served before the publishers stop:
         max(safety.shutdown_grace_s, every publisher's linger_s()), capped at MAX_SHUTDOWN_GRACE_S."""
-        grace = float(getattr(self.profile.safety, "shutdown_grace_s", DEFAULT_SHUTDOWN_GRACE_S))
+        grace = float(self.profile.safety.shutdown_grace_s)
         for pub in self.publishers if publishers is None else publishers:
-            linger = getattr(pub, "linger_s", None)
-            if callable(linger):
-                try:
-                    grace = max(grace, float(linger()))
-                except Exception:
-                    log.exception("publisher %s: linger_s failed", pub.name)
+            try:
+                grace = max(grace, float(pub.linger_s()))
+            except Exception:
+                log.exception("publisher %s: linger_s failed", pub.name)
         return min(max(grace, 0.0), MAX_SHUTDOWN_GRACE_S)
 
     def request_stop(self) -> None:
@@ -368,10 +397,9 @@ class Gateway:
         self._loop = asyncio.get_running_loop()
         self._wake = asyncio.Event()
         self.stats = RuntimeStats()
-        crc = self.profile.crc32()
         self.events.emit("startup", profile=self.profile.name, version=_version())
-        self.events.emit("profile_loaded", profile=self.profile.name, crc32=f"{crc:#010x}")
-        log.info("profile %s (CRC-32 %#010x), source %s, detector %s", self.profile.name, crc,
+        self.events.emit("profile_loaded", profile=self.profile.name, crc32=f"{self._profile_crc:#010x}")
+        log.info("profile %s (CRC-32 %#010x), source %s, detector %s", self.profile.name, self._profile_crc,
                  self.profile.source.kind, self.profile.detector.kind)
         for sig in (signal.SIGTERM, signal.SIGINT):
             with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
@@ -435,65 +463,20 @@ class Gateway:
         self.request_stop()
 
 
-def telegram_dict(t: Telegram) -> dict:
-    """A telegram as JSON-ready data: the fields, the registers, and decoded names."""
-    return {
-        "state": SafetyState(t.state).name,
-        "zone_clear_bits": t.zone_clear_bits,
-        "fault_bits": t.fault_bits,
-        "faults": fault_names(t.fault_bits),
-        "counter": t.counter,
-        "people": t.people,
-        "flags": t.flags,
-        "frame_age_ms": t.frame_age_ms,
-        "processing_us": t.processing_us,
-        "profile_crc": f"{t.profile_crc:#010x}",
-        "zone_people": list(t.zone_people),
-        "crc": f"{t.crc:#010x}",
-        "registers": t.registers(),
-        "reason": t.reason,
-    }
-
-
 def _version() -> str:
     from gateway import __version__
     return __version__
 
 
-def configure_logging(level: str) -> None:
-    logging.basicConfig(level=getattr(logging, level), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    # pymodbus logs every bad request with a traceback at ERROR; ordinary bad requests are ours to report
-    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+# --- transition (issue #14): until gateway.sources.FrameSource declares `realtime` and `request_ffc` -------------
+# (helper A), sources are read with a default here, in this one place.
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    from gateway.cli import default_profile_path, resolve_profile
+def _source_realtime(source: FrameSource) -> bool:
+    """True when frame times are monotonic capture times (a camera, a paced replay), False for virtual time."""
+    return bool(getattr(source, "realtime", True))
 
-    overrides = list(args.set or [])
-    if args.replay is not None:
-        overrides += ["source.kind=replay", f"source.replay.path={args.replay}"]
-        if args.speed is not None:
-            overrides.append(f"source.replay.speed={args.speed}")
-    elif args.speed is not None:
-        overrides.append(f"source.synthetic.speed={args.speed}")
-        overrides.append(f"source.replay.speed={args.speed}")
-    args.set = overrides
-    profile = resolve_profile(args)  # ProfileError → exit 2 in cli.main, before any port opens
-    configure_logging(profile.logging.level)
-    path = args.profile or default_profile_path()
-    source = None
-    if profile.source.kind == "replay":  # a recording that cannot be read is a usage error, before any port
-        from gateway.recording import RecordingError, load_recording
-        from gateway.sources.replay import ReplaySource
 
-        c = profile.source.replay
-        try:
-            recording = load_recording(c.path, units=c.units, kelvin_per_count=c.kelvin_per_count, fps=c.fps,
-                                       width=c.width, height=c.height)
-        except RecordingError as err:
-            print(f"error: source.replay.path: {err}", file=sys.stderr)
-            return 2
-        source = ReplaySource(c, recording)
-    gateway = Gateway(profile, source=source, max_frames=args.frames, max_seconds=args.seconds,
-                      profile_path=str(path) if path else None)
-    return asyncio.run(gateway.run())
+def _source_ffc(source: FrameSource) -> Any:
+    """The source's flat-field-correction request, None when it has none."""
+    return getattr(source, "request_ffc", None)

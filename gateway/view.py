@@ -14,7 +14,9 @@ from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 from gateway.commands import CommandInbox
+from gateway.faults import fault_names
 from gateway.profile import Profile, ProfileError
+from gateway.telegram import SafetyState
 
 if TYPE_CHECKING:
     from gateway.frame import Frame
@@ -112,6 +114,42 @@ class GatewayView(Protocol):
     """Read-only access to the running gateway."""
 
     def snapshot(self) -> GatewaySnapshot: ...
+
+
+def telegram_dict(t: Telegram) -> dict[str, Any]:
+    """A telegram as JSON-ready data: the fields, the registers, and decoded names (/status, the web page)."""
+    return {
+        "state": SafetyState(t.state).name,
+        "zone_clear_bits": t.zone_clear_bits,
+        "fault_bits": t.fault_bits,
+        "faults": fault_names(t.fault_bits),
+        "counter": t.counter,
+        "people": t.people,
+        "flags": t.flags,
+        "frame_age_ms": t.frame_age_ms,
+        "processing_us": t.processing_us,
+        "profile_crc": f"{t.profile_crc:#010x}",
+        "zone_people": list(t.zone_people),
+        "crc": f"{t.crc:#010x}",
+        "registers": t.registers(),
+        "reason": t.reason,
+    }
+
+
+def status_dict(snap: GatewaySnapshot) -> dict[str, Any]:
+    """/status as plain data: the telegram, the loop figures, the profile identity, every publisher's stats
+    (Gateway.status() and the web page's /status both use this; the web adds its own keys)."""
+    t = snap.telegram
+    return {
+        "telegram": telegram_dict(t) if t else None,
+        "fps": round(snap.stats.fps, 2),
+        "frames": snap.stats.frames,
+        "dropped": snap.stats.dropped,
+        "telegrams": snap.stats.telegrams,
+        "uptime_s": round(snap.stats.uptime_s, 1),
+        "profile": {"name": snap.identity.name, "crc32": f"{snap.identity.crc32:#010x}"},
+        "publishers": {name: stats.as_dict() for name, stats in snap.publishers.items()},
+    }
 
 
 def _unsupported_profile(new: Profile, origin: str) -> None:

@@ -9,6 +9,7 @@ python-can-remote bus, kills it, and watches the counter and the heartbeat stop.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import re
 import shutil
@@ -36,6 +37,7 @@ from gateway.fieldbus.canopen import eds_path
 from gateway.profile import load_profile
 from gateway.runtime import Gateway
 from gateway.telegram import SafetyState, decode
+from gateway.view import PublisherStats
 from tests.conftest import ROOT, can_remote_server, free_port, modbus_client, require_tool
 
 NODE_ID = 0x20
@@ -88,8 +90,13 @@ class Recorder:
 
     async def stop(self) -> None: ...
 
-    def stats(self) -> dict:
-        return {}
+    def stats(self) -> PublisherStats:
+        return PublisherStats()
+
+    def linger_s(self) -> float:
+        return 0.0
+
+    def apply_profile(self, profile) -> None: ...
 
     def publish(self, telegram) -> None:
         p = self.gw.pipeline
@@ -129,7 +136,11 @@ async def run_recorded(profile, blocks: dict[int, tuple[list[int], float]], on_s
     poller = asyncio.create_task(poll_modbus(profile.modbus.port, blocks, stop))
     await run
     stop.set()
-    await poller
+    # a request in flight when the server closed would wait for the client's reconnect and timeout: the
+    # telegrams the tests look at were read long before
+    poller.cancel()
+    with contextlib.suppress(asyncio.CancelledError):
+        await poller
     return recorder
 
 
@@ -188,9 +199,13 @@ def test_person_entering_the_protective_zone_is_stop_on_that_frame_over_modbus_a
 
 
 def test_camera_stall_is_stop_with_the_fault_bit_within_the_timeout_plus_one_frame(tmp_path: Path) -> None:
-    scenario = write_scenario(tmp_path, duration_s=12, people=[], events=[{"t": 8, "kind": "stall",
-                                                                             "duration_s": 2.0}])
-    profile = gateway_profile(tmp_path, scenario, speed=1.0)
+    # The one real-time proof of the stall path (capture thread, watchdog task, Modbus): the rule itself (STOP
+    # exactly when frame_timeout_s has passed) is proven on the injected clock in tests/test_pipeline.py
+    # (test_tick_is_quiet_while_frames_are_fresh_and_stops_when_they_stop). Short warm-up so the empty cell
+    # runs by ~0.8 s of scenario time; the stall at 2 s lasts twice the timeout; 2 s left to run again.
+    scenario = write_scenario(tmp_path, duration_s=5, people=[], events=[{"t": 2, "kind": "stall",
+                                                                            "duration_s": 1.0}])
+    profile = gateway_profile(tmp_path, scenario, speed=1.0, extra=["detector.presence.warmup_frames=4"])
     blocks: dict[int, tuple[list[int], float]] = {}
 
     recorder = asyncio.run(run_recorded(profile, blocks))

@@ -3,21 +3,27 @@
 from __future__ import annotations
 
 import asyncio
+import dataclasses
+import json
 import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gateway.events import read_events
 from gateway.faults import Fault
 from gateway.frame import Frame
-from gateway.profile import load_profile
+from gateway.profile import Profile, load_profile
+from gateway.publisher import PublisherContext
 from gateway.runtime import FrameSlot, Gateway
-from gateway.sources import SourceError
+from gateway.sources import EndOfStream, SourceError
 from gateway.telegram import SafetyState
+from gateway.view import BlobView, PublisherStats
 from tests.conftest import ROOT, free_port
 
 
@@ -62,6 +68,13 @@ class HangingSource:
         self.released.set()
 
 
+@dataclass(frozen=True, slots=True)
+class CollectStats(PublisherStats):
+    """How many telegrams the collector kept."""
+
+    n: int = 0
+
+
 class Collect:
     """A publisher that keeps every telegram."""
 
@@ -70,13 +83,24 @@ class Collect:
     def __init__(self, fail: bool = False) -> None:
         self.telegrams = []
         self.fail = fail
+        self.profiles: list[Profile] = []
+
+    @classmethod
+    def from_context(cls, context: PublisherContext) -> Collect:
+        return cls()
 
     async def start(self) -> None: ...
 
     async def stop(self) -> None: ...
 
-    def stats(self) -> dict:
-        return {"n": len(self.telegrams)}
+    def stats(self) -> CollectStats:
+        return CollectStats(n=len(self.telegrams))
+
+    def linger_s(self) -> float:
+        return 0.0
+
+    def apply_profile(self, profile: Profile) -> None:
+        self.profiles.append(profile)
 
     def publish(self, telegram) -> None:
         if self.fail:
@@ -230,3 +254,119 @@ def test_a_telegram_published_after_frame_timeout_from_its_capture_is_late(tmp_p
     gw = Gateway(_profile(tmp_path), source=StaleCamera(frames=5), publishers=[Collect()], max_seconds=1.0)
     asyncio.run(gw.run())
     assert gw.stats.frames >= 1 and gw.stats.late_telegrams >= gw.stats.frames
+
+
+class VirtualSource:
+    """A recording replayed as fast as possible: `n` frames on virtual time, then the end of the stream."""
+
+    kind = "test"
+    fps = 10.0
+    realtime = False
+
+    def __init__(self, n: int, shape: tuple[int, int] = (120, 160)) -> None:
+        self.n, self.shape, self.seq = n, shape, 0
+
+    def open(self) -> None: ...
+
+    def read(self, timeout: float) -> Frame | None:
+        if self.seq >= self.n:
+            raise EndOfStream("virtual")
+        self.seq += 1
+        pixels = np.full(self.shape, 22.0, np.float32) + np.random.default_rng(self.seq).normal(0, 0.05, self.shape)
+        return Frame(pixels=pixels.astype(np.float32), seq=self.seq, t=100.0 + self.seq / self.fps)
+
+    def close(self) -> None: ...
+
+
+class Probe(Collect):
+    """A publisher registered in the table for one test: keeps the contexts it was built with."""
+
+    name = "probe"
+    contexts: list[PublisherContext] = []
+
+    @classmethod
+    def from_context(cls, context: PublisherContext) -> Probe:
+        cls.contexts.append(context)
+        return cls()
+
+
+def test_publishers_are_built_from_the_table_with_a_context_and_enable_overrides_the_profile(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import gateway.publisher
+
+    monkeypatch.setattr(gateway.publisher, "PUBLISHERS", {
+        "probe": gateway.publisher.PublisherEntry(f"{__name__}:Probe", lambda p: False)})
+    monkeypatch.setattr(Probe, "contexts", [])
+    profile = _profile(tmp_path)
+    assert Gateway(profile, source=VirtualSource(1)).publishers == []  # the profile does not enable it
+    gw = Gateway(profile, source=VirtualSource(1), enable={"probe": True})
+    assert [p.name for p in gw.publishers] == ["probe"] and len(Probe.contexts) == 1
+    context = Probe.contexts[0]
+    assert context.view is gw and context.commands is gw.commands and context.events is gw.events
+    assert context.profile is profile
+
+
+CELL = ("zones=[{name: robot, role: protective, rect: [95, 35, 145, 95]}]", "zone_sets=[]", "fences=[]")
+
+
+def test_the_snapshot_shows_the_last_frame_without_copying_it_and_the_loop_figures(tmp_path: Path) -> None:
+    collect = Collect()
+    gw = Gateway(_profile(tmp_path, *CELL),
+                 source=VirtualSource(12), publishers=[collect], profile_path="/nowhere/profile.yaml")
+    before = gw.snapshot()
+    assert before.telegram is None and before.frame is None and before.stats.frames == 0
+    assert asyncio.run(gw.run()) == 0
+    snap = gw.snapshot()
+    assert snap.frame is gw.pipeline.last_frame and snap.frame.seq == 12  # the frame itself, not a copy
+    assert snap.telegram is collect.telegrams[-1] and snap.telegram.fault_bits & Fault.SHUTDOWN
+    assert snap.now == snap.frame.t  # virtual time: the frames are the clock
+    assert snap.stats.frames == 12 and snap.stats.captured == 12 and snap.stats.dropped == 0
+    assert snap.stats.telegrams == len(collect.telegrams) and snap.stats.processing_p99_us > 0
+    assert snap.identity.crc32 == gw.profile.crc32() and snap.identity.path == "/nowhere/profile.yaml"
+    assert snap.identity.teach_crc == 0 and snap.identity.teach_sha256 is None
+    assert snap.shape == (120, 160) and snap.active_zone_set == 0
+    assert [(z.index, z.name, z.role) for z in snap.zones] == [(0, "robot", "protective")]
+    assert snap.zones[0].points == ((95.0, 35.0), (145.0, 35.0), (145.0, 95.0), (95.0, 95.0))
+    assert snap.blobs == () and not snap.teach.running and snap.teach.info["mode"]
+    assert snap.publishers == {"collect": CollectStats(n=len(collect.telegrams))}
+    again = gw.snapshot()
+    assert again.zones is snap.zones and again.blobs is snap.blobs  # nothing rebuilt without a change
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        snap.stats.frames = 0  # type: ignore[misc]
+
+
+def test_status_is_the_snapshot_as_plain_data(tmp_path: Path) -> None:
+    gw = Gateway(_profile(tmp_path, *CELL), source=VirtualSource(3), publishers=[Collect()])
+    asyncio.run(gw.run())
+    status = gw.status()
+    assert status["frames"] == 3 and status["dropped"] == 0 and status["telegram"]["state"] == "STOP"
+    assert "shutdown" in status["telegram"]["faults"]  # (and camera_tampered: the frames are a flat 22 °C)
+    assert status["telegram"]["counter"] == gw.last_telegram.counter
+    assert status["profile"] == {"name": gw.profile.name, "crc32": f"{gw.profile.crc32():#010x}"}
+    assert status["publishers"] == {"collect": {"n": status["telegrams"]}}
+    json.dumps(status)  # /status serves it as it is
+
+
+def test_the_blobs_of_the_last_detection_are_in_the_snapshot(tmp_path: Path) -> None:
+    from gateway.detection import Blob, Detection
+
+    gw = Gateway(_profile(tmp_path), source=VirtualSource(1), publishers=[])
+    blob = Blob(label=1, area=40, centroid=(30.25, 40.5), bbox=(25, 35, 36, 47), peak_c=33.4, mean_c=31.0,
+                people=2, track_id=7)
+    gw.pipeline.last_detection = Detection(present=True, mask=np.zeros((120, 160), bool), blobs=(blob,))
+    assert gw.snapshot().blobs == (BlobView(track_id=7, x=30.25, y=40.5, bbox=(25, 35, 36, 47), peak_c=33.4,
+                                            people=2),)
+
+
+def test_commands_apply_a_profile_everywhere_and_answer_refusals_from_the_pipeline(tmp_path: Path) -> None:
+    collect = Collect()
+    profile = _profile(tmp_path, *CELL)
+    gw = Gateway(profile, source=VirtualSource(1), publishers=[collect])
+    new = _profile(tmp_path, *CELL, "safety.frame_timeout_s=0.4")
+    gw.commands.apply_profile(new, "test")
+    assert gw.profile is new and collect.profiles == [new] and gw.pipeline.profile is new
+    assert gw.snapshot().identity.crc32 == new.crc32() != profile.crc32()
+    assert gw.commands.reset_refusal() == gw.pipeline.reset_refusal()
+    assert gw.commands.teach_refusal() == gw.pipeline.teach_refusal()
+    gw.commands.request_reset("test")
+    assert gw.inbox.take().reset
