@@ -79,7 +79,7 @@ class PluginSections(Section):
     `section(Model)`.
     """
 
-    kind: str
+    kind: str = ""  # the assembled class: Literal[the registry's kinds], the first by default
     plugin_models: ClassVar[Mapping[str, type[PluginConfig] | None]] = {}
 
     if TYPE_CHECKING:  # the plugins' sub-sections exist at run time only (assembled from the registry)

@@ -7,7 +7,7 @@ x to the right of the image, y forward (away from the camera, towards the image 
 camera. Pixel coordinates are those of the zones: (0, 0) is the top-left corner of the top-left pixel, so a
 pixel's centre is (x + 0.5, y + 0.5).
 
-`mounting` is any object with those four attributes (gateway.profile.MountingConfig); `vfov_deg` None means
+`mounting` is any `Mounting`: an object with those four attributes (gateway.profile.MountingConfig); `vfov_deg` None means
 `hfov_deg × H / W`.
 """
 
@@ -16,6 +16,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -28,25 +29,33 @@ PERSON_SIDE_M2 = 0.70
 PERSON_SIDE_Z_M = 0.9
 
 
-def _params(mounting: object, shape: tuple[int, int]) -> tuple[float, float, float, float, float, float]:
+class Mounting(Protocol):
+    """Where the camera hangs (gateway.profile.MountingConfig is one)."""
+
+    height_m: float  # lens above the floor
+    tilt_deg: float  # 0 = looking straight down
+    hfov_deg: float
+    vfov_deg: float | None  # None = hfov_deg * H / W
+
+
+def _params(mounting: Mounting, shape: tuple[int, int]) -> tuple[float, float, float, float, float, float]:
     h_px, w_px = int(shape[0]), int(shape[1])
     height = float(mounting.height_m)
-    tilt = math.radians(float(getattr(mounting, "tilt_deg", 0.0) or 0.0))
-    hfov = float(getattr(mounting, "hfov_deg", 57.0))
-    vfov = getattr(mounting, "vfov_deg", None)
-    vfov = hfov * h_px / w_px if vfov is None else float(vfov)
+    tilt = math.radians(float(mounting.tilt_deg or 0.0))
+    hfov = float(mounting.hfov_deg)
+    vfov = hfov * h_px / w_px if mounting.vfov_deg is None else float(mounting.vfov_deg)
     fx = (w_px / 2.0) / math.tan(math.radians(hfov) / 2.0)
     fy = (h_px / 2.0) / math.tan(math.radians(vfov) / 2.0)
     return height, tilt, fx, fy, w_px / 2.0, h_px / 2.0
 
 
-def _ray(tilt: float, u, v):  # type: ignore[no-untyped-def]
+def _ray(tilt: float, u: Any, v: Any) -> tuple[Any, Any, Any]:  # floats or arrays
     """World direction (x, y, z) of the ray through normalised image coordinates (u right, v down)."""
     st, ct = math.sin(tilt), math.cos(tilt)
     return u, st - v * ct, -(v * st + ct)
 
 
-def pixel_to_floor(mounting: object, shape: tuple[int, int], x: float, y: float) -> tuple[float, float]:
+def pixel_to_floor(mounting: Mounting, shape: tuple[int, int], x: float, y: float) -> tuple[float, float]:
     """Where on the floor (metres) the image point (x, y) (pixel coordinates) lies.
 
     ValueError for a point at or above the horizon (its ray never meets the floor).
@@ -60,7 +69,7 @@ def pixel_to_floor(mounting: object, shape: tuple[int, int], x: float, y: float)
     return float(s * rx), float(s * ry)
 
 
-def floor_to_pixel(mounting: object, shape: tuple[int, int], x_m: float, y_m: float) -> tuple[float, float]:
+def floor_to_pixel(mounting: Mounting, shape: tuple[int, int], x_m: float, y_m: float) -> tuple[float, float]:
     """The image point (pixel coordinates) of the floor point (x_m, y_m) metres.
 
     ValueError for a floor point behind the camera's image plane (it cannot be seen).
@@ -75,7 +84,7 @@ def floor_to_pixel(mounting: object, shape: tuple[int, int], x_m: float, y_m: fl
     return float(u * fx + cx), float(v * fy + cy)
 
 
-def person_area_map(mounting: object, shape: tuple[int, int]) -> np.ndarray:
+def person_area_map(mounting: Mounting, shape: tuple[int, int]) -> np.ndarray:
     """H×W float32: the expected pixel area of a standing adult whose image is centred on each pixel.
 
     0 where the pixel does not see the floor (above the horizon): there nothing is known, and the detector
@@ -106,7 +115,7 @@ def person_area_map(mounting: object, shape: tuple[int, int]) -> np.ndarray:
     return np.where(sees, area, 0.0).astype(np.float32)
 
 
-def person_area_px(mounting: object, shape: tuple[int, int], x: float, y: float) -> float:
+def person_area_px(mounting: Mounting, shape: tuple[int, int], x: float, y: float) -> float:
     """The expected pixel area of a standing adult seen at image point (x, y); 0 above the horizon."""
     h_px, w_px = int(shape[0]), int(shape[1])
     amap = person_area_map(mounting, shape)

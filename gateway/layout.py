@@ -181,7 +181,7 @@ def check_layout(profile: Profile, shape: tuple[int, int] | None = None) -> None
         blank = blanking_mask(profile, si, shape)
         for zone in rset.zones:
             path = zone_path(profile, si, zone.index)
-            pts = [tuple(pt) for pt in zone.polygon]
+            pts = [(float(x), float(y)) for x, y in zone.polygon]
             shape_key = _shape_key(profile, si, zone.index, path)
             key = tuple(pts)
             if key not in crossings:

@@ -89,8 +89,8 @@ def protection_changes(old: Profile, new: Profile, shape: tuple[int, int]) -> Pr
             oz, nz = o_zones.get(name), n_zones.get(name)
             o_mask = polygon_mask(oz.polygon, shape) if oz else None
             n_mask = polygon_mask(nz.polygon, shape) if nz else None
-            geometry_same = (oz is not None and nz is not None and np.array_equal(o_mask, n_mask)
-                             and oz.min_blob_px == nz.min_blob_px)
+            geometry_same = (oz is not None and nz is not None and o_mask is not None and n_mask is not None
+                             and np.array_equal(o_mask, n_mask) and oz.min_blob_px == nz.min_blob_px)
             role_same = oz is not None and nz is not None and oz.role == nz.role
             protective = (oz is not None and oz.role == "protective") or (nz is not None and nz.role == "protective")
             blank_touches = blank_changed and protective and bool(
@@ -106,7 +106,7 @@ def protection_changes(old: Profile, new: Profile, shape: tuple[int, int]) -> Pr
                 elif nz.role != "protective":
                     what.append("demoted")
                     diff.lost.append(f"zone {name!r} {label} demoted protective -> {nz.role}")
-                else:
+                elif o_mask is not None and n_mask is not None:  # (both zones exist: both masks do)
                     o_guard = o_mask & ~o_blank
                     shrunk = int((o_guard & ~n_mask).sum())
                     blanked = int((o_guard & n_mask & n_blank).sum())

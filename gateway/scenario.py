@@ -331,7 +331,7 @@ class _NoAliasLoader(yaml.SafeLoader):
     """yaml.SafeLoader without anchors and aliases: a scenario never needs them, and they can expand a
     small file into gigabytes ("billion laughs")."""
 
-    def compose_node(self, parent, index):  # type: ignore[no-untyped-def]
+    def compose_node(self, parent, index):  # noqa: ANN001, ANN201 - PyYAML's signature
         if self.check_event(yaml.AliasEvent):
             raise _AliasError(self.peek_event().start_mark.line + 1)
         return super().compose_node(parent, index)

@@ -264,7 +264,7 @@ class ZoneMap:
             counts = np.bincount(zi * n_labels + labels[fg][fi], minlength=n_zones * n_labels)
             counts = counts.reshape(n_zones, n_labels)
             thresholds = np.array([z.min_blob_px for z in zone_list], dtype=np.int64)
-            in_set = [set() for _ in sets]
+            in_set: list[set[int]] = [set() for _ in sets]
             for k, z in enumerate(zone_list):
                 hits = []
                 for b in blobs:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -17,6 +18,7 @@ from gateway.detection import Blob
 # 8-connectivity: a person seen diagonally across pixels stays one blob
 CONNECTIVITY = np.ones((3, 3), dtype=bool)
 
+_cv2: Any
 try:  # the optional `opencv` extra: the same 8-connected labelling at a quarter of scipy's fixed cost
     import cv2 as _cv2
 except ImportError:  # pragma: no cover - depends on the installation
@@ -170,11 +172,11 @@ def extract_blobs(pixels: np.ndarray, labels: np.ndarray, n: int, min_px: int,
              for a, old, sl, peak, mean, cx, cy in found]
     if len(found) < n:  # clear the components that are not blobs, inside their own boxes only
         keep = {f[1] for f in found}
-        for old in range(1, n + 1):
-            sl = slices[old - 1]
-            if old not in keep and sl is not None:
+        for lab in range(1, n + 1):
+            sl = slices[lab - 1]
+            if lab not in keep and sl is not None:
                 box = labels[sl]
-                box[box == old] = 0
+                box[box == lab] = 0
     return labels, blobs
 
 

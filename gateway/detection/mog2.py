@@ -84,7 +84,7 @@ class Mog2Detector:
                              extra={"invalid": "not a finite 2-D image"})
         if pixels.shape != self._shape:
             self.reset()
-            self._shape = pixels.shape  # type: ignore[assignment]
+            self._shape = (int(pixels.shape[0]), int(pixels.shape[1]))
         if self._offset_c is None:  # grey 128 = the first frame's median
             self._offset_c = float(np.median(pixels)) - 128 * self._k_per_level
         grey = (pixels - np.float32(self._offset_c)) * np.float32(1.0 / self._k_per_level)

@@ -51,9 +51,8 @@ class MotionDetector:
 
     def __init__(self, config: MotionConfig | None = None) -> None:
         self.config = config if config is not None else MotionConfig()
-        self._reference: np.ndarray | None = None
-        self._diff: np.ndarray | None = None
-        self._active: np.ndarray | None = None
+        # (reference, |difference|, active pixels) for the current frame shape; None = no reference yet
+        self._buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._threshold = 0
 
     @classmethod
@@ -67,14 +66,14 @@ class MotionDetector:
 
     def reset(self) -> None:
         """Forget the reference: the next frame becomes it."""
-        self._reference = None
+        self._buffers = None
 
-    def _allocate(self, shape: tuple[int, int]) -> None:
-        self._reference = np.empty(shape, dtype=np.float32)
-        self._diff = np.empty(shape, dtype=np.float32)
-        self._active = np.empty(shape, dtype=bool)
+    def _allocate(self, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self._buffers = (np.empty(shape, dtype=np.float32), np.empty(shape, dtype=np.float32),
+                         np.empty(shape, dtype=bool))
         total = shape[0] * shape[1]
         self._threshold = min_count(self.config.active_fraction, total)
+        return self._buffers
 
     def detect(self, frame: Frame) -> Detection:
         pixels = np.asarray(frame.pixels, dtype=np.float32)
@@ -82,20 +81,19 @@ class MotionDetector:
         if not np.isfinite(pixels.sum(dtype=np.float64)):
             return Detection(present=False, mask=np.zeros(shape, dtype=bool), ready=False,
                              extra={"invalid": True, "active_fraction": None})
-        if self._reference is None or self._reference.shape != shape:
-            self._allocate(shape)
-            np.copyto(self._reference, pixels)
+        if self._buffers is None or self._buffers[0].shape != shape:
+            np.copyto(self._allocate(shape)[0], pixels)
             return Detection(present=False, mask=np.zeros(shape, dtype=bool), ready=False,
                              extra={"active_fraction": 0.0, "reference_updated": True})
-        diff, active = self._diff, self._active
-        np.subtract(pixels, self._reference, out=diff)
+        reference, diff, active = self._buffers
+        np.subtract(pixels, reference, out=diff)
         np.abs(diff, out=diff)
         np.greater_equal(diff, np.float32(self.config.pixel_delta_k), out=active)
         count = int(np.count_nonzero(active))
         fraction = count / active.size
         present = count >= self._threshold
         if not present:
-            np.copyto(self._reference, pixels)
+            np.copyto(reference, pixels)
             return Detection(present=False, mask=np.zeros(shape, dtype=bool),
                              extra={"active_fraction": fraction, "reference_updated": True})
         mask = active.copy()  # the Detection owns its mask; the buffer is reused next frame

@@ -62,7 +62,7 @@ from gateway.detection.teach import (
 )
 from gateway.detection.tracking import Tracker
 from gateway.frame import Frame
-from gateway.geometry import person_area_map
+from gateway.geometry import Mounting, person_area_map
 
 
 class PresenceConfig(PluginConfig):
@@ -174,7 +174,7 @@ class PresenceDetector:
         self._teach: _Teach | None = None
         self._blanking: np.ndarray | None = None
         self._guarded: np.ndarray | None = None
-        self._mounting = None
+        self._mounting: Mounting | None = None
         self.reset()
 
     @classmethod
@@ -196,7 +196,7 @@ class PresenceDetector:
         self._frames = 0
         self._bg: np.ndarray | None = None
         self._prev: np.ndarray | None = None
-        self._fg = None
+        self._fg: np.ndarray = np.zeros((0, 0), dtype=bool)  # allocated per frame shape (_allocate)
         self._sigma = self.config.noise_sigma_k
         self._sigmas: list[float] = []
         self._last: Detection | None = None
@@ -211,7 +211,7 @@ class PresenceDetector:
         self._matcher: CellMatcher | None = None
         self._model_mismatch = ""  # why the taught model cannot be used on this stream ("" = it can)
         self._seed_floor = False
-        self._robot_now = None
+        self._robot_now: np.ndarray = np.zeros((0, 0), dtype=bool)
         self._shift = _ShiftCheck()
         c = self.config
         self._tracker = Tracker(max_distance_px=1.0, max_missed=c.track_max_missed)
@@ -329,11 +329,11 @@ class PresenceDetector:
             self._guard = self._guarded if self._guarded is not None and self._guarded.shape == shape else None
 
     @property
-    def mounting(self) -> object | None:
+    def mounting(self) -> Mounting | None:
         """The mounting geometry in use (None = unknown: no person-size rule)."""
         return self._mounting
 
-    def configure_mounting(self, mounting: object | None) -> None:
+    def configure_mounting(self, mounting: Mounting | None) -> None:
         """Optional camera mounting (profile `mounting`): the expected size of a person at each pixel."""
         self._mounting = mounting
         if self._shape is not None:
@@ -381,7 +381,7 @@ class PresenceDetector:
             return replace(held, extra={**held.extra, "ffc_hold": True})
         if pixels.shape != self._shape:
             self.reset()
-            self._allocate(pixels.shape)  # type: ignore[arg-type]
+            self._allocate(pixels.shape)
         if self._bg is None:
             det = self._first_frame(pixels, frame.t)
         else:
@@ -468,7 +468,7 @@ class PresenceDetector:
             expect = m.expected(diff, m.busy_blocks([b.bbox for b in last.blobs]) if last is not None else None)
             flat = diff.ravel()
             flat[m.dyn_index] -= expect
-            robot = self._robot_now.ravel()  # type: ignore[union-attr]
+            robot = self._robot_now.ravel()
             robot[m.dyn_index] = expect > np.float32(self._low or 0.4)
         if c.noise_sigma_k is None and learn and (self._frames <= c.warmup_frames + 1 or self._frames % 8 == 0):
             self._measure_noise(pixels, calm)
@@ -565,8 +565,9 @@ class PresenceDetector:
         person_min = self._person_min_px
         edge_cut_px = self._edge_cut_px
         if self._person_map is not None:  # mounting geometry: the expected size of a person right here
-            cx = min(self._shape[1] - 1, max(0, int(b.centroid[0])))  # type: ignore[index]
-            cy = min(self._shape[0] - 1, max(0, int(b.centroid[1])))  # type: ignore[index]
+            h, w = self._person_map.shape  # the frame's shape
+            cx = min(w - 1, max(0, int(b.centroid[0])))
+            cy = min(h - 1, max(0, int(b.centroid[1])))
             person_min = max(self._min_px, self.config.person_min_fraction * float(self._person_map[cy, cx]))
             # a person crossing the edge shows their shoulders' width along it: that of the top view, whose
             # smallest in this view is the floor (the map's larger values at the image edges are the side

@@ -332,7 +332,7 @@ class V4L2Capture:
         try:
             need = self.bytesperline * self.height
             if buf.flags & V4L2_BUF_FLAG_ERROR or buf.bytesused < need or buf.index >= len(self._maps) \
-                    or len(self._maps[buf.index]) < need:  # type: ignore[arg-type]
+                    or len(self._maps[buf.index]) < need:
                 self.errors += 1
                 return None
             rows = np.frombuffer(self._maps[buf.index], dtype="<u2", count=need // 2)

@@ -190,7 +190,7 @@ class SyntheticSource:
             return
         self._build()
         self._opened = True
-        self._slot = 0  # absolute frame slot of the camera (time = slot / fps)
+        self._slot: int = 0  # absolute frame slot of the camera (time = slot / fps)
         self._loop_start = 0
         self._loops = 0
         self._seq = 0
