@@ -359,7 +359,7 @@ def _check_repeats(matcher: CellMatcher, dev: np.ndarray, times: np.ndarray, hig
     sep_s = max(0.6, 4 * float(np.median(np.diff(times))) if n > 1 else 0.6)
     if int(np.count_nonzero(np.abs(times - times[0]) >= sep_s)) < MATCH_K:
         raise TeachError("the teach-in is too short: it must cover at least two cycles of the machinery")
-    sig_t = matcher._sig_t
+    sig_t = matcher.signature_t
     raw_all = dev[:, matcher.dyn_index]
     for i in range(n):
         d = np.minimum(np.abs(sig_t - sig_t[:, i:i + 1]), np.float32(SIGNATURE_CLIP_K))
@@ -441,7 +441,7 @@ class CellMatcher:
         self.shape = (h, w)
         self.k = min(MATCH_K, n)
         self.shift_score = float(model.info.get("shift_score", 0.0))
-        self._sig_t = np.ascontiguousarray(self.signature.T)  # (D, N): one block's taught values in a row
+        self.signature_t = np.ascontiguousarray(self.signature.T)  # (D, N): one block's taught values in a row
         # the same, padded per tile to (tiles, P, N) with zero blocks (live 0, taught 0: no mismatch), so a
         # frame's per-tile sums are one sum over a middle axis (np.add.reduceat along rows costs twice that)
         counts = np.diff(np.append(tiles.starts, cells.size)).astype(np.intp)
@@ -449,7 +449,7 @@ class CellMatcher:
         self._pad_pos = (np.repeat(np.arange(tiles.n_tiles) * per, counts)
                          + np.arange(cells.size) - np.repeat(tiles.starts, counts)).astype(np.intp)
         sig_pad = np.zeros((tiles.n_tiles * per, n), dtype=np.float32)
-        sig_pad[self._pad_pos] = self._sig_t
+        sig_pad[self._pad_pos] = self.signature_t
         self._sig_pad = sig_pad.reshape(tiles.n_tiles, per, n)
         self._d_pad = np.empty_like(self._sig_pad)
         self._live_pad = np.zeros((tiles.n_tiles * per, 1), dtype=np.float32)
