@@ -36,6 +36,7 @@ import numpy as np
 
 from gateway.detection import DETECTORS, Detector, make_detector
 from gateway.frame import Frame
+from gateway.pipeline import TeachableDetector
 from gateway.profile import MountingConfig, Profile, load_profile
 from gateway.recording import Recording, RecordingError, load_recording
 
@@ -359,7 +360,7 @@ def evaluate(inputs: Sequence[str | Path | EvalInput], detector_kinds: Sequence[
     notes = notes if notes is not None else []
     if teach_frames:
         for det in _build_detectors(kinds, profile):
-            if not hasattr(det, "teach_start"):
+            if not isinstance(det, TeachableDetector):
                 notes.append(f"{det.name}: has no teach-in; it ignores --teach-frames (the first "
                              f"{teach_frames} frames of each input are not scored for it either)")
     use_scene = scenario_mounting and getattr(profile, "mounting", None) is None
@@ -386,23 +387,19 @@ def _settings(profile: Profile, kind: str) -> dict:
     return {p: getattr(det, p).model_dump(mode="json") for p in parts if hasattr(det, p)}
 
 
-def _teach_path(det: Detector, t0: float) -> None:
-    det.teach_start(t0)  # type: ignore[attr-defined]
-
-
-def _finish_teach(det: Detector, now: float, name: str, notes: list[str]) -> str:
+def _finish_teach(det: TeachableDetector, kind: str, now: float, name: str, notes: list[str]) -> str:
     """teach_finish, then the model through a file and back (as the gateway stores and loads it)."""
     from gateway.detection.teach import TaughtModel, TeachError
 
     try:
-        model = det.teach_finish(now)  # type: ignore[attr-defined]
+        model = det.teach_finish(now)
         with tempfile.TemporaryDirectory() as tmp:
-            path = model.save(Path(tmp) / f"{det.name}.npz")
-            det.load_taught(TaughtModel.load(path))  # type: ignore[attr-defined]
+            path = model.save(Path(tmp) / f"{kind}.npz")
+            det.load_taught(TaughtModel.load(path))
     except TeachError as err:
-        notes.append(f"{name}: {det.name}: teach-in refused: {err}")
-        return f"teach-in refused ({det.name})"
-    return f"taught on {model.frames} frames ({model.duration_s:.1f} s, {det.name})"
+        notes.append(f"{name}: {kind}: teach-in refused: {err}")
+        return f"teach-in refused ({kind})"
+    return f"taught on {model.frames} frames ({model.duration_s:.1f} s, {kind})"
 
 
 def scenario_mounting_config(target: str, profile: Profile) -> MountingConfig:
@@ -449,7 +446,7 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
         teach = 0
         note = "; ".join(x for x in (note, f"{total} frames, not more than --teach-frames: scored without "
                                      "teach-in") if x)
-    teaching = [teach > 0 and hasattr(det, "teach_start") for det in detectors]
+    teachers = [det if teach > 0 and isinstance(det, TeachableDetector) else None for det in detectors]
     teach_notes = [""] * len(kinds)
     confusions = [Confusion() for _ in kinds]
     latencies: list[list[int]] = [[] for _ in kinds]
@@ -463,13 +460,13 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
         if progress is not None and n % 16 == 0:
             progress(inp.name, n, total)
         if teach and n == 0:
-            for i, det in enumerate(detectors):
-                if teaching[i]:
-                    _teach_path(det, frame.t)
+            for teacher in teachers:
+                if teacher is not None:
+                    teacher.teach_start(frame.t)
         if teach and n == teach:
-            for i, det in enumerate(detectors):
-                if teaching[i]:
-                    teach_notes[i] = _finish_teach(det, last_t, inp.name, notes)
+            for i, (det, teacher) in enumerate(zip(detectors, teachers, strict=True)):
+                if teacher is not None:
+                    teach_notes[i] = _finish_teach(teacher, det.name, last_t, inp.name, notes)
         last_t = frame.t
         pixels = np.asarray(frame.pixels)
         reason = _invalid_reason(pixels, shape)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
-import types
 from pathlib import Path
 
 import numpy as np
@@ -197,10 +195,11 @@ class _ScriptedSource:
 
 
 def test_synthetic_inputs_are_read_until_end_of_stream(monkeypatch):
-    fake = types.ModuleType("gateway.sources.synthetic")
-    fake.SyntheticSource = _ScriptedSource
-    monkeypatch.setitem(sys.modules, "gateway.sources.synthetic", fake)
-    (score,) = evaluate(["synthetic:empty"], ["regions"])
+    import gateway.sources.synthetic
+
+    profile = load_profile(None)  # the schema from the real plugin classes, before the stand-in
+    monkeypatch.setattr(gateway.sources.synthetic, "SyntheticSource", _ScriptedSource)
+    (score,) = evaluate(["synthetic:empty"], ["regions"], profile)
     r = score.recordings[0]
     assert r.path == "synthetic:empty"
     assert (r.confusion.tp, r.confusion.tn, r.confusion.frames) == (1, 2, 3)
