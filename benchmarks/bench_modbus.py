@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     read_us, refused_us = asyncio.run(_cpu_per_request())
     print(f"modbus: server work per request without sockets: FC4 0-27 {read_us:.0f} us, "
-          f"refused (address out of range) {refused_us:.0f} us")
+          f"refused (FC4 quantity 200 > 125: exception 03) {refused_us:.0f} us")
     _phase(args, 0, 0.0)  # baseline: how late the ticks are on this machine with no Modbus load at all
     for interval_ms in (0.0, 7.5):
         _phase(args, args.clients, interval_ms)
