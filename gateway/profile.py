@@ -12,7 +12,6 @@ import ipaddress
 import json
 import re
 import zlib
-from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
@@ -37,8 +36,8 @@ from gateway.detection import DETECTORS, detector_class
 from gateway.plugins import PluginError
 from gateway.sources import SOURCES, source_class
 
-# Re-exported: their home is gateway.config (the bottom layer), today's imports from here keep working.
-__all__ = ["MAX_POLYGON_POINTS", "MAX_ZONES", "Coordinate", "Point", "Port", "ProfileError", "Section", "key_path"]
+# Section, ProfileError, key_path, MAX_ZONES, Port, Point, ... live in gateway.config (the bottom layer, where
+# the plugins take them from); they are imported here, so `from gateway.profile import ...` keeps working.
 
 
 # --- source and detector: assembled from the registries ------------------------------------------------
@@ -50,20 +49,19 @@ SOURCE_DOC = "Which frame source feeds the detector (`kind`) and the settings of
 DETECTOR_DOC = "Which detector runs (`kind`) and the settings of each."
 
 
-def _models(kinds: Mapping[str, object], load: Any, what: str) -> dict[str, type[PluginConfig] | None]:
-    models: dict[str, type[PluginConfig] | None] = {}
-    for kind in kinds:
-        plugin = load(kind)
-        if getattr(plugin, "name", getattr(plugin, "kind", None)) != kind:
-            raise PluginError(f"{what} {kind!r}: the registered class calls itself "
-                              f"{getattr(plugin, 'name', getattr(plugin, 'kind', None))!r}")
-        models[kind] = plugin.config_model
-    return models
+def _same_name(declared: str, kind: str, what: str) -> None:
+    if declared != kind:
+        raise PluginError(f"{what} {kind!r}: the registered class calls itself {declared!r}")
 
 
 def source_sections() -> type[PluginSections]:
     """The `source` section for the sources registered now (gateway.sources.SOURCES)."""
-    return plugin_sections("SourceConfig", SOURCE_DOC, _models(SOURCES, source_class, "source"), __name__)
+    models: dict[str, type[PluginConfig] | None] = {}
+    for kind in SOURCES:
+        cls = source_class(kind)
+        _same_name(cls.kind, kind, "source")
+        models[kind] = cls.config_model
+    return plugin_sections("SourceConfig", SOURCE_DOC, models, __name__)
 
 
 def detector_sections() -> type[PluginSections]:
@@ -71,7 +69,12 @@ def detector_sections() -> type[PluginSections]:
     codes = [e.code for e in DETECTORS.values()]
     if 0 in codes or len(set(codes)) != len(codes):
         raise PluginError(f"detector codes must be unique and not 0 (0 = unknown); got {codes}")
-    return plugin_sections("DetectorConfig", DETECTOR_DOC, _models(DETECTORS, detector_class, "detector"), __name__)
+    models: dict[str, type[PluginConfig] | None] = {}
+    for kind in DETECTORS:
+        cls = detector_class(kind)
+        _same_name(cls.name, kind, "detector")
+        models[kind] = cls.config_model
+    return plugin_sections("DetectorConfig", DETECTOR_DOC, models, __name__)
 
 
 if TYPE_CHECKING:  # a type checker cannot see the plugins' sub-sections: typed code uses .section(Model)
