@@ -651,6 +651,35 @@ def test_the_probe_reads_the_block_and_reports_exception_answers():
     run(scenario())
 
 
+NO_PYMODBUS = """
+import asyncio, sys
+sys.modules["pymodbus"] = None  # any import of pymodbus now fails
+from gateway.fieldbus.mbap import Probe
+from gateway.fieldbus.modbus import ModbusPublisher
+from gateway.profile import load_profile
+from gateway.telegram import SafetyState, Telegram
+from gateway.view import GatewayCommands
+
+async def main():
+    pub = ModbusPublisher(load_profile(data={"modbus": {"port": int(sys.argv[1])}}), GatewayCommands())
+    await pub.start()
+    pub.publish(Telegram(state=SafetyState.RUN, counter=5))
+    block = await asyncio.to_thread(lambda: Probe("127.0.0.1", pub.port, 1).read_registers(0, 28))
+    await pub.stop()
+    print(block[3], [m for m in sys.modules if m.startswith("pymodbus")])
+asyncio.run(main())
+"""
+
+
+def test_the_server_and_the_health_probe_run_without_pymodbus():
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", NO_PYMODBUS, str(free_port())], capture_output=True, text=True,
+                          timeout=60, cwd=Path(__file__).resolve().parents[2])
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[0] == "5 ['pymodbus']"  # only the blocked entry: nothing imported it
+
+
 def test_the_publisher_is_built_from_a_context_and_its_stats_are_a_dataclass():
     from gateway.plugins import load
     from gateway.publisher import PUBLISHERS, PublisherContext
