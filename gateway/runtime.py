@@ -19,6 +19,7 @@ import signal
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,6 +39,7 @@ from gateway.view import (
     GatewaySnapshot,
     LoopStats,
     ProfileIdentity,
+    PublisherStats,
     TeachView,
     ZoneView,
     status_dict,
@@ -127,6 +129,26 @@ class RuntimeStats:
                          processing_p99_us=self.processing_p99_us(), last_publish=self.last_publish)
 
 
+class PublisherStatsMap(Mapping[str, PublisherStats]):
+    """The publishers' stats of a snapshot, each read on first access (then kept): a WebSocket frame that
+    shows no publisher's counters does not pay for them (a CANopen stats() is ~0.1 ms)."""
+
+    def __init__(self, publishers: list[Publisher]) -> None:
+        self._publishers = {pub.name: pub for pub in publishers}
+        self._read: dict[str, PublisherStats] = {}
+
+    def __getitem__(self, name: str) -> PublisherStats:
+        if name not in self._read:
+            self._read[name] = self._publishers[name].stats()
+        return self._read[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._publishers)
+
+    def __len__(self) -> int:
+        return len(self._publishers)
+
+
 class Gateway:
     """The running gateway: one profile, one source, one pipeline, every enabled publisher (a GatewayView)."""
 
@@ -210,7 +232,7 @@ class Gateway:
                                      teach_sha256=p.teach_sha256, path=self.profile_path),
             shape=p.shape,
             frame=p.last_frame,
-            active_zone_set=p.active_zone_set,
+            active_zone_set=p.active_set,
             zones=self._zones(),
             blobs=self._blobs(),
             teach=TeachView(running=teaching is not None, started_t=started,
@@ -218,11 +240,11 @@ class Gateway:
                             elapsed_s=max(0.0, now - started) if started is not None else 0.0,
                             info=p.teach_info()),
             stats=self.stats.loop_stats(self.slot, time.monotonic()),
-            publishers={pub.name: pub.stats() for pub in self.publishers},
+            publishers=PublisherStatsMap(self.publishers),
         )
 
     def _zones(self) -> tuple[ZoneView, ...]:
-        sets, active = self.pipeline.zone_sets, self.pipeline.active_zone_set
+        sets, active = self.pipeline.zone_sets, self.pipeline.active_set
         cached = self._zone_views
         if cached is None or cached[0] is not sets or cached[1] != active:
             zones = sets[active].zones if active < len(sets) else ()

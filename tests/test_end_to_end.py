@@ -101,7 +101,7 @@ class Recorder:
     def publish(self, telegram) -> None:
         p = self.gw.pipeline
         frame, occ = p.last_frame, p.last_occupancy
-        occupied = bool(occ and any(z.occupied for z in occ.zones(p.active_zone_set)))
+        occupied = bool(occ and any(z.occupied for z in occ.zones(p.active_set)))
         truth = frame.truth if frame is not None else None
         in_zone = bool(truth and any("robot" in person.zones for person in truth.people))
         self.seen.append(Seen(telegram.counter, int(telegram.state), telegram.fault_bits, occupied, in_zone,
