@@ -143,7 +143,7 @@ def latency_run(label: str, overrides: list[str], seconds: float) -> None:
     mod = [modbus_t[c] - capture_t[c] for c in counters if c in modbus_t]
     cn = [can_t[c] - capture_t[c] for c in counters if c in can_t]
     print(f"{label}: {gw.stats.frames} frames, {gw.slot.dropped} dropped, fps {gw.stats.fps():.1f}, "
-          f"late telegrams {gw.stats.late_telegrams} (RuntimeStats.late_telegrams, docs/safety.md)")
+          f"late telegrams {gw.stats.late_telegrams} (LoopStats.late_telegrams, /metrics late_telegrams_total)")
     print(f"  capture -> published (block readable): {latency_text(pub)}")
     print(f"  capture -> read by a Modbus client:    {latency_text(mod)}   ({len(counters) - len(mod)} telegrams not seen "
           "by the 1 ms poller)")

@@ -48,7 +48,6 @@ from gateway.zones import ResolvedZoneSet
 
 log = logging.getLogger("gateway")
 
-DEFAULT_SHUTDOWN_GRACE_S = 0.3  # when the profile has no safety.shutdown_grace_s
 MAX_SHUTDOWN_GRACE_S = 5.0  # a publisher asking for more is capped here (a stop must not hang)
 
 
