@@ -140,26 +140,7 @@ class SafetyLogic:
         self._previous_set = None
         self._switch_until = float("-inf")
 
-    # --- read-only state ----------------------------------------------------------------------------
-
-    @property
-    def config(self) -> SafetyConfig:
-        return self._config
-
-    @property
-    def profile_crc(self) -> int:
-        """The configuration identity in every telegram (registers 8-9)."""
-        return self._profile_crc
-
-    @property
-    def state(self) -> SafetyState:
-        """The state of the last telegram."""
-        return self._state
-
-    @property
-    def reason(self) -> str:
-        """Why the last telegram has its state."""
-        return self._reason
+    # --- read-only state ---------------------------------------------------------------------------
 
     @property
     def counter(self) -> int:
@@ -179,14 +160,6 @@ class SafetyLogic:
     def interlocked(self) -> bool:
         """Manual restart: the interlock is armed (leaving STOP needs a reset)."""
         return self._interlocked
-
-    @property
-    def layouts(self) -> tuple[tuple[ZoneSpec, ...], ...]:
-        return tuple(self._layouts)
-
-    @property
-    def set_names(self) -> tuple[str, ...]:
-        return tuple(self._set_names)
 
     @property
     def active_faults(self) -> int:
