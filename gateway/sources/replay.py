@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, ClassVar, Literal
 
+import numpy as np
 from pydantic import Field
 
 from gateway.config import PluginConfig
@@ -42,7 +44,7 @@ class ReplaySource:
     """
 
     kind = "replay"
-    config_model = ReplayConfig
+    config_model: ClassVar[type[PluginConfig] | None] = ReplayConfig  # as FrameSource declares it
 
     def __init__(self, config: ReplayConfig, recording: Recording | None = None) -> None:
         self.config = config
@@ -58,6 +60,12 @@ class ReplaySource:
     def from_config(cls, config: ReplayConfig, *, zones: Sequence[ZoneOutline] = (),
                     events: EventLog | None = None) -> ReplaySource:
         return cls(config)
+
+    @classmethod
+    def frame_shape(cls, config: ReplayConfig) -> tuple[int, int] | None:
+        if config.width and config.height:
+            return int(config.height), int(config.width)
+        return npy_frame_shape(Path(config.path))
 
     def open(self) -> None:
         if self.recording is None:
@@ -98,3 +106,24 @@ class ReplaySource:
 
     def close(self) -> None:
         pass
+
+
+def npy_frame_shape(path: Path) -> tuple[int, int] | None:
+    """H, W from a recording's frames.npy header (N x H x W), without reading the frames; None if unknown."""
+    npy = path / "frames.npy" if path.is_dir() else path
+    if npy.suffix != ".npy":
+        return None
+    try:
+        with npy.open("rb") as fh:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, _, _ = np.lib.format.read_array_header_1_0(fh)
+            else:
+                shape, _, _ = np.lib.format.read_array_header_2_0(fh)
+    except (OSError, ValueError):
+        return None
+    if len(shape) == 3 and shape[1] > 0 and shape[2] > 0:
+        return int(shape[1]), int(shape[2])
+    if len(shape) == 2 and shape[0] > 0 and shape[1] > 0:
+        return int(shape[0]), int(shape[1])
+    return None
