@@ -24,9 +24,11 @@ import can  # noqa: E402
 import canopen  # noqa: E402
 
 from gateway.commands import CommandInbox  # noqa: E402
-from gateway.fieldbus.canopen import CanopenPublisher, eds_path  # noqa: E402
+from gateway.fieldbus.canopen import CanopenPublisher  # noqa: E402
+from gateway.fieldbus.eds import eds_path  # noqa: E402
 from gateway.profile import Profile  # noqa: E402
 from gateway.telegram import SafetyState, Telegram  # noqa: E402
+from gateway.view import GatewayCommands  # noqa: E402
 from tests.conftest import can_remote_server  # noqa: E402
 
 NODE_ID = 0x20
@@ -58,7 +60,7 @@ def run(interface: str, channel: str, telegrams: int) -> None:
     network.subscribe(0x700 + NODE_ID, lambda _id, _data, _t: beats.append(time.perf_counter()))
     network.connect()
     node = network.add_node(NODE_ID, str(eds_path()))
-    pub = CanopenPublisher(profile, CommandInbox())
+    pub = CanopenPublisher(profile, GatewayCommands(CommandInbox()))
     asyncio.run_coroutine_threadsafe(pub.start(), loop).result(10)
     node.nmt.state = "OPERATIONAL"
     time.sleep(0.3)

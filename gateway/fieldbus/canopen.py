@@ -1,13 +1,14 @@
 """CANopen node (CiA 301, LSS CiA 305) that publishes the status telegram and takes commands from the controller.
 
 The node composes one module per CANopen concept: the object dictionary as data (`od`) and its EDS (`eds`),
-the SDO server (`sdo_server`) over the index -> handler table (`canopen_objects`), the communication
-parameters (`canopen_params`), the command objects (`canopen_commands`), the 0x2040 thresholds
+the SDO server (`sdo_server`) over the index -> handler table (`canopen_handlers`, on `canopen_objects`), the
+communication parameters (`canopen_params`), the command objects (`canopen_commands`), the 0x2040 thresholds
 (`canopen_thresholds`), the telegram's object values (`canopen_telegram`), NMT (`nmt`), heartbeat producer and
 consumer (`heartbeat`), EMCY with 0x1001/0x1003/0x1015 (`emcy`), PDOs (`pdo`), SYNC (`sync`), the SRDO-like
 safety telegram (`srdo`), LSS (`lss`) and store/restore parameters (`stored_params`). This module is the
-publisher: the bus, the timers and what each received frame does. canopen (the library) is used through its
-public API only (`import_od`, `ODVariable.encode_raw/decode_raw`); the bus is any python-can interface.
+publisher (gateway.publisher.Publisher): the bus, the timers, what each received frame does and the NMT
+state. canopen (the library) is used through its public API only (`import_od`,
+`ODVariable.encode_raw/decode_raw`); the bus is any python-can interface.
 
 Threading: python-can's reader thread only hands frames to the asyncio loop; every service runs on the loop.
 If the loop stalls, heartbeats stop, which is what a controller must see when the gateway hangs.
@@ -21,7 +22,6 @@ import time
 from collections.abc import Callable, Mapping
 from contextlib import suppress
 from dataclasses import asdict, dataclass, field
-from functools import partial
 from typing import TYPE_CHECKING, Any
 
 import can
@@ -32,37 +32,26 @@ from gateway.fieldbus import canopen_thresholds as thresholds
 from gateway.fieldbus import emcy, heartbeat, lss, nmt, pdo, srdo, stored_params, sync
 from gateway.fieldbus import sdo_server as abort
 from gateway.fieldbus.canopen_commands import CommandObjects
-from gateway.fieldbus.canopen_objects import ObjectTable, Reader, Value, Writer
+from gateway.fieldbus.canopen_handlers import object_table
+from gateway.fieldbus.canopen_objects import Value
 from gateway.fieldbus.canopen_params import COMM_ERROR_NO_CHANGE, COMM_ERROR_STOPPED, CommParams
 from gateway.fieldbus.canopen_telegram import decode_tpdo, telegram_values
 from gateway.fieldbus.eds import eds_path, load_object_dictionary
 from gateway.fieldbus.nmt import NmtState
 from gateway.fieldbus.od import (
-    CHECK,
-    COMMANDS,
     CONSUMER_HEARTBEAT,
     EMCY_INHIBIT,
     ERROR_BEHAVIOUR,
-    ERROR_HISTORY,
-    FFC_REQUEST,
-    IDENTITY,
-    MAX_MAPPED,
     PRODUCER_HEARTBEAT,
     PRODUCT_CODE,
-    RESET_REQUEST,
-    RESTORE,
     REVISION,
     RPDO1_COMM,
     RPDO1_MAP,
-    STORE,
     SYNC_COB_ID,
-    TEACH,
     THRESHOLDS,
     TPDO_COMM,
     TPDO_MAP,
     VENDOR_ID,
-    ZONE_NAMES,
-    ZONE_SET,
     machine_serial,
 )
 from gateway.fieldbus.sdo_server import SDO_RX_BASE, SDO_TX_BASE, SdoAbort, SdoServer
@@ -186,15 +175,6 @@ class _Forwarder(can.Listener):
         pass
 
 
-def _check_of(pdo_map: pdo.PdoMap, payload: bytes) -> int:
-    offset = 0
-    for e in pdo_map.entries:
-        if e.index == pdo.CHECK_INDEX:
-            return payload[offset]
-        offset += e.bits // 8
-    return 0
-
-
 class CanopenPublisher:
     """The gateway as a CANopen node: TPDOs of the telegram, heartbeat, EMCY, SDO, SYNC, LSS; commands in."""
 
@@ -229,7 +209,7 @@ class CanopenPublisher:
         self._rpdo_length_error = False  # latched: one EMCY 0x8210 per OPERATIONAL session, not per frame
         self._telegram = Telegram()
         self._values: dict[tuple[int, int], int] = telegram_values(self._telegram)
-        self._commands = CommandObjects(self.commands, events, lambda: len(self.profile.zone_set_list()))
+        self.command_objects = CommandObjects(self.commands, events, lambda: len(self.profile.zone_set_list()))
         self._threshold_power_on = thresholds.power_on_values(profile)
         self._rpdo_pending: bytes | None = None  # a synchronous RPDO waits for the next SYNC
         self._rpdo_deadline: float | None = None
@@ -252,29 +232,7 @@ class CanopenPublisher:
         self._sync_counters = [sync.SyncCounter() for _ in self.tpdos]
         self._srdo_timer = pdo.TransmitTimer(0.0, 0.0)
         self._srdo_valid = False
-        # the object table: index -> handler; every other object reads its value or parameter (EDS default)
-        readers: dict[int, Reader] = {
-            ERROR_HISTORY: self._read_history,
-            STORE: lambda sub: 1, RESTORE: lambda sub: 1,  # "saves on command" (CiA 301 bit 0)
-            IDENTITY: lambda sub: self.serial if sub == 4 else None,
-            CHECK: lambda sub: _check_of(self.tpdos[0], pdo.pack(self.tpdos[0], self._value_of, self.node_id)),
-            ZONE_SET: lambda sub: self._telegram.active_zone_set & 0xFF,
-            **{index: partial(self._command_value, index) for index in (RESET_REQUEST, FFC_REQUEST, TEACH)},
-            srdo.COMM_INDEX: lambda sub: (srdo.DIRECTION_TRANSMIT if self.cfg.srdo else 0) if sub == 1 else None,
-            ZONE_NAMES: self._zone_name,
-            THRESHOLDS: lambda sub: thresholds.threshold_value(self.profile, sub),
-        }
-        writers: dict[int, Writer] = {
-            ERROR_HISTORY: self._write_history,
-            STORE: self._write_store, RESTORE: self._write_restore,
-            srdo.COMM_INDEX: self._write_srdo,
-            RPDO1_COMM: self._write_rpdo_comm,
-            **{index: partial(self._write_tpdo_comm, n) for n, index in enumerate(TPDO_COMM)},
-            **{index: partial(self._write_tpdo_map, n) for n, index in enumerate(TPDO_MAP)},
-            **{index: partial(self._write_command, index) for index in COMMANDS},
-            THRESHOLDS: self._write_threshold,
-        }
-        self.objects = ObjectTable(self.od, readers, writers, self._current, self._write_param)
+        self.objects = object_table(self)  # index -> handler (canopen_handlers)
         self.sdo = SdoServer(self.objects)
 
     def _read_maps(self) -> None:
@@ -393,12 +351,12 @@ class CanopenPublisher:
             self._service(self.clock())
             self._wake_pdo.set()
 
-    def _value_of(self, index: int, subindex: int) -> int:
-        """The current value of a mappable object (what a TPDO carries), 0 when it has none."""
+    def value_of(self, index: int, subindex: int) -> int:
+        """The current value of a mappable object (what a TPDO carries, for pdo.pack), 0 when it has none."""
         value = self._values.get((index, subindex))
-        return value if value is not None else self._commands.value(index)
+        return value if value is not None else self.command_objects.value(index)
 
-    def _current(self, index: int, subindex: int) -> Value | None:
+    def current_value(self, index: int, subindex: int) -> Value | None:
         """What an SDO upload reads for an object without a reader: the telegram's value, else the parameter."""
         value = self._values.get((index, subindex))
         return value if value is not None else self.params.values.get((index, subindex))
@@ -415,14 +373,14 @@ class CanopenPublisher:
                     and timer.due(now):
                 self._send_tpdo(n, now)
         if self._srdo_valid and self._srdo_timer.due(now):
-            normal, inverted = srdo.frames(self.srdo1, self._value_of, self.node_id)
+            normal, inverted = srdo.frames(self.srdo1, self.value_of, self.node_id)
             self._send(self.srdo1.cob_id_normal, normal)
             self._send(self.srdo1.cob_id_inverted, inverted)
             self._counters.srdo_sent += 1
             self._srdo_timer.sent(now)
 
     def _send_tpdo(self, n: int, now: float) -> None:
-        payload = pdo.pack(self.tpdos[n], self._value_of, self.node_id)
+        payload = pdo.pack(self.tpdos[n], self.value_of, self.node_id)
         self._send(self.params.tpdo_cob(n), payload)
         self._tpdo_last[n] = payload
         self._counters.tpdo_sent += 1
@@ -504,7 +462,7 @@ class CanopenPublisher:
             self._change_node_id(pending)
         self.lss.pending_node_id = None
         if reset == nmt.Reset.NODE:
-            self._commands.clear()
+            self.command_objects.clear()
             self._restore_power_on_thresholds()
         self._commission()
         self._emcy_reported = 0  # after a boot-up the master knows nothing: active faults get their EMCY again
@@ -527,7 +485,7 @@ class CanopenPublisher:
         self.params.commission(self.cfg, self.stored.objects,
                                lambda why: self._warn("stored", "canopen: %s", why))
         for index in (PRODUCER_HEARTBEAT, CONSUMER_HEARTBEAT, *TPDO_COMM, EMCY_INHIBIT, srdo.COMM_INDEX):
-            self._apply(index)
+            self.apply_parameter(index)
 
     def _apply_stored_application(self) -> None:
         """Stored application parameters (0x2040) merged over the profile, at start-up."""
@@ -558,11 +516,11 @@ class CanopenPublisher:
 
     def _change_profile_at_boot(self, new: Profile, why: str) -> None:
         try:
-            self._change_profile(new)
+            self.change_profile(new)
         except SdoAbort as err:
             self._warn("profile", "canopen: %s not applied: %s", why, err)
 
-    def _apply(self, index: int) -> None:
+    def apply_parameter(self, index: int) -> None:
         """Put a changed communication parameter into effect (only what it touches: a write to one object
         must not re-arm the heartbeat consumer or restart another timer)."""
         if index == PRODUCER_HEARTBEAT:
@@ -707,7 +665,7 @@ class CanopenPublisher:
         now = self.clock()
         if self._rpdo_pending is not None:
             pending, self._rpdo_pending = self._rpdo_pending, None
-            self._commands.on_rpdo(pdo.unpack(self.rpdo1, pending))
+            self.command_objects.on_rpdo(pdo.unpack(self.rpdo1, pending))
         for n, (timer, counter) in enumerate(zip(self._timers, self._sync_counters, strict=True)):
             if self.params.tpdo_enabled(n) and sync.is_synchronous(counter.transmission_type) \
                     and counter.on_sync(timer.pending):
@@ -734,7 +692,7 @@ class CanopenPublisher:
         if sync.is_synchronous(self.params.get(RPDO1_COMM, 2)):
             self._rpdo_pending = data  # CiA 301: a synchronous RPDO takes effect at the next SYNC
             return
-        self._commands.on_rpdo(pdo.unpack(self.rpdo1, data))
+        self.command_objects.on_rpdo(pdo.unpack(self.rpdo1, data))
 
     def _on_consumer_heartbeat(self, data: bytes) -> None:
         if not heartbeat.is_heartbeat(data):
@@ -747,144 +705,23 @@ class CanopenPublisher:
                                  status="restored")
         self._wake_watch.set()
 
-    # --- SDO handlers (the table in __init__) -------------------------------------------------------
+    # --- what the SDO handlers use (canopen_handlers.Node) ------------------------------------------
 
-    def _command_value(self, index: int, subindex: int) -> int:
-        return self._commands.value(index)
+    @property
+    def telegram(self) -> Telegram:
+        """The last telegram published."""
+        return self._telegram
 
-    def _write_command(self, index: int, subindex: int, value: int) -> None:
-        self._commands.write(index, value, "sdo")
+    def rpdo_timeout_written(self, timeout_ms: int) -> None:
+        """0x1400 sub 5 was written: a new RPDO1 deadline starts now (0: none, and no RPDO_TIMEOUT)."""
+        self._rpdo_deadline = self.clock() + timeout_ms / 1000.0 if timeout_ms else None
+        if not timeout_ms:
+            self._set_external(Fault.RPDO_TIMEOUT, False)
+        self._wake_watch.set()
 
-    def _read_history(self, subindex: int) -> int:
-        if subindex == 0:
-            return len(self.history)
-        value = self.history.entry(subindex)
-        if value is None:
-            raise SdoAbort(abort.NO_DATA)
-        return value
-
-    def _write_history(self, subindex: int, value: int) -> None:
-        if subindex != 0 or value != 0:
-            raise SdoAbort(abort.VALUE_RANGE)  # CiA 301: only 0 (clear) may be written
-        self.history.clear()
-
-    def _write_param(self, index: int, subindex: int, value: int) -> None:
-        """A communication parameter without a handler of its own: checked, kept, applied."""
-        self.params.check(index, subindex, value)
-        if index == CONSUMER_HEARTBEAT and value == self.params.get(index, subindex):
-            return  # the same entry again: the watch goes on (re-arming it would hide a lost controller)
-        self.params.set(index, subindex, value)
-        self._apply(index)
-
-    def _write_srdo(self, subindex: int, value: int) -> None:
-        if self.state != NmtState.PRE_OPERATIONAL:
-            raise SdoAbort(abort.DEVICE_STATE)
-        self.params.set(srdo.COMM_INDEX, subindex, value)
-        self.params.set(srdo.CONFIG_VALID_INDEX, 0, 0)  # CiA 304: a changed SRDO parameter must be re-validated
-        self._apply(srdo.COMM_INDEX)
-
-    def _write_pdo_cob_id(self, index: int, value: int) -> None:
-        """CiA 301: bit 31 disables the PDO; the COB-ID itself may change only while it is disabled."""
-        self.params.check(index, 1, value)
-        current = self.params.get(index, 1)
-        if not value & pdo.PDO_INVALID and not current & pdo.PDO_INVALID and (value ^ current) & pdo.COB_MASK:
-            raise SdoAbort(abort.VALUE_RANGE, "disable the PDO (bit 31) before changing its COB-ID")
-        if index in TPDO_COMM and not value & pdo.PDO_INVALID \
-                and not self.params.get(TPDO_MAP[TPDO_COMM.index(index)], 0):
-            raise SdoAbort(abort.PARAMETER_INCOMPATIBLE, "a TPDO without mapped objects cannot be enabled")
-        if value != current and self.events is not None:
-            self.events.emit("parameter", source=SOURCE, key=f"canopen.0x{index:04X}.cob_id", value=value,
-                             object=f"0x{index:04X}sub1", enabled=not value & pdo.PDO_INVALID)
-        self.params.set(index, 1, value)
-        self._apply(index)
-
-    def _write_rpdo_comm(self, subindex: int, value: int) -> None:
-        if subindex == 1:
-            self._write_pdo_cob_id(RPDO1_COMM, value)
-            return
-        self._write_param(RPDO1_COMM, subindex, value)
-        if subindex == 5:  # a new deadline starts now
-            self._rpdo_deadline = self.clock() + value / 1000.0 if value else None
-            if not value:
-                self._set_external(Fault.RPDO_TIMEOUT, False)
-            self._wake_watch.set()
-
-    def _write_tpdo_map(self, n: int, subindex: int, value: int) -> None:
-        """Dynamic mapping, CiA 301's way: disable the TPDO, sub 0 = 0, the entries, sub 0 = their number."""
-        if self.params.tpdo_enabled(n):
-            raise SdoAbort(abort.DEVICE_STATE, f"disable TPDO{n + 1} (0x{TPDO_COMM[n]:04X} sub 1 bit 31) first")
-        map_index = TPDO_MAP[n]
-        if subindex == 0:
-            if value > MAX_MAPPED:
-                raise SdoAbort(abort.VALUE_RANGE)
-            self.params.check_mapping(tuple(pdo.MappedObject.from_entry(self.params.get(map_index, i))
-                                            for i in range(1, value + 1)))
-        else:
-            if self.params.get(map_index, 0) != 0:
-                raise SdoAbort(abort.DEVICE_STATE, "write 0 to sub 0 before changing the entries")
-            self.params.check_mapping((pdo.MappedObject.from_entry(value),))
-        self.params.set(map_index, subindex, value)
-        self._apply(map_index)
-        if subindex == 0 and self.events is not None:  # what the controller receives changed: on record
-            self.events.emit("parameter", source=SOURCE, key=f"canopen.tpdo{n + 1}.mapping", value=value,
-                             object=f"0x{map_index:04X}sub0",
-                             mapping=[f"0x{e.index:04X}sub{e.subindex}/{e.bits}" for e in self.params.mapped(n)])
-
-    def _write_tpdo_comm(self, n: int, subindex: int, value: int) -> None:
-        if subindex == 1:
-            self._write_pdo_cob_id(TPDO_COMM[n], value)
-        else:
-            self._write_param(TPDO_COMM[n], subindex, value)
-
-    def _storable(self) -> dict[tuple[int, int], int]:
-        values = self.params.writable()
-        for sub in thresholds.THRESHOLD_KEYS:
-            value = thresholds.threshold_value(self.profile, sub)
-            if value is not None:
-                values[(THRESHOLDS, sub)] = value
-        return values
-
-    def _write_store(self, subindex: int, value: int) -> None:
-        if value != stored_params.SAVE_SIGNATURE:
-            raise SdoAbort(abort.CANNOT_TRANSFER, "write 'save' (0x65766173)")
-        if self.stored.path is None:
-            raise SdoAbort(abort.CANNOT_TRANSFER, "storing is disabled (canopen.store_parameters)")
-        if not self.stored.save(self._storable(), subindex):
-            raise SdoAbort(abort.HARDWARE_ERROR, self.stored.error)
-        if self.events is not None:
-            self.events.emit("parameter", source=SOURCE, key="canopen.stored", value=subindex,
-                             object=f"0x{STORE:04X}sub{subindex}", file=str(self.stored.path))
-
-    def _write_restore(self, subindex: int, value: int) -> None:
-        if value != stored_params.LOAD_SIGNATURE:
-            raise SdoAbort(abort.CANNOT_TRANSFER, "write 'load' (0x64616F6C)")
-        if self.stored.path is None:
-            raise SdoAbort(abort.CANNOT_TRANSFER, "storing is disabled (canopen.store_parameters)")
-        if not self.stored.restore(subindex):
-            raise SdoAbort(abort.CANNOT_TRANSFER)
-        if self.events is not None:
-            self.events.emit("parameter", source=SOURCE, key="canopen.restored", value=subindex,
-                             object=f"0x{RESTORE:04X}sub{subindex}", file=str(self.stored.path))
-
-    def _zone_name(self, subindex: int) -> str | None:
-        if subindex == 0:
-            return None
-        sets = self.profile.zone_set_list()
-        active = self._telegram.active_zone_set
-        zones = sets[active].zones if 0 <= active < len(sets) else []
-        return zones[subindex - 1].name if subindex <= len(zones) else ""
-
-    def _write_threshold(self, subindex: int, value: int) -> None:
-        """Guarded write: PRE-OPERATIONAL only, the profile schema validates it, the gateway applies it."""
-        if self.state != NmtState.PRE_OPERATIONAL:
-            raise SdoAbort(abort.DEVICE_STATE)
-        self._change_profile(thresholds.with_threshold(self.profile, subindex, value))
-        if self.events is not None:
-            self.events.emit("parameter", source=SOURCE, key=".".join(thresholds.THRESHOLD_KEYS[subindex][0]),
-                             value=value, object=f"0x{THRESHOLDS:04X}sub{subindex}")
-
-    def _change_profile(self, new: Profile) -> None:
-        # through the gateway, so the pipeline, the published profile CRC and every publisher (this one too) take it
+    def change_profile(self, new: Profile) -> None:
+        """Apply a changed profile through the gateway, so the pipeline, the published profile CRC and every
+        publisher (this one too) take it. Raises SdoAbort(CANNOT_TRANSFER) with the reason when refused."""
         try:
             self.commands.apply_profile(new, self.name)
         except ProfileError as err:
