@@ -16,55 +16,26 @@ naming the key path (`zone_sets[1].zones[0].polygon: ...`). What it refuses (doc
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from gateway.detection import smallest_person_px
 from gateway.geometry import polygon_mask
 from gateway.profile import Profile, ProfileError
+from gateway.sources import source_class
 from gateway.zones import QUADRANT_NAMES, ZoneMap
 
 DEFAULT_SHAPE = (120, 160)  # Lepton 3.5
 
 
 def layout_shape(profile: Profile) -> tuple[int, int]:
-    """(height, width) the profile's zones are placed on before the first frame: expected_shape, else the
-    synthetic source's size, else the replay recording's frames.npy header, else 120x160."""
+    """(height, width) the profile's zones are placed on before the first frame: expected_shape, else what the
+    source's section tells (the synthetic size, a replay's frames.npy header, the Lepton's), else 120x160."""
     if profile.safety.expected_shape:
         h, w = profile.safety.expected_shape
         return int(h), int(w)
     src = profile.source
-    if src.kind == "synthetic":
-        return int(src.synthetic.height), int(src.synthetic.width)
-    if src.kind == "replay":
-        if src.replay.width and src.replay.height:
-            return int(src.replay.height), int(src.replay.width)
-        shape = _npy_frame_shape(Path(src.replay.path))
-        if shape is not None:
-            return shape
-    return DEFAULT_SHAPE
-
-
-def _npy_frame_shape(path: Path) -> tuple[int, int] | None:
-    """H, W from a recording's frames.npy header (N x H x W), without reading the frames; None if unknown."""
-    npy = path / "frames.npy" if path.is_dir() else path
-    if npy.suffix != ".npy":
-        return None
-    try:
-        with npy.open("rb") as fh:
-            version = np.lib.format.read_magic(fh)
-            if version == (1, 0):
-                shape, _, _ = np.lib.format.read_array_header_1_0(fh)
-            else:
-                shape, _, _ = np.lib.format.read_array_header_2_0(fh)
-    except (OSError, ValueError):
-        return None
-    if len(shape) == 3 and shape[1] > 0 and shape[2] > 0:
-        return int(shape[1]), int(shape[2])
-    if len(shape) == 2 and shape[0] > 0 and shape[1] > 0:
-        return int(shape[0]), int(shape[1])
-    return None
+    shape = source_class(src.kind).frame_shape(src.selected())
+    return shape if shape is not None else DEFAULT_SHAPE
 
 
 def set_paths(profile: Profile) -> list[str]:

@@ -22,7 +22,7 @@ from gateway.detection import DETECTORS, DetectorEntry, make_detector, smallest_
 from gateway.events import EventLog
 from gateway.fieldbus.register_map import holding_values
 from gateway.frame import Frame
-from gateway.layout import check_layout
+from gateway.layout import check_layout, layout_shape
 from gateway.pipeline import Pipeline
 from gateway.profile import (
     DetectorConfig,
@@ -125,6 +125,10 @@ SOURCE_MODULE = '''
         @classmethod
         def from_config(cls, config, *, zones=(), events=None):
             return cls(config, zones, events)
+
+        @classmethod
+        def frame_shape(cls, config):
+            return config.height, config.width
 
         def open(self) -> None:
             self.seq = 0
@@ -241,15 +245,18 @@ def test_modbus_holding_register_7_reads_back_its_code(warmspot):
 
 
 def test_a_source_is_one_module_and_one_entry_too(flat_source):
-    profile = profile_from_dict({"source": {"kind": "flat", "flat": {"level_c": 25, "count": 2}}})
+    profile = profile_from_dict({"source": {"kind": "flat", "flat": {"level_c": 25, "count": 2, "width": 40,
+                                                                     "height": 30}}})
     assert profile.source.flat.level_c == 25
+    assert layout_shape(profile) == (30, 40)  # the zones are placed on the frames it will deliver
     with pytest.raises(ProfileError, match=r"source\.flat\.count: Input should be greater than or equal to 1"):
         profile_from_dict({"source": {"kind": "flat", "flat": {"count": 0}}})
     events = EventLog(None)
     source = make_source(profile.source, zones=profile.zones, events=events)
     assert source.events is events and source.zones == ()
     source.open()
-    assert float(source.read(1.0).pixels.mean()) == 25.0
+    first = source.read(1.0)
+    assert first.pixels.shape == (30, 40) and float(first.pixels.mean()) == 25.0
     source.read(1.0)
     with pytest.raises(EndOfStream):
         source.read(1.0)

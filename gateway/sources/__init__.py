@@ -49,6 +49,11 @@ class FrameSource(Protocol):
         """Build it (not open) from its section (an instance of `config_model`); `zones` for ground truth per
         zone, `events` for the gateway's event log."""
 
+    @classmethod
+    def frame_shape(cls, config: Any) -> tuple[int, int] | None:
+        """(height, width) of the frames it will deliver, as far as its section tells before it opens (the
+        layout check places the zones on it); None = not known until the first frame."""
+
     def open(self) -> None: ...
 
     def read(self, timeout: float) -> Frame | None: ...

@@ -104,6 +104,10 @@ class PureThermalSource:
                     events: EventLog | None = None) -> PureThermalSource:
         return cls(config, events=events)
 
+    @classmethod
+    def frame_shape(cls, config: PureThermalConfig) -> tuple[int, int]:
+        return LEPTON35_SHAPE  # (telemetry rows are split off)
+
     # --- opening ----------------------------------------------------------------------------------------
     def open(self) -> None:
         """Find the board, start streaming Y16 and check the camera is set up for temperatures."""

@@ -138,6 +138,10 @@ class SyntheticSource:
                     events: EventLog | None = None) -> SyntheticSource:
         return cls(config, zones=zones)
 
+    @classmethod
+    def frame_shape(cls, config: SyntheticConfig) -> tuple[int, int]:
+        return int(config.height), int(config.width)
+
     # --- set-up ------------------------------------------------------------------------------------
 
     def _build(self) -> None:
