@@ -466,3 +466,29 @@ def test_the_telegram_names_the_active_zone_set():
     c = Cell()
     assert c.step().active_zone_set == 0
     assert c.step(commands=Commands(zone_set=1)).active_zone_set == 1
+
+
+def test_the_telegram_is_built_whole_from_the_conditions_and_the_configuration():
+    import dataclasses
+
+    cell = Cell()
+    cell.logic.configure(SafetyConfig(restart="auto", clear_time_s=1.0, fault_clear_s=0.5), 0x12345678,
+                         teach_crc=0xCAFE)
+    outside = Flag.FFC_IMMINENT | Flag.TEACHING | Flag.WAITING_FOR_RESET | Flag.ZONE_SET_SWITCHING
+    t = cell.step(processing_us=812.6, frame_age_ms=31.9, fence_counts=((2, 1),), flags=int(outside))
+    assert (t.processing_us, t.frame_age_ms, t.fence_counts) == (812, 31, ((2, 1),))
+    assert (t.profile_crc, t.teach_crc) == (0x12345678, 0xCAFE)
+    # only the camera's FFC flags and TEACHING pass; the state machine sets its own flags itself
+    assert t.flags & Flag.FFC_IMMINENT and t.flags & Flag.TEACHING
+    assert not t.flags & (Flag.WAITING_FOR_RESET | Flag.ZONE_SET_SWITCHING)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Conditions().ready = True
+
+
+def test_a_new_configuration_takes_effect_at_the_next_step():
+    cell = Cell(clear_time_s=1.0)
+    cell.run(1.5)
+    cell.step("robot")
+    cell.logic.configure(SafetyConfig(restart="auto", clear_time_s=0.3, fault_clear_s=0.5), 0xDEADBEEF)
+    assert cell.run(0.2).state == STOP
+    assert cell.run(0.2).state == RUN
