@@ -30,7 +30,8 @@ from gateway.fieldbus import emcy, pdo, srdo
 from gateway.fieldbus.canopen import CanopenPublisher
 from gateway.fieldbus.canopen_telegram import decode_tpdo
 from gateway.fieldbus.eds import eds_path
-from gateway.profile import Profile, profile_from_dict
+from gateway.profile import Profile, ProfileError, profile_from_dict
+from gateway.publisher import PublisherContext
 from gateway.telegram import SafetyState, Telegram
 from gateway.view import GatewayCommands
 from tests.canbus import Recorder as CanRecorder
@@ -69,7 +70,7 @@ def Recorder() -> CanRecorder:  # noqa: N802  (reads like the class it makes)
 class Harness:
     """The node on its own loop thread, a canopen master on a second bus connection, a frame recorder."""
 
-    def __init__(self, profile: Profile, bus_config: dict) -> None:
+    def __init__(self, profile: Profile, bus_config: dict, apply_profile=None) -> None:
         profile.canopen.interface = bus_config["interface"]
         profile.canopen.channel = bus_config["channel"]
         self.profile = profile
@@ -87,11 +88,17 @@ class Harness:
         self.node = self.network.add_node(NODE_ID, str(eds_path()))
         self.node.sdo.RESPONSE_TIMEOUT = 1.0
         # no runtime here: a profile change (SDO threshold write) goes straight back to the node
-        self.commands = GatewayCommands(self.inbox, apply_profile=lambda new, origin: self.publisher.apply_profile(new))
-        self.publisher = CanopenPublisher(profile, self.commands, self.events)
+        self.applied: list[tuple[Profile, str]] = []
+        self.commands = GatewayCommands(self.inbox, apply_profile=apply_profile or self._apply_profile)
+        # built as the runtime builds every publisher (the node never reads the view)
+        self.publisher = CanopenPublisher.from_context(PublisherContext(profile, self.commands, self.events, None))
         self.t0 = time.time()
         self.run(self.publisher.start())
         self._counter = 0
+
+    def _apply_profile(self, new: Profile, origin: str) -> None:
+        self.applied.append((new, origin))
+        self.publisher.apply_profile(new)
 
     def run(self, coro):
         return asyncio.run_coroutine_threadsafe(coro, self.loop).result(10)
@@ -429,6 +436,32 @@ def test_thresholds_are_readable_and_writable_only_in_pre_operational(gw1):
     boot = gw1.recorder.wait(0x700 + NODE_ID, lambda m: m.data[0] == 0x00, since=since)
     gw1.wait_state(0x7F, boot.timestamp)
     assert gw1.publisher.profile.safety.clear_time_s == 1.0  # reset node restores the power-on application values
+
+
+def test_a_threshold_write_is_a_profile_change_through_the_gateway_and_its_refusal_an_abort(profile, virtual_bus):
+    refused = {"why": ""}
+
+    def apply_profile(new: Profile, origin: str) -> None:
+        if refused["why"]:
+            raise ProfileError(refused["why"])
+        gw.applied.append((new, origin))
+        gw.publisher.apply_profile(new)
+
+    gw = Harness(profile, virtual_bus, apply_profile=apply_profile)
+    try:
+        gw.wait_state(0x7F, 0)
+        gw.node.sdo[0x2040][1].raw = 1500
+        [(new, origin)] = gw.applied
+        assert origin == "canopen" and new.safety.clear_time_s == 1.5 and gw.publisher.profile is new
+        refused["why"] = "the zone editor is saving"
+        with pytest.raises(SdoAbortedError) as err:
+            gw.node.sdo[0x2040][1].raw = 3000
+        assert err.value.code == 0x08000020  # data cannot be transferred: the gateway refused the change
+        assert gw.publisher.profile.safety.clear_time_s == 1.5 and gw.node.sdo[0x2040][1].raw == 1500
+        logged = [e for e in gw.events.recent if e["kind"] == "parameter"]
+        assert [(e["key"], e["value"]) for e in logged] == [("safety.clear_time_s", 1500)]  # the refused one is not
+    finally:
+        gw.close()
 
 
 # --- commands ------------------------------------------------------------------------------------------
