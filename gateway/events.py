@@ -27,13 +27,13 @@ import stat
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from enum import StrEnum
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, TextIO
 
 log = logging.getLogger(__name__)
 
@@ -462,7 +462,7 @@ class EventLog:
         self._fsync()
 
 
-def _jsonable(value):
+def _jsonable(value: Any) -> Any:
     if hasattr(value, "tolist"):  # numpy scalars and arrays
         return value.tolist()
     return str(value)
@@ -495,11 +495,11 @@ class EventLogError(ValueError):
     """A line of the event log that is whole JSON but not a valid event (e.g. a `ts` that is not a number)."""
 
 
-def _valid_ts(value) -> bool:
+def _valid_ts(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def _read_file(path: Path, since: float | None, strict: bool) -> Iterator[dict]:
+def _read_file(path: Path, since: float | None, strict: bool) -> Iterator[dict[str, Any]]:
     try:
         fh = path.open(encoding="utf-8", errors="replace")
     except (FileNotFoundError, NotADirectoryError):
@@ -529,7 +529,7 @@ def _read_file(path: Path, since: float | None, strict: bool) -> Iterator[dict]:
             yield event
 
 
-def read_events(path: str | Path, since: float | None = None, *, strict: bool = False) -> Iterator[dict]:
+def read_events(path: str | Path, since: float | None = None, *, strict: bool = False) -> Iterator[dict[str, Any]]:
     """Events of both rings (older rotated files first), merged in time order.
 
     Lines that are not whole JSON objects are skipped (an unclean stop); a whole line whose `ts` is not a
@@ -569,13 +569,13 @@ def iso(ts: float) -> str:
     return (datetime.fromtimestamp(ts, UTC).isoformat(timespec="milliseconds")).replace("+00:00", "Z")
 
 
-def format_event(event: dict) -> str:
+def format_event(event: Mapping[str, Any]) -> str:
     """One readable line: time, kind, then key=value."""
     rest = " ".join(f"{k}={_text(v)}" for k, v in event.items() if k not in ("ts", "kind"))
     return f"{iso(float(event.get('ts', 0)))} {event.get('kind', '?'):<18} {rest}".rstrip()
 
 
-def _text(value) -> str:
+def _text(value: object) -> str:
     if isinstance(value, str):
         return json.dumps(value, ensure_ascii=False) if (" " in value or not value) else value
     return json.dumps(value, ensure_ascii=False)
@@ -589,7 +589,7 @@ def csv_cell(value: str) -> str:
     return "'" + value if value.startswith(_FORMULA_START) else value
 
 
-def write_csv(events: list[dict], out) -> None:
+def write_csv(events: Sequence[Mapping[str, Any]], out: TextIO) -> None:
     """CSV with columns time, kind, then every other field that occurs (sorted by name)."""
     keys = sorted({k for e in events for k in e} - {"ts", "kind"})
     writer = csv.writer(out)
