@@ -370,3 +370,17 @@ def test_commands_apply_a_profile_everywhere_and_answer_refusals_from_the_pipeli
     assert gw.commands.teach_refusal() == gw.pipeline.teach_refusal()
     gw.commands.request_reset("test")
     assert gw.inbox.take().reset
+
+
+def test_the_runtime_knows_no_publisher_by_name() -> None:
+    import ast
+
+    import gateway.runtime
+    from gateway.publisher import PUBLISHERS
+
+    tree = ast.parse(Path(gateway.runtime.__file__).read_text())
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not [m for m in imported if m.startswith(("gateway.fieldbus", "gateway.web", "gateway.cli"))]
+    names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+    assert not names & set(PUBLISHERS)
