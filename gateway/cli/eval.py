@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TextIO
 
 from gateway.cli import EXIT_OK, EXIT_USAGE
 from gateway.evaluation import (
@@ -22,7 +23,7 @@ from gateway.profile import ProfileError, load_profile
 class _ProgressBar:
     """A one-line progress bar on stderr (only used when stderr is a terminal)."""
 
-    def __init__(self, stream=sys.stderr) -> None:
+    def __init__(self, stream: TextIO = sys.stderr) -> None:
         self.stream = stream
 
     def __call__(self, name: str, done: int, total: int | None) -> None:
