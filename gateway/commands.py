@@ -7,7 +7,7 @@ Everything runs on the runtime's asyncio loop; a lock keeps it safe for the capt
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 TEACH_ACTIONS = ("start", "cancel")
 
@@ -29,22 +29,22 @@ class Commands:
     teach_source: str = ""
 
 
-@dataclass
 class CommandInbox:
     """Thread-safe mailbox of commands; `take()` returns and clears the edge-triggered ones."""
 
-    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
-    _reset: bool = False
-    _reset_source: str = ""
-    _zone_set: int | None = None
-    _zone_set_source: str = ""
-    _ffc: bool = False
-    _ffc_source: str = ""
-    _lifesign: int | None = None
-    _lifesign_t: float | None = None
-    _external: dict[str, int] = field(default_factory=dict)
-    _teach: str | None = None
-    _teach_source: str = ""
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._reset = False
+        self._reset_source = ""
+        self._zone_set: int | None = None
+        self._zone_set_source = ""
+        self._ffc = False
+        self._ffc_source = ""
+        self._lifesign: int | None = None
+        self._lifesign_t: float | None = None
+        self._external: dict[str, int] = {}  # source -> the fault bits it reports now
+        self._teach: str | None = None
+        self._teach_source = ""
 
     def request_reset(self, source: str) -> None:
         with self._lock:
