@@ -38,6 +38,7 @@ from gateway.zones import Occupancy, ResolvedZoneSet, Zone, ZoneMap, polygon_mas
 
 if TYPE_CHECKING:
     from gateway.detection.teach import TaughtModel
+    from gateway.geometry import Mounting
 
 log = logging.getLogger(__name__)
 
@@ -85,6 +86,20 @@ class TeachableDetector(Protocol):
     def teach_finish(self, now: float) -> TaughtModel: ...
 
     def load_taught(self, model: TaughtModel | None) -> None: ...
+
+
+@runtime_checkable
+class ZoneAwareDetector(Protocol):
+    """A detector that takes the active zone set's blanking and guarded area (gateway.detection.presence)."""
+
+    def configure_zones(self, blanking: np.ndarray | None, guarded: np.ndarray | None) -> None: ...
+
+
+@runtime_checkable
+class MountingAwareDetector(Protocol):
+    """A detector that sizes a person from the camera's mounting (gateway.detection.presence)."""
+
+    def configure_mounting(self, mounting: Mounting | None) -> None: ...
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -316,8 +331,8 @@ class Pipeline:
 
     def _configure_zones(self, shape: tuple[int, int]) -> None:
         """Tell the detector what is blanked and guarded in the active set (and the previous one while switching)."""
-        configure = getattr(self.detector, "configure_zones", None)
-        if not callable(configure):
+        detector = self.detector
+        if not isinstance(detector, ZoneAwareDetector):
             return
         s = self.safety
         previous = s.previous_set if s.previous_set is not None and s.switching else None
@@ -341,7 +356,7 @@ class Pipeline:
                     g |= polygon_mask(z.polygon, shape)
             guarded = g if guarded is None else (guarded | g)
         try:
-            configure(blanking, guarded)
+            detector.configure_zones(blanking, guarded)
         except Exception:
             log.exception("the detector failed to take the zones")
 
@@ -359,9 +374,8 @@ class Pipeline:
     def _configure_mounting(self, profile: Profile) -> None:
         """The camera's mounting gives the detector the expected person size per pixel (None = unknown:
         no size rule, every small warm mover in a guarded zone counts)."""
-        configure = getattr(self.detector, "configure_mounting", None)
-        if callable(configure):
-            configure(profile.mounting)
+        if isinstance(self.detector, MountingAwareDetector):
+            self.detector.configure_mounting(profile.mounting)
 
     @staticmethod
     def _make_zone_map(profile: Profile) -> ZoneMap:
