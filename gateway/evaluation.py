@@ -36,7 +36,7 @@ import numpy as np
 
 from gateway.detection import DETECTORS, Detector, make_detector
 from gateway.frame import Frame
-from gateway.pipeline import TeachableDetector
+from gateway.pipeline import MountingAwareDetector, TeachableDetector
 from gateway.profile import MountingConfig, Profile, load_profile
 from gateway.recording import Recording, RecordingError, load_recording
 
@@ -289,9 +289,7 @@ def _synthetic_frames(target: str, profile: Profile) -> Iterator[Frame]:
             empty = 0
             yield frame
     finally:
-        close = getattr(source, "close", None)
-        if close is not None:
-            close()
+        source.close()
 
 
 def _invalid_reason(pixels: np.ndarray, shape: tuple[int, ...] | None) -> str | None:
@@ -363,9 +361,9 @@ def evaluate(inputs: Sequence[str | Path | EvalInput], detector_kinds: Sequence[
             if not isinstance(det, TeachableDetector):
                 notes.append(f"{det.name}: has no teach-in; it ignores --teach-frames (the first "
                              f"{teach_frames} frames of each input are not scored for it either)")
-    use_scene = scenario_mounting and getattr(profile, "mounting", None) is None
+    use_scene = scenario_mounting and profile.mounting is None
     if any(inp.kind == "synthetic" for inp in resolved):
-        if getattr(profile, "mounting", None) is not None:
+        if profile.mounting is not None:
             notes.append("mounting geometry from the profile for every input")
         elif use_scene:
             notes.append("synthetic inputs: the scene's own mounting geometry (its height, looking straight down, "
@@ -435,11 +433,11 @@ def _evaluate_input(inp: EvalInput, kinds: list[str], profile: Profile, kpc: flo
     else:
         frames = _synthetic_frames(inp.target, profile)
     detectors = _build_detectors(kinds, profile)
-    mounting = getattr(profile, "mounting", None)
+    mounting = profile.mounting
     if mounting is None and scenario_mounting and inp.kind == "synthetic":
         mounting = scenario_mounting_config(inp.target, profile)
     for det in detectors:
-        if mounting is not None and hasattr(det, "configure_mounting"):
+        if mounting is not None and isinstance(det, MountingAwareDetector):
             det.configure_mounting(mounting)
     teach = teach_frames
     if teach and total is not None and total <= teach:
