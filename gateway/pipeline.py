@@ -543,8 +543,8 @@ class Pipeline:
             if now - self.teaching.start_t >= self.profile.detector.presence.teach_duration_s:
                 self._teach_finish(now)  # this frame is still STOP; the next ones need the clear time
         flags = self._flags(flags)
-        # register 6: frame in -> the safety step (the step itself and the event writes after it are
-        # a few µs; they belong to the next frame's budget, not to this telegram's figure)
+        # register 7: frame in -> the safety step, which builds the telegram whole; the step itself is not
+        # in it (p99 ~20 µs, benchmarks/bench_safety.py; docs/safety.md "Timing")
         elapsed_us = (time.perf_counter_ns() - t0) // 1000
         telegram = self._step(now, Conditions(
             occupancy=occupancy, ready=self.ready, commands=cmds, fault_conditions=conditions,

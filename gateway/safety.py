@@ -55,8 +55,8 @@ class Conditions:
     fault_messages: Mapping[int, str] = field(default_factory=dict)  # bit -> why, for `fault_raised`
     flags: int = 0  # PASSED_FLAGS from outside (camera FFC state, Flag.TEACHING); others are ignored
     hold: str = ""  # non-empty (a teach-in runs): STOP for this reason with the zones unknown
-    frame_age_ms: float = 0.0  # now - capture time of the frame decided on (register 5)
-    processing_us: float = 0.0  # frame in -> this step, measured by the caller (register 6, reported only)
+    frame_age_ms: float = 0.0  # now - capture time of the frame decided on (register 6)
+    processing_us: float = 0.0  # frame in -> this step, measured by the caller (register 7, reported only)
     fence_counts: tuple[tuple[int, int], ...] = ()  # per profile fence: (in, out) since start
 
 
