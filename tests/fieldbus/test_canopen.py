@@ -302,11 +302,12 @@ def test_tpdo1_repeats_on_the_event_timer_and_respects_the_inhibit_time(profile,
 
 
 def _event_timer_and_inhibit(gw: Harness) -> None:
+    """The real-time proof over the bus (the timer's rules on virtual time: test_canopen_services)."""
     since = gw.operational()
     gw.publish(state=SafetyState.RUN)
-    time.sleep(1.2)
+    time.sleep(0.75)
     frames = gw.recorder.of(0x180 + NODE_ID, since)
-    assert len(frames) >= 8
+    assert len(frames) >= 6
     assert _median_interval(frames) == pytest.approx(0.100, rel=0.10)  # tpdo_event_ms
 
     burst = time.time()
