@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -13,13 +14,16 @@ PACKAGE = ROOT / "gateway"
 NOT_CODE = {"__init__", "__main__", "__pycache__", "data", "scenarios"}
 
 
-def lint_imports() -> Path:
-    """The lint-imports script of the interpreter running the tests (the venv's)."""
-    return Path(sys.executable).with_name("lint-imports")
+def lint_imports() -> str:
+    """The lint-imports script of the interpreter running the tests (the venv's), else the one on PATH."""
+    beside = Path(sys.executable).with_name("lint-imports")
+    found = str(beside) if beside.exists() else shutil.which("lint-imports")
+    assert found, "lint-imports is not installed (the test extra: import-linter)"
+    return found
 
 
 def test_every_import_contract_is_kept():
-    out = subprocess.run([str(lint_imports()), "--no-cache"], cwd=ROOT, capture_output=True, text=True,
+    out = subprocess.run([lint_imports(), "--no-cache"], cwd=ROOT, capture_output=True, text=True,
                          timeout=300, check=False)
     report = out.stdout + out.stderr
     assert out.returncode == 0, report
