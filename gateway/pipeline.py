@@ -112,8 +112,8 @@ class Identity:
 
 
 @dataclasses.dataclass(slots=True)
-class _Teaching:
-    """A teach-in in progress."""
+class TeachRun:
+    """A teach-in in progress (Pipeline.teaching): when it started (safety clock), who asked, frames so far."""
 
     start_t: float
     source: str
@@ -150,7 +150,7 @@ class Pipeline:
         self._resolved: tuple[ResolvedZoneSet, ...] | None = None
         self._zones_key: tuple | None = None  # (shape, active set, previous set, map) given to configure_zones
         self._layout_problem = ""  # check_layout on the real frame size failed (CONFIG_ERROR)
-        self.teaching: _Teaching | None = None
+        self.teaching: TeachRun | None = None
         self._identity = Identity(config=0, teach_crc=0, teach_sha256=None)  # set by _configure_safety
         self.taught: TaughtModel | None = None  # the TaughtModel in use (gateway.detection.teach), None = none
         self._taught_at: str | None = None
@@ -249,7 +249,7 @@ class Pipeline:
                 self._emit(EventKind.TEACH_FAILED, now, source=cmds.teach_source, reason=f"{type(err).__name__}: {err}",
                            frames=0)
                 return
-            self.teaching = _Teaching(start_t=now, source=cmds.teach_source)
+            self.teaching = TeachRun(start_t=now, source=cmds.teach_source)
             self._emit(EventKind.TEACH_STARTED, now, source=cmds.teach_source,
                        duration_s=self.profile.detector.presence.teach_duration_s)
         elif cmds.teach == "cancel":
