@@ -69,20 +69,19 @@ def record_frames(source: FrameSource, seconds: float, timeout: float = 1.0) -> 
     while True:
         if realtime and time.monotonic() - wall_start >= seconds + timeout:
             break
+        failed = False
         try:
             frame = source.read(timeout)
         except EndOfStream:
             result.ended = "end_of_stream"
             break
         except SourceError:
-            result.skipped.error += 1
-            idle += 1
-            if idle >= MAX_IDLE_READS:
-                result.ended = "idle"
-                break
-            continue
-        if frame is None:
-            result.skipped.stall += 1
+            frame, failed = None, True
+        if frame is None:  # a disconnect or a stall: counted, and given up after MAX_IDLE_READS in a row
+            if failed:
+                result.skipped.error += 1
+            else:
+                result.skipped.stall += 1
             idle += 1
             if idle >= MAX_IDLE_READS:
                 result.ended = "idle"
