@@ -26,7 +26,6 @@ from typing import TYPE_CHECKING, Any
 
 import can
 
-from gateway.commands import CommandInbox
 from gateway.faults import Fault, error_register
 from gateway.fieldbus import canopen_thresholds as thresholds
 from gateway.fieldbus import emcy, heartbeat, lss, nmt, pdo, srdo, stored_params, sync
@@ -184,11 +183,10 @@ class CanopenPublisher:
     def from_context(cls, context: PublisherContext) -> CanopenPublisher:
         return cls(context.profile, context.commands, context.events)
 
-    def __init__(self, profile: Profile, commands: GatewayCommands | CommandInbox, events: EventLog | None = None,
+    def __init__(self, profile: Profile, commands: GatewayCommands, events: EventLog | None = None,
                  clock: Callable[[], float] = time.monotonic, bus: can.BusABC | None = None) -> None:
         self.profile = profile
-        # a bare inbox (tests, older callers) gets no refusals and no profile changes
-        self.commands = commands if isinstance(commands, GatewayCommands) else GatewayCommands(commands)
+        self.commands = commands
         self.cfg = profile.canopen
         self.events = events
         self.clock = clock
