@@ -21,7 +21,7 @@ import logging
 import time
 from collections.abc import Callable, Mapping
 from contextlib import suppress
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import can
@@ -78,57 +78,36 @@ class CanopenError(RuntimeError):
     """The CAN interface named in the profile could not be opened."""
 
 
-@dataclass
-class _Counters:
-    """What the node counted (mutable; `CanopenStats` is the frozen copy)."""
-
-    frames_sent: int = 0
-    frames_received: int = 0
-    send_errors: int = 0
-    receive_errors: int = 0
-    sdo_requests: int = 0
-    sdo_aborts: int = 0
-    sdo_ignored: int = 0
-    nmt_commands: int = 0
-    nmt_ignored: int = 0
-    rpdo_received: int = 0
-    rpdo_errors: int = 0
-    tpdo_sent: int = 0
-    srdo_sent: int = 0
-    emcy_sent: int = 0
-    heartbeats_sent: int = 0
-    boot_ups: int = 0
-    sync_received: int = 0
-    lss_requests: int = 0
-    frames_refused: int = 0
-    last_error: str = ""
+def _counted() -> Any:
+    """A field the node counts up itself (the others are read from its services when stats() is taken)."""
+    return field(default=0, metadata={"counted": True})
 
 
 @dataclass(frozen=True, slots=True)
 class CanopenStats(PublisherStats):
     """Counters and state of the node, for /metrics and the status page."""
 
-    frames_sent: int = 0
-    frames_received: int = 0
-    send_errors: int = 0
-    receive_errors: int = 0
-    sdo_requests: int = 0
-    sdo_aborts: int = 0
-    sdo_ignored: int = 0
+    frames_sent: int = _counted()
+    frames_received: int = _counted()
+    send_errors: int = _counted()
+    receive_errors: int = _counted()
+    sdo_requests: int = _counted()
+    sdo_aborts: int = _counted()
+    sdo_ignored: int = _counted()
     sdo_protocol_errors: int = 0
-    nmt_commands: int = 0
-    nmt_ignored: int = 0
-    rpdo_received: int = 0
-    rpdo_errors: int = 0
-    tpdo_sent: int = 0
-    srdo_sent: int = 0
-    emcy_sent: int = 0
+    nmt_commands: int = _counted()
+    nmt_ignored: int = _counted()
+    rpdo_received: int = _counted()
+    rpdo_errors: int = _counted()
+    tpdo_sent: int = _counted()
+    srdo_sent: int = _counted()
+    emcy_sent: int = _counted()
     emcy_dropped: int = 0
-    heartbeats_sent: int = 0
-    boot_ups: int = 0
-    sync_received: int = 0
-    lss_requests: int = 0
-    frames_refused: int = 0
+    heartbeats_sent: int = _counted()
+    boot_ups: int = _counted()
+    sync_received: int = _counted()
+    lss_requests: int = _counted()
+    frames_refused: int = _counted()
     last_error: str = ""
     nmt_state: str = NmtState.INITIALISING.name
     nmt_state_code: int = 0  # as in the heartbeat: 0x7F pre-operational, 5 operational, 4 stopped
@@ -152,22 +131,24 @@ class CanopenStats(PublisherStats):
     tpdo_maps: tuple[pdo.PdoMap, ...] = ()
 
 
+COUNTED = tuple(f.name for f in fields(CanopenStats) if f.metadata.get("counted"))
+
+
 class _Forwarder(can.Listener):
     """Runs in python-can's reader thread; hands every frame to the asyncio loop."""
 
     def __init__(self, loop: asyncio.AbstractEventLoop, handle: Callable[[can.Message], None],
-                 counters: _Counters) -> None:
+                 error: Callable[[Exception], None]) -> None:
         self._loop = loop
         self._handle = handle
-        self._counters = counters
+        self._error = error
 
     def on_message_received(self, msg: can.Message) -> None:
         with suppress(RuntimeError):  # the loop is closing
             self._loop.call_soon_threadsafe(self._handle, msg)
 
     def on_error(self, exc: Exception) -> None:
-        self._counters.receive_errors += 1
-        self._counters.last_error = f"receive: {exc}"
+        self._error(exc)
         time.sleep(0.05)  # a dead bus raises on every read; do not spin
 
     def stop(self) -> None:
@@ -192,7 +173,8 @@ class CanopenPublisher:
         self.clock = clock
         self._bus = bus
         self._own_bus = bus is None
-        self._counters = _Counters()
+        self._counts: dict[str, Any] = dict.fromkeys(COUNTED, 0)  # a name not in CanopenStats is a KeyError
+        self._last_error = ""
         self.stored = stored_params.StoredParameters.load(profile.data_dir if self.cfg.store_parameters else None)
         stored_id = self.stored.lss.get("node_id")
         self.node_id = stored_id if stored_id is not None and 1 <= stored_id <= 127 else self.cfg.node_id
@@ -252,7 +234,7 @@ class CanopenPublisher:
                 raise CanopenError(f"canopen: cannot open interface {self.cfg.interface!r} channel "
                                    f"{self.cfg.channel!r}: {err}") from err
         self._running = True
-        self._notifier = can.Notifier(self._bus, [_Forwarder(loop, self._on_message, self._counters)], timeout=0.1)
+        self._notifier = can.Notifier(self._bus, [_Forwarder(loop, self._on_message, self._receive_error)], timeout=0.1)
         self._apply_stored_application()
         self._boot(nmt.Reset.NODE, reason="power-on")
         self._tasks = [loop.create_task(coro, name=f"canopen-{name}") for name, coro in (
@@ -302,7 +284,8 @@ class CanopenPublisher:
     def stats(self) -> CanopenStats:
         """Counters and state (with what is stored and merged over the profile, and the TPDOs last sent)."""
         return CanopenStats(
-            **asdict(self._counters),
+            **self._counts,
+            last_error=self._last_error,
             sdo_protocol_errors=self.sdo.protocol_errors,
             emcy_dropped=self._emcy_out.dropped,
             nmt_state=self.state.name,
@@ -363,7 +346,7 @@ class CanopenPublisher:
         """Send what is due: queued EMCY (inhibit time), event-driven TPDOs, the SRDO."""
         while nmt.emcy_allowed(self.state) and (message := self._emcy_out.due(now)) is not None:
             self._send(emcy.emcy_cob_id(self.node_id), message.payload())
-            self._counters.emcy_sent += 1
+            self._counts["emcy_sent"] += 1
         if not nmt.pdo_allowed(self.state):
             return
         for n, timer in enumerate(self._timers):
@@ -374,14 +357,14 @@ class CanopenPublisher:
             normal, inverted = srdo.frames(self.srdo1, self.value_of, self.node_id)
             self._send(self.srdo1.cob_id_normal, normal)
             self._send(self.srdo1.cob_id_inverted, inverted)
-            self._counters.srdo_sent += 1
+            self._counts["srdo_sent"] += 1
             self._srdo_timer.sent(now)
 
     def _send_tpdo(self, n: int, now: float) -> None:
         payload = pdo.pack(self.tpdos[n], self.value_of, self.node_id)
         self._send(self.params.tpdo_cob(n), payload)
         self._tpdo_last[n] = payload
-        self._counters.tpdo_sent += 1
+        self._counts["tpdo_sent"] += 1
         self._timers[n].sent(now)
 
     def _report_faults(self) -> None:
@@ -403,19 +386,24 @@ class CanopenPublisher:
             self._service(self.clock())
             self._wake_pdo.set()
 
+    def _receive_error(self, exc: Exception) -> None:
+        """python-can's reader thread could not read (a dead bus raises on every read)."""
+        self._counts["receive_errors"] += 1
+        self._last_error = f"receive: {exc}"
+
     def _send(self, cob_id: int, data: bytes) -> None:
         if self._bus is None or not self._running:
             return
         if cob_id == SDO_TX_BASE + self.node_id and data and data[0] == 0x80:
-            self._counters.sdo_aborts += 1
+            self._counts["sdo_aborts"] += 1
         try:
             self._bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
         except (can.CanError, OSError, RuntimeError, ValueError) as err:
-            self._counters.send_errors += 1
-            self._counters.last_error = f"send 0x{cob_id:03X}: {err}"
+            self._counts["send_errors"] += 1
+            self._last_error = f"send 0x{cob_id:03X}: {err}"
             self._warn("send", "canopen: sending 0x%03X failed: %s", cob_id, err)
             return
-        self._counters.frames_sent += 1
+        self._counts["frames_sent"] += 1
 
     def _warn(self, kind: str, fmt: str, *args: Any) -> None:
         """One log line per kind per WARN_INTERVAL_S; how many were suppressed is said with the next one."""
@@ -465,7 +453,7 @@ class CanopenPublisher:
         self._commission()
         self._emcy_reported = 0  # after a boot-up the master knows nothing: active faults get their EMCY again
         self._send(heartbeat.heartbeat_cob_id(self.node_id), b"\x00")
-        self._counters.boot_ups += 1
+        self._counts["boot_ups"] += 1
         self._set_state(nmt.booted(self.state).state, "boot-up")
 
     def _change_node_id(self, node_id: int) -> None:
@@ -602,7 +590,7 @@ class CanopenPublisher:
     # --- received frames ----------------------------------------------------------------------------
 
     def _on_message(self, msg: can.Message) -> None:
-        self._counters.frames_received += 1
+        self._counts["frames_received"] += 1
         if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or not self._running:
             return
         handler = self._routes.get(msg.arbitration_id)
@@ -611,8 +599,8 @@ class CanopenPublisher:
         try:
             handler(bytes(msg.data))
         except Exception as err:  # a bad frame must never stop the node, nor flood the log
-            self._counters.receive_errors += 1
-            self._counters.last_error = f"handling 0x{msg.arbitration_id:03X}: {err!r}"
+            self._counts["receive_errors"] += 1
+            self._last_error = f"handling 0x{msg.arbitration_id:03X}: {err!r}"
             self._warn(f"handler 0x{msg.arbitration_id:03X}", "canopen: handling 0x%03X failed: %r",
                        msg.arbitration_id, err)
             log.debug("canopen: handling 0x%03X failed", msg.arbitration_id, exc_info=True)
@@ -620,9 +608,9 @@ class CanopenPublisher:
     def _on_nmt(self, data: bytes) -> None:
         command = nmt.parse_command(data, self.node_id)
         if command is None:
-            self._counters.nmt_ignored += 1
+            self._counts["nmt_ignored"] += 1
             return
-        self._counters.nmt_commands += 1
+        self._counts["nmt_commands"] += 1
         transition = nmt.apply(self.state, command)
         if transition.reset != nmt.Reset.NONE:
             self._boot(transition.reset, reason=command.name.lower())
@@ -631,19 +619,19 @@ class CanopenPublisher:
 
     def _on_sdo_request(self, data: bytes) -> None:
         if not nmt.sdo_allowed(self.state):
-            self._counters.sdo_ignored += 1  # CiA 301: no SDO in STOPPED, not even an abort
+            self._counts["sdo_ignored"] += 1  # CiA 301: no SDO in STOPPED, not even an abort
             return
-        self._counters.sdo_requests += 1
+        self._counts["sdo_requests"] += 1
         errors = self.sdo.protocol_errors
         for frame in self.sdo.on_request(data, self.clock()):
             self._send(SDO_TX_BASE + self.node_id, frame)
         if self.sdo.protocol_errors != errors:
-            self._counters.frames_refused += 1
+            self._counts["frames_refused"] += 1
             self._warn("sdo", "canopen: SDO request %s refused (no transfer in progress or unknown command "
                        "specifier): abort 0x%08X", data.hex(" "), abort.INVALID_COMMAND)
 
     def _on_lss(self, data: bytes) -> None:
-        self._counters.lss_requests += 1
+        self._counts["lss_requests"] += 1
         before = (self.lss.state, self.lss.pending_node_id, self.lss.bit_timing)
         response = self.lss.on_request(data)
         if response is not None:
@@ -655,9 +643,9 @@ class CanopenPublisher:
 
     def _on_sync(self, data: bytes) -> None:
         if len(data) > 1:
-            self._counters.frames_refused += 1  # CiA 301: a SYNC carries 0 bytes or a 1-byte counter
+            self._counts["frames_refused"] += 1  # CiA 301: a SYNC carries 0 bytes or a 1-byte counter
             return
-        self._counters.sync_received += 1
+        self._counts["sync_received"] += 1
         if not nmt.pdo_allowed(self.state):
             return
         now = self.clock()
@@ -673,7 +661,7 @@ class CanopenPublisher:
         if not nmt.pdo_allowed(self.state):
             return
         if len(data) < self.rpdo1.length:
-            self._counters.rpdo_errors += 1
+            self._counts["rpdo_errors"] += 1
             if not self._rpdo_length_error:  # one EMCY for the error, not one per frame
                 self._rpdo_length_error = True
                 message = emcy.EmcyMessage(emcy.PDO_LENGTH_ERROR, error_register(self._telegram.fault_bits),
@@ -681,7 +669,7 @@ class CanopenPublisher:
                 self.history.record(message)
                 self._emcy(message)
             return
-        self._counters.rpdo_received += 1
+        self._counts["rpdo_received"] += 1
         timeout_ms = self.params.get(RPDO1_COMM, 5)
         self._rpdo_deadline = self.clock() + timeout_ms / 1000.0 if timeout_ms else None
         if self._external & Fault.RPDO_TIMEOUT:
@@ -694,7 +682,7 @@ class CanopenPublisher:
 
     def _on_consumer_heartbeat(self, data: bytes) -> None:
         if not heartbeat.is_heartbeat(data):
-            self._counters.frames_refused += 1  # a zero-length or garbage frame is no sign of life
+            self._counts["frames_refused"] += 1  # a zero-length or garbage frame is no sign of life
             return
         if self._consumer.heard(self.clock()):
             self._set_external(Fault.CAN_HEARTBEAT_LOST, False)
@@ -729,7 +717,7 @@ class CanopenPublisher:
 
     def _send_heartbeat(self) -> None:
         self._send(heartbeat.heartbeat_cob_id(self.node_id), bytes([int(self.state)]))
-        self._counters.heartbeats_sent += 1
+        self._counts["heartbeats_sent"] += 1
 
     async def _wait(self, event: asyncio.Event, until: float | None) -> None:
         delay = None if until is None else max(0.0, until - self.clock())
