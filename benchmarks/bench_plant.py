@@ -63,7 +63,7 @@ asyncio.run(main(sys.argv[1], float(sys.argv[2]), float(sys.argv[3])))
 
 
 def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], *, opcua_client: float | None = None,
-               broker=None, hang_broker: bool = False, quiet: bool = False) -> dict:
+               broker=None, hang_broker: bool = False, quiet: bool = False, client_nice: int = 0) -> dict:
     from bench_runtime import CaptureStamp, poll_counters
 
     from gateway.profile import load_profile
@@ -102,7 +102,8 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
             if pub.name in ("opcua", "mqtt"):
                 pub.publish = _timed(pub.publish, publish_us.setdefault(pub.name, []))
         if opcua_client is not None:
-            client_proc = subprocess.Popen([sys.executable, "-c", OPCUA_CLIENT,
+            nice = ["nice", "-n", str(client_nice)] if client_nice else []
+            client_proc = subprocess.Popen([*nice, sys.executable, "-c", OPCUA_CLIENT,
                                             f"opc.tcp://127.0.0.1:{ua_port}/thermal-gateway/", str(seconds - 1),
                                             str(opcua_client)],
                                            stdout=subprocess.PIPE, text=True)
@@ -118,6 +119,7 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
     with sampler:
         gw = asyncio.run(main())
     cpu = sampler.by_name()
+    wakeups = sampler.wakeups()
     stop.set()
     poller.join(2)
     if hang_broker and broker is not None:
@@ -125,7 +127,7 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
     counters = sorted(c for c, t in capture_t.items() if t >= steady[0])
     mod = [modbus_t[c] - capture_t[c] for c in counters if c in modbus_t]
     mq = gw.publisher("mqtt")
-    out = {"modbus": mod, "publish_us": publish_us, "cpu": cpu}
+    out = {"modbus": mod, "publish_us": publish_us, "cpu": cpu, "wakeups": wakeups}
     if not quiet:
         print(f"{label}: {gw.stats.frames} frames, fps {gw.stats.fps():.1f}, late telegrams {gw.stats.late_telegrams}"
               + (f", mqtt connected at the end: {mq.stats().connected}, pending events "
@@ -155,6 +157,8 @@ class CpuSampler:
         self.first: dict[tuple[str, int], float] = {}
         self.last: dict[tuple[str, int], float] = {}
         self.names: dict[tuple[str, int], str] = {}
+        self.first_w: dict[tuple[str, int], int] = {}
+        self.last_w: dict[tuple[str, int], int] = {}
         self.t_first = self.t_last = time.monotonic()
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, name="cpu-sampler", daemon=True)
@@ -206,11 +210,28 @@ class CpuSampler:
             self.first.setdefault(key, total)
             self.last[key] = total
             self.names.setdefault(key, name)  # a process that ended (a zombie) has no command line
+            if key[0] == "t":  # how often a thread of the gateway process went to sleep and woke up again
+                try:
+                    status = (path.parent / "status").read_text()
+                except OSError:
+                    continue
+                waits = int(status.split("voluntary_ctxt_switches:")[1].split()[0])
+                self.first_w.setdefault(key, waits)
+                self.last_w[key] = waits
 
     def mark(self) -> None:
         """Count from now on (after start-up: the OPC UA server's first start makes an RSA key)."""
         self.first = dict(self.last)
+        self.first_w = dict(self.last_w)
         self.t_first = self.t_last
+
+    def wakeups(self) -> dict[str, float]:
+        """Wake-ups per second (voluntary context switches) of each thread of this process, from mark()."""
+        out: dict[str, float] = {}
+        span = max(1e-9, self.t_last - self.t_first)
+        for key, total in self.last_w.items():
+            out[self.names[key]] = out.get(self.names[key], 0.0) + (total - self.first_w.get(key, total)) / span
+        return out
 
     def by_name(self) -> dict[str, float]:
         """% of one core of each thread and child process, from mark() (or the start) to the end."""
@@ -314,6 +335,9 @@ def main() -> None:
                         "(opcua / mqtt = only that one on), run interleaved; comma-separated")
     parser.add_argument("--latency-only", action="store_true", help="only the frame -> Modbus comparison (no "
                         "MQTT throughput run, no fast OPC UA client run)")
+    parser.add_argument("--client-nice", type=int, default=0, help="run the OPC UA client of the 'on' runs at "
+                        "this nice level (it stands for a SCADA on another machine; 0 = it competes for this "
+                        "machine's cores like the gateway's own processes)")
     parser.add_argument("--cpu", action="store_true", help="print the CPU seconds of each thread and process "
                         "per configuration")
     args = parser.parse_args()
@@ -332,7 +356,7 @@ def main() -> None:
     broker = Broker(tmp / "broker")
     broker.start()
     (tmp / "pw").write_text(PASSWORD)
-    opcua_on = ["opcua.enabled=true"]
+    opcua_on = ["opcua.enabled=true", f"opcua.cert_dir={tmp / 'opcua'}"]  # one certificate for every run
     mqtt_on = ["mqtt.enabled=true", f"mqtt.port={broker.port}", f"mqtt.username={USER}",
                f"mqtt.password_file={tmp / 'pw'}", "mqtt.gateway_id=bench-gw"]
     on = opcua_on + mqtt_on
@@ -352,13 +376,16 @@ def main() -> None:
             pooled: dict[str, list[float]] = {c: [] for c in configs}
             per_round: dict[str, list[float]] = {c: [] for c in configs}
             cpu: dict[str, dict[str, float]] = {c: {} for c in configs}
+            wakes: dict[str, dict[str, float]] = {c: {} for c in configs}
             for _ in range(args.rounds):  # interleaved, so a change in the machine's load hits all of them
                 for c in configs:
-                    r = modbus_run(c, source, args.seconds, quiet=True, **runs[c])
+                    r = modbus_run(c, source, args.seconds, quiet=True, client_nice=args.client_nice, **runs[c])
                     pooled[c] += r["modbus"]
                     per_round[c].append(float(np.percentile(r["modbus"], 99)) * 1000 if r["modbus"] else float("nan"))
                     for k, v in r["cpu"].items():
                         cpu[c][k] = cpu[c].get(k, 0.0) + v
+                    for k, v in r["wakeups"].items():
+                        wakes[c][k] = wakes[c].get(k, 0.0) + v
             p99 = {k: float(np.percentile(v, 99)) * 1000 for k, v in pooled.items() if v}
             p50 = {k: float(np.percentile(v, 50)) * 1000 for k, v in pooled.items() if v}
             print(f"{name}, frame -> Modbus ({args.rounds} interleaved rounds of {args.seconds:g} s each; on = an OPC "
@@ -369,11 +396,19 @@ def main() -> None:
                   + " (target: <= +0.5 ms)")
             print("  p99 per round: " + "; ".join(f"{k} " + " ".join(f"{v:.2f}" for v in vals)
                                                   for k, vals in per_round.items()) + " ms")
+            for k in per_round:
+                if k != "off":
+                    diffs = [a - b for a, b in zip(per_round[k], per_round["off"], strict=True)]
+                    print(f"  p99 {k} - off per round: " + " ".join(f"{d:+.2f}" for d in diffs)
+                          + f" ms (median {float(np.median(diffs)):+.2f} ms)")
             if args.cpu:
                 for c in configs:
                     print(f"  CPU {c} (% of one core, mean of the rounds): " + ", ".join(
                         f"{k} {v / args.rounds:.1f}" for k, v in sorted(cpu[c].items(), key=lambda kv: -kv[1])
                         if v / args.rounds >= 0.5))
+                    print(f"  wake-ups/s of the gateway process's threads, {c}: " + ", ".join(
+                        f"{k} {v / args.rounds:.0f}" for k, v in sorted(wakes[c].items(), key=lambda kv: -kv[1])
+                        if k != "cpu-sampler"))
     finally:
         broker.stop()
 

@@ -4,9 +4,9 @@ never the protective path (docs/plant.md, docs/safety.md).
 The server runs in a child process (`python -m gateway.fieldbus.opcua serve FD`, its own interpreter and
 GIL, at a lower CPU priority: nice +10), so encryption, session handling and slow clients never take CPU
 time from the frame loop (a thread did: its GIL hand-overs cost the frame loop milliseconds,
-benchmarks/bench_plant.py). `publish()` only stores the telegram and schedules one write for the loop
-iteration (O(1)); the write is a JSON line into a non-blocking socketpair, at most one per loop iteration
-(the newest telegram wins), and no thread of ours wakes up in the gateway process for it: every extra
+benchmarks/bench_plant.py). `publish()` only stores the telegram and schedules one write FLUSH_DELAY_S
+later (O(1)); the write is a JSON line into a non-blocking socketpair, at most one per such span (the
+newest telegram wins), and no thread of ours wakes up in the gateway process for it: every extra
 thread that wants the GIL can make the frame loop wait for the OS to schedule that thread. The child
 writes only the values that changed, so a subscription sees every telegram's change within its publishing
 interval. Method calls (Reset, SelectZoneSet, RequestFfc, StartTeachIn, CancelTeachIn) come back over the
@@ -75,6 +75,11 @@ LINGER_S = 0.25  # the final STOP reaches a subscription with a publishing inter
 START_TIMEOUT_S = 60.0  # first start makes an RSA key (a second or two on a small CPU)
 MAX_BUFFERED = 4 * 1024 * 1024  # bytes the server process has not read yet; beyond, messages are dropped
 SERVER_NICE = 10  # the server process yields the CPU to the frame loop (and to the Modbus/CANopen servers)
+# A telegram reaches the server process this long after it was published, not at once: the moments right
+# after a telegram belong to the PLC reading it over Modbus/CANopen, and the server process's work for it
+# (about 1 ms of CPU) would compete with that on a small CPU (benchmarks/bench_plant.py). Well within a
+# frame (115 ms at 8.7 Hz, 10 ms at 100 Hz), so a subscription still gets every change within one frame.
+FLUSH_DELAY_S = 0.003
 LINE_LIMIT = 4 * 1024 * 1024  # one message on the pipe (a profile is the largest)
 SCRYPT_N, SCRYPT_R, SCRYPT_P = 2**14, 8, 1
 
@@ -390,17 +395,17 @@ class OpcuaPublisher:
                  self.config.host, self.port, ", ".join(policies(self.config)), self._proc.pid)
 
     def publish(self, telegram: Telegram) -> None:
-        """Keep the newest telegram; it is encoded and written once per loop iteration, after every publisher
-        has had this telegram (so never before the Modbus registers change). O(1) here."""
+        """Keep the newest telegram; it is encoded and written FLUSH_DELAY_S later (the newest of that span
+        only). O(1) here."""
         if not self._running:
             return
         self._counts["telegrams"] += 1
         if self._latest is not None:
-            self._counts["telegrams_skipped"] += 1  # two in one loop iteration (a watchdog STOP and a frame)
+            self._counts["telegrams_skipped"] += 1  # two within FLUSH_DELAY_S (a watchdog STOP and a frame)
         self._latest = telegram
         if not self._flush_scheduled and self._loop is not None:
             self._flush_scheduled = True
-            self._loop.call_soon(self._flush)
+            self._loop.call_later(FLUSH_DELAY_S, self._flush)
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile  # zone names of the active set follow with the next telegram
@@ -443,7 +448,7 @@ class OpcuaPublisher:
 
     # -- the socket to the server process (frame loop only) --
     def _flush(self) -> None:
-        """Write the newest telegram (one per loop iteration at most); a server process that does not read
+        """Write the newest telegram (one per FLUSH_DELAY_S at most); a server process that does not read
         keeps only the newest (counted as skipped), never a growing backlog."""
         self._flush_scheduled = False
         t = self._latest

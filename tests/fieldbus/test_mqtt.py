@@ -234,3 +234,49 @@ def test_outbox_bounded_persistent_and_ordered(tmp_path: Path) -> None:
         f.write(b'{"seq": 99, "payl')
     third = Outbox(tmp_path, max_events=10)
     assert third.corrupt_lines == 1 and len(third) == 7
+
+
+class _NoView:
+    def snapshot(self):
+        raise AssertionError("the MQTT publisher reads nothing of the gateway but the telegrams")
+
+
+def test_publisher_protocol_and_an_idle_worker_that_does_not_poll(broker: Broker, tmp_path: Path) -> None:
+    """from_context and typed stats (field names = the former stats keys); connected over TLS with nothing to
+    send, the worker thread sleeps in select(): about one wake-up a second (paho's keep-alive), not a
+    network loop every 20 ms; telegrams whose state did not change wake it not at all."""
+    from dataclasses import fields
+
+    from gateway.fieldbus.mqtt import MqttStats
+    from gateway.publisher import PublisherContext
+    from gateway.view import GatewayCommands, PublisherStats
+
+    profile = _profile(broker, tmp_path, state_interval_s=60.0, metrics_interval_s=60.0)
+    pub = MqttPublisher.from_context(PublisherContext(profile, GatewayCommands(), EventLog(None), _NoView()))
+    assert isinstance(pub, MqttPublisher) and pub.linger_s() == 0.0
+    assert {f.name for f in fields(MqttStats)} == {
+        "telegrams", "state_messages", "events_sent", "events_acked", "connects", "disconnects",
+        "connect_failures", "connected", "events_pending", "events_dropped", "outbox_disk_errors"}
+    asyncio.run(pub.start())
+    try:
+        pub.publish(Telegram(state=SafetyState.RUN, counter=1))
+        deadline = time.monotonic() + 10
+        while pub.stats().state_messages == 0 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        stats = pub.stats()
+        assert isinstance(stats, PublisherStats) and stats.connected and stats.state_messages == 1
+        worker = next(t for t in threading.enumerate() if t.name == "mqtt")
+
+        def wakeups() -> int:
+            status = Path(f"/proc/self/task/{worker.native_id}/status").read_text()
+            return int(status.split("\nvoluntary_ctxt_switches:")[1].split()[0])
+
+        time.sleep(0.5)
+        before = wakeups()
+        for counter in range(2, 202):  # the counter changes, the state does not: no wake-up, no message
+            pub.publish(Telegram(state=SafetyState.RUN, counter=counter))
+            time.sleep(0.01)
+        assert wakeups() - before <= 8  # polling every 20 ms would be ~100 in these 2 s
+        assert pub.stats().state_messages == 1 and pub.stats().telegrams == 201
+    finally:
+        asyncio.run(pub.stop())

@@ -254,3 +254,48 @@ def test_method_commands_use_the_pipeline_refusals_and_the_inbox() -> None:
     assert inbox.take().zone_set == 3
     assert pub.answer_method("StartTeachIn", [True]) == (ua.StatusCodes.Good, "")
     assert inbox.take().teach == "start"
+
+
+class _NoView:
+    def snapshot(self):
+        raise AssertionError("the OPC UA publisher reads nothing of the gateway but the telegrams")
+
+
+def test_publisher_protocol_and_one_write_for_telegrams_in_quick_succession(tmp_path: Path) -> None:
+    """from_context, typed stats (field names = the former stats keys), linger only while serving; telegrams
+    published within FLUSH_DELAY_S reach the server process as one write (the newest), the rest count
+    as skipped; the server process writes the values and reports its counters."""
+    from dataclasses import fields
+
+    from gateway.events import EventLog
+    from gateway.fieldbus.opcua import OpcuaPublisher, OpcuaStats
+    from gateway.profile import Profile
+    from gateway.publisher import PublisherContext
+    from gateway.telegram import Telegram
+    from gateway.view import GatewayCommands, PublisherStats
+
+    profile = Profile(data_dir=str(tmp_path), opcua={"enabled": True, "port": free_port(), "security": ["None"]})
+    pub = OpcuaPublisher.from_context(PublisherContext(profile, GatewayCommands(), EventLog(None), _NoView()))
+    assert isinstance(pub, OpcuaPublisher) and pub.linger_s() == 0.0
+
+    async def run() -> OpcuaStats:
+        await pub.start()
+        try:
+            assert pub.linger_s() > 0
+            for counter in range(3):
+                pub.publish(Telegram(counter=counter))
+            await asyncio.sleep(0.05)
+            pub.publish(Telegram(counter=3))
+            deadline = time.monotonic() + 10
+            while pub.stats().value_writes == 0 and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+            return pub.stats()
+        finally:
+            await pub.stop()
+
+    stats = asyncio.run(run())
+    assert isinstance(stats, PublisherStats)
+    assert stats.telegrams == 4 and stats.telegrams_skipped == 2 and stats.value_writes > 0
+    assert {f.name for f in fields(OpcuaStats)} == {
+        "telegrams", "telegrams_skipped", "events", "method_calls", "methods_refused", "messages_dropped",
+        "value_writes", "events_sent", "methods_bad_arguments", "user_refusals", "certificates_refused"}
