@@ -623,7 +623,9 @@ class ServerProcess:
                 self.stats["value_writes"] += 1
 
         await write(model.identification_values(self.ident))
-        next_stats = 0.0
+        next_stats = next_rate = 0.0
+        rate = 0.0
+        shown: tuple[object, ...] | None = None  # what the last full write showed, but for counter and age
         try:
             while not self.stopping:
                 try:
@@ -632,8 +634,16 @@ class ServerProcess:
                     pass
                 self.kick.clear()
                 t, self.latest = self.latest, None
+                now = time.monotonic()
+                if now >= next_rate:  # stream health's frame rate: once a second is plenty
+                    next_rate, rate = now + 1.0, self._rate()
                 if t is not None:
-                    await write(model.telegram_values(t, self.profile, self.cell, self.camera, self._rate()))
+                    key = (plant.state_signature(t), t.reason, id(self.profile), rate)
+                    if key == shown:  # most telegrams: only the counter and the frame age move (CPU: the
+                        await write(model.moving_values(t, self.cell, self.camera))  # PLC's cores are ours)
+                    else:
+                        shown = key
+                        await write(model.telegram_values(t, self.profile, self.cell, self.camera, rate))
                 while self.events:
                     await self._emit(generator, self.events.popleft())
                 if time.monotonic() >= next_stats:

@@ -213,3 +213,12 @@ def telegram_values(t: Telegram, profile: Profile, cell: str, camera: str, frame
     values[f"{k}.FrameRate"] = round(float(frame_rate), 1)  # 0.1 fps: no write per telegram
     values[f"{k}.Faults"] = fault_names(t.fault_bits & plant.CAMERA_FAULTS)
     return values
+
+
+def moving_values(t: Telegram, cell: str, camera: str) -> dict[str, object]:
+    """The values of `telegram_values` that change between telegrams of an unchanged state (same
+    `plant.state_signature`, reason, profile and frame rate): the counter and the frame age."""
+    age = min(t.frame_age_ms, 0xFFFF)
+    return {f"{ROOT}.Cells.{cell}.Counter": t.counter, f"{ROOT}.Cells.{cell}.FrameAgeMs": age,
+            f"{ROOT}.Cameras.{camera}.FrameAgeMs": age}
+

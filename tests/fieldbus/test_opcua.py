@@ -299,3 +299,25 @@ def test_publisher_protocol_and_one_write_for_telegrams_in_quick_succession(tmp_
     assert {f.name for f in fields(OpcuaStats)} == {
         "telegrams", "telegrams_skipped", "events", "method_calls", "methods_refused", "messages_dropped",
         "value_writes", "events_sent", "methods_bad_arguments", "user_refusals", "certificates_refused"}
+
+
+def test_moving_values_are_all_that_changes_while_the_state_does_not() -> None:
+    """The server process writes only `moving_values` while the state signature, reason, profile and frame
+    rate stay: every other value of `telegram_values` must then be equal."""
+    from dataclasses import replace
+
+    from gateway.fieldbus import plant
+    from gateway.profile import Profile
+    from gateway.telegram import SafetyState, Telegram
+
+    profile = Profile()
+    a = Telegram(state=SafetyState.SLOW, zone_clear_bits=0b101, fault_bits=0, counter=7, people=1,
+                 frame_age_ms=3, zone_people=(0, 1, 0), reason="warning zone occupied", t=1.0, processing_us=900)
+    b = replace(a, counter=8, frame_age_ms=40, t=1.1, processing_us=1200)
+    assert plant.state_signature(a) == plant.state_signature(b)
+    full_a = opcua_model.telegram_values(a, profile, "cell1", "camera1", 8.7)
+    full_b = opcua_model.telegram_values(b, profile, "cell1", "camera1", 8.7)
+    changed = {k for k in full_a if full_a[k] != full_b[k]}
+    moving = opcua_model.moving_values(b, "cell1", "camera1")
+    assert changed <= set(moving) <= set(full_b)
+    assert all(full_b[k] == v for k, v in moving.items())
