@@ -529,7 +529,8 @@ def _read_file(path: Path, since: float | None, strict: bool) -> Iterator[dict[s
             yield event
 
 
-def read_events(path: str | Path, since: float | None = None, *, strict: bool = False) -> Iterator[dict[str, Any]]:
+def read_events(path: str | Path, since: float | None = None, *,
+                strict: bool = False) -> Iterator[dict[str, Any]]:
     """Events of both rings (older rotated files first), merged in time order.
 
     Lines that are not whole JSON objects are skipped (an unclean stop); a whole line whose `ts` is not a

@@ -246,15 +246,16 @@ class Pipeline:
                 teacher.teach_start(now)
             except Exception as err:  # the detector refused to start: logged, the cell stays as it was
                 log.exception("the detector failed to start a teach-in")
-                self._emit(EventKind.TEACH_FAILED, now, source=cmds.teach_source, reason=f"{type(err).__name__}: {err}",
-                           frames=0)
+                self._emit(EventKind.TEACH_FAILED, now, source=cmds.teach_source,
+                           reason=f"{type(err).__name__}: {err}", frames=0)
                 return
             self.teaching = TeachRun(start_t=now, source=cmds.teach_source)
             self._emit(EventKind.TEACH_STARTED, now, source=cmds.teach_source,
                        duration_s=self.profile.detector.presence.teach_duration_s)
         elif cmds.teach == "cancel":
             if self.teaching is None:
-                self._emit(EventKind.TEACH_REFUSED, now, source=cmds.teach_source, reason="no teach-in is running")
+                self._emit(EventKind.TEACH_REFUSED, now, source=cmds.teach_source,
+                           reason="no teach-in is running")
                 return
             self._teach_abort(now, "cancelled", source=cmds.teach_source)
 
@@ -288,20 +289,20 @@ class Pipeline:
                     teacher.load_taught(self.taught)
             except Exception:
                 log.exception("the detector failed to reload the previous taught model")
-            self._emit(EventKind.TEACH_FAILED, now, source=teaching.source, reason=f"{type(err).__name__}: {err}",
-                       frames=teaching.frames)
+            self._emit(EventKind.TEACH_FAILED, now, source=teaching.source,
+                       reason=f"{type(err).__name__}: {err}", frames=teaching.frames)
             return
         self.taught = model
         self._taught_at = _mtime_iso(path)
         self._teach_problem = ""
         self._configure_safety()  # the configuration identity (registers 8-9) includes the model
-        self._emit(EventKind.TEACH_IN, now, source=teaching.source, duration_s=round(now - teaching.start_t, 3),
-                   frames=teaching.frames, sha256=self.teach_sha256, path=str(path),
-                   identity=f"{self.identity:#010x}")
+        self._emit(EventKind.TEACH_IN, now, source=teaching.source,
+                   duration_s=round(now - teaching.start_t, 3), frames=teaching.frames,
+                   sha256=self.teach_sha256, path=str(path), identity=f"{self.identity:#010x}")
 
     @property
     def identity(self) -> int:
-        """The configuration identity in registers 8-9: profile CRC, and the taught model when one is in use."""
+        """The configuration identity in registers 8-9: profile CRC, and the taught model if one is in use."""
         return self._identity.config
 
     @property

@@ -46,7 +46,7 @@ PASSED_FLAGS = Flag.FFC_IN_PROGRESS | Flag.FFC_IMMINENT | Flag.TEACHING
 
 @dataclass(frozen=True, slots=True)
 class Conditions:
-    """Everything one safety step decides on besides the time: what the pipeline saw, measured and was told."""
+    """Everything one safety step decides on besides the time: what the pipeline saw, measured, was told."""
 
     occupancy: Occupancy | None = None  # None: no frame at this moment, or its image says nothing reliable
     ready: bool = False  # the detector has warmed up
@@ -75,8 +75,9 @@ class SafetyLogic:
     """The state machine that decides STOP, SLOW or RUN and builds the telegram."""
 
     def __init__(self, config: SafetyConfig, layouts: Sequence[Sequence[ZoneSpec]], *, profile_crc: int = 0,
-                 events: EventLog | None = None, zone_set_names: Sequence[str] = (), counter: int = 0) -> None:
-        """`counter`: the sequence counter before the first telegram (0 = none yet; tests start near the wrap)."""
+                 events: EventLog | None = None, zone_set_names: Sequence[str] = (),
+                 counter: int = 0) -> None:
+        """`counter`: the sequence counter before the first telegram (0 = none; tests start near the wrap)."""
         self.events = events
         self._config = config
         self._profile_crc = profile_crc
@@ -252,7 +253,8 @@ class SafetyLogic:
             self._interlocked = False
 
         if state != self._state:
-            self._emit(EventKind.STATE_CHANGE, now, **{"from": self._state.name, "to": state.name, "reason": reason})
+            self._emit(EventKind.STATE_CHANGE, now,
+                       **{"from": self._state.name, "to": state.name, "reason": reason})
             self._state = state
         self._reason = reason
 
@@ -305,8 +307,9 @@ class SafetyLogic:
         self._requested_set = None
         if index == self._active_set:
             return
-        self._emit(EventKind.ZONE_SET_SWITCHED, now, **{"from": self._active_set, "to": index, "source": source,
-                                                        "name": self._set_names[index]})
+        self._emit(EventKind.ZONE_SET_SWITCHED, now,
+                   **{"from": self._active_set, "to": index, "source": source,
+                      "name": self._set_names[index]})
         self._previous_set = self._active_set
         self._active_set = index
         self._switch_until = now + self._config.switch_time_s
@@ -325,7 +328,8 @@ class SafetyLogic:
 
     def _config_problem(self) -> str:
         if self._requested_set is not None:
-            return f"zone set {self._requested_set} was selected but does not exist (0..{len(self._layouts) - 1})"
+            last = len(self._layouts) - 1
+            return f"zone set {self._requested_set} was selected but does not exist (0..{last})"
         if not self._layouts:
             return "no zone set is configured"
         if not self._layouts[self._active_set]:
@@ -339,15 +343,16 @@ class SafetyLogic:
                 if not latch.active:
                     latch.active = True
                     latch.message = messages.get(bit, "")
-                    self._emit(EventKind.FAULT_RAISED, now, fault=fault_names(bit)[0], bit=bit.bit_length() - 1,
-                               message=latch.message)
+                    self._emit(EventKind.FAULT_RAISED, now, fault=fault_names(bit)[0],
+                               bit=bit.bit_length() - 1, message=latch.message)
             elif latch.active:
                 if latch.gone_since is None:
                     latch.gone_since = now
                 if now - latch.gone_since >= self._config.fault_clear_s:
                     latch.active = False
                     latch.gone_since = None
-                    self._emit(EventKind.FAULT_CLEARED, now, fault=fault_names(bit)[0], bit=bit.bit_length() - 1)
+                    self._emit(EventKind.FAULT_CLEARED, now, fault=fault_names(bit)[0],
+                               bit=bit.bit_length() - 1)
 
     def _update_history(self, occupancy: Occupancy | None, now: float) -> None:
         for si, row in enumerate(self._last_occupied):

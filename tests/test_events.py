@@ -259,7 +259,8 @@ def test_every_kind_the_code_emits_is_declared():
     strings, members = set(), set()
     for path in (ROOT / "gateway").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "EventKind":
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                    and node.value.id == "EventKind"):
                 members.add(node.attr)
             if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.args
                     and node.func.attr in ("emit", "_emit", "_aggregate", "_queue_locked")

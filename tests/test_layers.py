@@ -1,4 +1,4 @@
-"""The layer contracts of pyproject.toml ([tool.importlinter]) hold: `lint-imports` itself, as a subprocess."""
+"""The import contracts of pyproject.toml ([tool.importlinter]) hold: the real `lint-imports`, run here."""
 
 from __future__ import annotations
 

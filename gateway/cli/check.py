@@ -10,7 +10,7 @@ from gateway.profile import ProfileError, dump_yaml, load_profile
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    """Validate each profile (its layout too); print it resolved, or one line with --quiet; 2 if any is bad."""
+    """Validate each profile and its layout; print it resolved (one line with --quiet); 2 if any is bad."""
     status = EXIT_OK
     for path in args.profiles:
         try:

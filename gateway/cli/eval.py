@@ -1,4 +1,7 @@
-"""`thermal-gateway eval`: detectors against ground truth on recordings or synthetic scenarios (gateway.evaluation)."""
+"""`thermal-gateway eval`: detectors against ground truth on recordings or synthetic scenarios.
+
+The measuring is gateway.evaluation; this module parses nothing but the arguments and prints the report.
+"""
 
 from __future__ import annotations
 
