@@ -362,8 +362,8 @@ class CanopenPublisher:
 
     def _send_tpdo(self, n: int, now: float) -> None:
         payload = pdo.pack(self.tpdos[n], self.value_of, self.node_id)
-        self._send(self.params.tpdo_cob(n), payload)
-        self._tpdo_last[n] = payload
+        if self._send(self.params.tpdo_cob(n), payload):
+            self._tpdo_last[n] = payload
         self._counts["tpdo_sent"] += 1
         self._timers[n].sent(now)
 
@@ -391,9 +391,10 @@ class CanopenPublisher:
         self._counts["receive_errors"] += 1
         self._last_error = f"receive: {exc}"
 
-    def _send(self, cob_id: int, data: bytes) -> None:
+    def _send(self, cob_id: int, data: bytes) -> bool:
+        """Put one frame on the bus; False when it could not be sent (counted and logged, rate-limited)."""
         if self._bus is None or not self._running:
-            return
+            return False
         if cob_id == SDO_TX_BASE + self.node_id and data and data[0] == 0x80:
             self._counts["sdo_aborts"] += 1
         try:
@@ -402,8 +403,9 @@ class CanopenPublisher:
             self._counts["send_errors"] += 1
             self._last_error = f"send 0x{cob_id:03X}: {err}"
             self._warn("send", "canopen: sending 0x%03X failed: %s", cob_id, err)
-            return
+            return False
         self._counts["frames_sent"] += 1
+        return True
 
     def _warn(self, kind: str, fmt: str, *args: Any) -> None:
         """One log line per kind per WARN_INTERVAL_S; how many were suppressed is said with the next one."""

@@ -293,6 +293,33 @@ def test_tpdo1_decodes_to_the_published_telegram(gw):
         "counter": sent.counter, "people": 1, "flags": 1, "zone_people": {0: 1, 1: 0, 2: 0, 3: 0}}
 
 
+def test_stats_carry_the_last_tpdo_payloads_decodable_with_the_mapping_in_force(gw1):
+    stats = gw1.publisher.stats()
+    assert (stats.node_id, stats.nmt_state) == (NODE_ID, "PRE_OPERATIONAL")
+    assert stats.tpdo_payloads == (("TPDO1", ""), ("TPDO2", ""))  # nothing sent before OPERATIONAL
+    gw1.operational()
+    sent = gw1.publish(state=SafetyState.SLOW, zone_clear_bits=0b10, people=1, zone_people=(1,) + (0,) * 15)
+    frame = gw1.recorder.wait(0x180 + NODE_ID, lambda m: int.from_bytes(m.data[5:7], "little") == sent.counter)
+    gw1.recorder.wait(0x280 + NODE_ID, lambda m: int.from_bytes(m.data[0:2], "little") == sent.counter)
+    deadline = time.monotonic() + TIMEOUT
+    while True:  # the node records a payload once bus.send returned; the master may have it a moment before
+        stats = gw1.publisher.stats()
+        payloads = dict(stats.tpdo_payloads)
+        if payloads["TPDO2"] and bytes.fromhex(payloads["TPDO2"])[0:2] == sent.counter.to_bytes(2, "little"):
+            break
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    assert bytes.fromhex(payloads["TPDO1"]) == bytes(frame.data)  # what went on the bus
+    tpdo1, tpdo2 = stats.tpdo_maps
+    assert decode_tpdo(tpdo1, bytes.fromhex(payloads["TPDO1"]), stats.node_id)["state"] == SafetyState.SLOW
+    assert decode_tpdo(tpdo2, bytes.fromhex(payloads["TPDO2"]), stats.node_id)["zone_people"][0] == 1
+    # the keys /metrics and the status page read (the former stats dict) are fields
+    assert {"frames_sent", "tpdo_sent", "sdo_protocol_errors", "emcy_dropped", "nmt_state_code", "heartbeat_ms",
+            "consumer_lost", "rpdo_timeout", "error_register", "serial_number", "lss", "stored",
+            "last_error"} <= set(stats.as_dict())
+    assert stats.tpdo_sent >= 1 and stats.frames_sent > stats.tpdo_sent
+
+
 def test_tpdo1_repeats_on_the_event_timer_and_respects_the_inhibit_time(profile, virtual_bus):
     gw = Harness(profile, virtual_bus)
     try:
