@@ -467,6 +467,7 @@ class CanopenPublisher:
         self.lss.node_id = node_id
         self.od = self.params.od = self.objects.od = load_object_dictionary(node_id)  # $NODEID COB-IDs
         self._read_maps()
+        self._tpdo_last = [None for _ in self.tpdos]  # their check values were of the old node-ID
 
     def _commission(self) -> None:
         """Communication parameters: EDS defaults, then the profile's values, then what 0x1010 stored."""
@@ -557,7 +558,10 @@ class CanopenPublisher:
         self._wake_watch.set()
 
     def _apply_tpdo(self, n: int) -> None:
-        self.tpdos = tuple(pdo.PdoMap(m.name, self.params.tpdo_cob(i), self.params.mapped(i)) if i == n else m
+        entries = self.params.mapped(n)
+        if entries != self.tpdos[n].entries:
+            self._tpdo_last[n] = None  # the last payload was packed with another mapping: not decodable with this
+        self.tpdos = tuple(pdo.PdoMap(m.name, self.params.tpdo_cob(i), entries) if i == n else m
                            for i, m in enumerate(self.tpdos))
         comm = TPDO_COMM[n]
         timer = self._timers[n]
