@@ -136,10 +136,10 @@ def test_a_failing_source_is_a_fault_not_a_crash(tmp_path: Path) -> None:
 
 
 def test_event_log_records_start_and_shutdown(tmp_path: Path) -> None:
-    gw = Gateway(_profile(tmp_path), source=HangingSource(frames=3), publishers=[Collect()], max_seconds=0.8)
+    gw = Gateway(_profile(tmp_path), source=VirtualSource(3), publishers=[Collect()])
     asyncio.run(gw.run())
     kinds = [e["kind"] for e in read_events(tmp_path / "events.jsonl")]
-    for kind in ("startup", "profile_loaded", "shutdown"):
+    for kind in ("startup", "profile_loaded", "end_of_stream", "shutdown"):
         assert kind in kinds
 
 
