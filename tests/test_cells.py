@@ -1,0 +1,330 @@
+"""gateway.cells: the camera/cell profile keys, the layout checks, and the OR-combiner of camera zones."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydantic import ValidationError
+
+from gateway.cells import (
+    FIRST_CANOPEN_NODE_ID,
+    CameraState,
+    CellConfig,
+    CellPlan,
+    CellsLayout,
+    CellZone,
+    ZoneSource,
+    cells_from_profile,
+    combine,
+)
+from gateway.detection import make_detector
+from gateway.profile import SafetyConfig, load_profile
+from gateway.safety import Conditions, SafetyLogic
+from gateway.sources import make_source
+from gateway.telegram import SafetyState
+from gateway.zones import Occupancy, ZoneMap, ZoneOccupancy
+
+PROFILES = Path(__file__).resolve().parents[1] / "profiles"
+
+
+def camera(name: str, *zones: tuple[str, str]) -> dict:
+    return {"name": name, "zone_sets": [{"name": "main", "zones": [
+        {"name": z, "role": role, "rect": [0, 0, 10, 10]} for z, role in zones]}]}
+
+
+def ref(cam: str, zone: str, **extra: object) -> dict:
+    return {"camera": cam, "zone": zone, **extra}
+
+
+def cell(name: str, zones: list[dict], **extra: object) -> dict:
+    return {"name": name, "zone_sets": [{"name": "main", "zones": zones}], **extra}
+
+
+TWO_CAMERAS = [camera("left", ("robot", "protective"), ("approach", "warning")),
+               camera("right", ("robot", "protective"), ("approach", "warning"), ("bench", "monitor"))]
+
+
+def layout(cells: list[dict], cameras: list[dict] | None = None) -> CellsLayout:
+    return CellsLayout.model_validate({"cameras": cameras or TWO_CAMERAS, "cells": cells})
+
+
+def both(zone: str, **extra: object) -> dict:
+    return {"name": zone, "cameras": [ref("left", zone), ref("right", zone)], **extra}
+
+
+# --- profile keys and the layout check ------------------------------------------------------------
+
+def test_cell_timings_are_declared_where_the_safety_section_declares_them():
+    for key in ("restart", "clear_time_s"):
+        assert CellConfig.model_fields[key].default == SafetyConfig.model_fields[key].default
+    with pytest.raises(ValidationError, match="clear_time_s"):
+        CellConfig(name="a", clear_time_s=61, zone_sets=[])
+    assert CellConfig.model_fields["clear_time_s"].metadata == SafetyConfig.model_fields["clear_time_s"].metadata
+
+
+def test_unit_and_node_ids_default_to_profile_order():
+    plans = layout([cell("a", [both("robot")]), cell("b", [both("approach")]),
+                    cell("c", [both("robot")], modbus_unit_id=10, canopen_node_id=5)]).plans()
+    assert [p.modbus_unit_id for p in plans] == [1, 2, 10]
+    assert [p.canopen_node_id for p in plans] == [FIRST_CANOPEN_NODE_ID, FIRST_CANOPEN_NODE_ID + 1, 5]
+    assert plans[0].cameras == ("left", "right")
+
+
+@pytest.mark.parametrize("cells, message", [
+    ([cell("a", [both("robot")], modbus_unit_id=0)], r"cells\[0\]\.modbus_unit_id: 0 is outside 1\.\.247"),
+    ([cell("a", [both("robot")], modbus_unit_id=248)], r"modbus_unit_id: 248 is outside 1\.\.247"),
+    ([cell("a", [both("robot")]), cell("b", [both("robot")], modbus_unit_id=1)],
+     r"cells\[1\]\.modbus_unit_id: 1 is already used by cells\[0\]"),
+    ([cell("a", [both("robot")], modbus_unit_id=2), cell("b", [both("robot")])],
+     r"cells\[1\]\.modbus_unit_id: 2 \(the default for this position\) is already used"),
+    ([cell("a", [both("robot")], canopen_node_id=128)], r"canopen_node_id: 128 is outside 1\.\.127"),
+    ([cell("a", [both("robot")], canopen_node_id=7), cell("b", [both("robot")], canopen_node_id=7)],
+     r"cells\[1\]\.canopen_node_id: 7 is already used by cells\[0\]"),
+    ([cell("a", [both("robot")]), cell("a", [both("robot")])], r"cells\[1\]\.name: 'a' is used twice"),
+    ([cell("a", [{"name": "r", "cameras": [ref("middle", "robot")]}])],
+     r"zones\[0\]\.cameras\[0\]\.camera: no camera 'middle'; cameras: left, right"),
+    ([cell("a", [{"name": "r", "cameras": [ref("left", "bench")]}])],
+     r"cameras\[0\]\.zone: camera 'left', zone set 'main' has no zone 'bench'; its zones: robot, approach"),
+    ([cell("a", [{"name": "r", "cameras": [ref("left", "robot", zone_set="night")]}])],
+     r"zone_set: camera 'left' has no zone set 'night'; its sets: main"),
+    ([cell("a", [{"name": "r", "cameras": [ref("left", "robot"), ref("right", "approach")]}])],
+     r"a cell zone is made of zones of one role; here left/robot is protective, right/approach is warning"),
+    ([cell("a", [{"name": "r", "cameras": [ref("left", "robot"), ref("left", "robot")]}])],
+     r"camera 'left' zone 'robot' is listed twice"),
+    ([cell("a", [both("robot"), both("robot")])], r"zone_sets\[0\]\.zones\[1\]\.name: 'robot' is used twice"),
+])
+def test_a_bad_layout_names_the_key_and_what_is_allowed(cells, message):
+    with pytest.raises(ValidationError, match=message):
+        layout(cells)
+
+
+def test_camera_names_are_unique_and_a_second_cell_set_needs_a_camera_set():
+    with pytest.raises(ValidationError, match=r"cameras\[1\]\.name: 'left' is used twice"):
+        layout([cell("a", [both("robot")])], [TWO_CAMERAS[0], TWO_CAMERAS[0]])
+    two_sets = {"name": "a", "zone_sets": [{"name": "day", "zones": [both("robot")]},
+                                           {"name": "night", "zones": [both("robot")]}]}
+    with pytest.raises(ValidationError, match=r"zone_sets\[1\]\.zones\[0\]\.cameras\[0\]\.zone_set: camera "
+                                              r"'left' has no zone set 1 \(it has 1\); name one"):
+        layout([two_sets])
+    for z in two_sets["zone_sets"][1]["zones"]:
+        for r in z["cameras"]:
+            r["zone_set"] = "main"
+    plan = layout([two_sets]).plans()[0]
+    assert plan.set_names == ("day", "night") and plan.sets[1][0].sources[0] == ZoneSource("left", 0, "robot")
+
+
+def test_the_cells_a_camera_covers():
+    lay = layout([cell("a", [both("robot")]), cell("b", [{"name": "bench", "cameras": [ref("right", "bench")]}])])
+    assert lay.cells_of_camera("left") == ("a",)
+    assert lay.cells_of_camera("right") == ("a", "b")
+
+
+@pytest.mark.parametrize("name", ["demo.yaml", "paper-quadrants.yaml"])
+def test_a_one_camera_profile_is_one_camera_and_one_cell(name):
+    profile = load_profile(PROFILES / name)
+    lay = cells_from_profile(profile)
+    assert [c.name for c in lay.cameras] == ["camera"] and [c.name for c in lay.cells] == ["cell"]
+    (plan,) = lay.plans()
+    cam = lay.cameras[0]
+    assert cam.source == profile.source and cam.detector == profile.detector
+    assert cam.zone_sets == profile.zone_set_list() and cam.fences == profile.fences
+    assert cam.frame_timeout_s == profile.safety.frame_timeout_s
+    zone_map = ZoneMap(profile.zone_set_list())
+    assert plan.set_names == tuple(s.name for s in profile.zone_set_list())
+    for si, zones in enumerate(plan.sets):
+        assert [(z.name, z.role) for z in zones] == [(s.name, s.role) for s in zone_map.specs[si]]
+        assert all(z.sources == (ZoneSource("camera", si, z.name),) for z in zones)
+    assert [[(s.name, s.role) for s in specs] for specs in plan.layouts()] == \
+        [[(s.name, s.role) for s in specs] for specs in zone_map.specs]
+    assert plan.modbus_unit_id == profile.modbus.unit_id == 1
+    assert plan.canopen_node_id == profile.canopen.node_id
+    c = lay.cells[0]
+    assert (c.restart, c.clear_time_s) == (profile.safety.restart, profile.safety.clear_time_s)
+    assert c.safety(profile.safety) == profile.safety  # the cell's state machine is today's
+
+
+def test_a_profile_with_unit_id_0_gives_its_cell_unit_id_1():
+    profile = load_profile(PROFILES / "demo.yaml", overrides=["modbus.unit_id=0", "canopen.node_id=5"])
+    (plan,) = cells_from_profile(profile).plans()
+    assert (plan.modbus_unit_id, plan.canopen_node_id) == (1, 5)
+
+
+def test_on_real_frames_the_one_camera_cell_is_that_camera_exactly():
+    """demo profile, synthetic camera, presence detector, ZoneMap: combine() changes nothing."""
+    profile = load_profile(PROFILES / "demo.yaml", overrides=["source.synthetic.speed=0"])
+    (plan,) = cells_from_profile(profile).plans()
+    source = make_source(profile.source, zones=profile.zones)
+    detector = make_detector(profile.detector)
+    zone_map = ZoneMap(profile.zone_set_list())
+    source.open()
+    occupied = 0
+    try:
+        for _ in range(200):
+            frame = source.read(1.0)
+            assert frame is not None
+            occ = zone_map.update(detector.detect(frame))
+            occupied += any(z.occupied for z in occ.zones(0))
+            combined = combine(plan, {"camera": CameraState(True, occ)})
+            assert combined.occupancy == occ and combined.for_safety() == occ and not combined.unknown
+    finally:
+        source.close()
+    assert occupied > 10  # the demo's person was in a zone on some of the frames
+
+
+# --- the combiner ---------------------------------------------------------------------------------
+
+def zone_occ(name: str, role: str, occupied: bool, people: int = 0, index: int = 0) -> ZoneOccupancy:
+    return ZoneOccupancy(0, index, name, role, occupied, people, 50 if occupied else 0,
+                         (1.0, 2.0) if occupied else None)
+
+
+def cam_occ(**zones: tuple[str, bool, int]) -> Occupancy:
+    zs = tuple(zone_occ(n, role, occ, people, i) for i, (n, (role, occ, people)) in enumerate(zones.items()))
+    return Occupancy(sets=(zs,), set_people=(max((z.people for z in zs), default=0),),
+                     people=sum(z.people for z in zs))
+
+
+def plan_of(*zones: CellZone) -> CellPlan:
+    return CellPlan("cell", ("main",), (tuple(zones),), 1, 32)
+
+
+ROBOT = CellZone("robot", "protective", (ZoneSource("left", 0, "robot"), ZoneSource("right", 0, "robot")))
+APPROACH = CellZone("approach", "warning",
+                    (ZoneSource("left", 0, "approach"), ZoneSource("right", 0, "approach")))
+
+
+def test_occupied_in_one_camera_is_occupied_and_people_are_the_largest_count():
+    left = cam_occ(robot=("protective", True, 1), approach=("warning", False, 0))
+    right = cam_occ(robot=("protective", True, 2), approach=("warning", False, 0))
+    out = combine(plan_of(ROBOT, APPROACH), {"left": CameraState(True, left), "right": CameraState(True, right)})
+    robot, approach = out.occupancy.zones(0)
+    assert robot.occupied and robot.people == 2 and not approach.occupied
+    assert out.states[0][0].seen_by == ("left", "right") and out.occupancy.set_people == (2,)
+    clear = cam_occ(robot=("protective", False, 0), approach=("warning", False, 0))
+    out = combine(plan_of(ROBOT, APPROACH), {"left": CameraState(True, left), "right": CameraState(True, clear)})
+    assert out.occupancy.zones(0)[0].occupied and out.states[0][0].seen_by == ("left",)
+
+
+def test_a_faulted_camera_makes_its_zones_unknown_and_the_cell_stops():
+    clear = cam_occ(robot=("protective", False, 0), approach=("warning", False, 0))
+    cams = {"left": CameraState(True, clear), "right": CameraState(False, clear)}
+    out = combine(plan_of(APPROACH), cams)  # only a warning zone: unknown is still STOP, not SLOW
+    (state,) = out.states[0]
+    assert state.unknown and state.occupied and state.faulted == ("right",)
+    assert out.for_safety() is None and out.reason() == "zone 'approach': camera right faulted"
+    logic = SafetyLogic(SafetyConfig(restart="auto", clear_time_s=0.0), plan_of(APPROACH).layouts())
+    for t in range(5):
+        telegram = logic.step(t * 0.1, Conditions(occupancy=out.for_safety(), ready=True))
+    assert telegram.state == SafetyState.STOP and telegram.reason == "occupancy unknown"
+    # the same zone with both cameras healthy and clear: RUN
+    ok = combine(plan_of(APPROACH), {"left": CameraState(True, clear), "right": CameraState(True, clear)})
+    assert logic.step(1.0, Conditions(occupancy=ok.for_safety(), ready=True)).state == SafetyState.RUN
+
+
+def test_a_redundant_zone_is_unknown_only_when_all_its_cameras_are_faulted():
+    redundant = CellZone("robot", "protective", ROBOT.sources, redundant=True)
+    clear = cam_occ(robot=("protective", False, 0))
+    seen = cam_occ(robot=("protective", True, 1))
+    out = combine(plan_of(redundant), {"left": CameraState(True, clear), "right": CameraState(False, None)})
+    assert not out.unknown and not out.occupancy.zones(0)[0].occupied and out.for_safety() is not None
+    out = combine(plan_of(redundant), {"left": CameraState(True, seen)})  # right missing = faulted
+    assert out.occupancy.zones(0)[0].occupied and not out.unknown
+    out = combine(plan_of(redundant), {"left": CameraState(False, seen), "right": CameraState(False, clear)})
+    assert out.states[0][0].unknown and out.for_safety() is None
+
+
+def test_an_unknown_monitor_zone_stops_nothing():
+    bench = CellZone("bench", "monitor", (ZoneSource("right", 0, "bench"),))
+    out = combine(plan_of(ROBOT, bench), {"left": CameraState(True, cam_occ(robot=("protective", False, 0))),
+                                          "right": CameraState(True, cam_occ(robot=("protective", False, 0)))})
+    # right's occupancy has no zone 'bench': that zone is unknown (as if faulted), the cell's monitor only
+    assert [z.name for z in out.unknown] == ["bench"] and out.for_safety() is out.occupancy
+
+
+# --- properties -----------------------------------------------------------------------------------
+
+CAMERAS = ("a", "b", "c")
+ROLES = ("protective", "warning", "monitor")
+
+
+@st.composite
+def scenes(draw: st.DrawFn) -> tuple[CellPlan, dict[str, CameraState]]:
+    n_zones = draw(st.integers(1, 4))
+    zones = []
+    for zi in range(n_zones):
+        cams = draw(st.lists(st.sampled_from(CAMERAS), min_size=1, max_size=3, unique=True))
+        zones.append(CellZone(f"z{zi}", draw(st.sampled_from(ROLES)),
+                              tuple(ZoneSource(c, 0, f"z{zi}") for c in cams), draw(st.booleans())))
+    states: dict[str, CameraState] = {}
+    for c in CAMERAS:
+        if draw(st.booleans()) and draw(st.booleans()):
+            continue  # camera absent
+        occ = Occupancy(sets=(tuple(zone_occ(z.name, z.role, draw(st.booleans()), draw(st.integers(0, 3)), zi)
+                                    for zi, z in enumerate(zones)),), set_people=(draw(st.integers(0, 5)),),
+                        people=draw(st.integers(0, 5)))
+        states[c] = CameraState(draw(st.booleans()), occ if draw(st.integers(0, 5)) else None)
+    return CellPlan("cell", ("main",), (tuple(zones),), 1, 32), states
+
+
+def healthy_view(state: CameraState | None, name: str) -> ZoneOccupancy | None:
+    if state is None or not state.healthy or state.occupancy is None:
+        return None
+    return next(z for z in state.occupancy.zones(0) if z.name == name)
+
+
+@settings(max_examples=300, deadline=None)
+@given(scenes())
+def test_never_less_protective_than_any_healthy_covering_camera(scene):
+    plan, cams = scene
+    out = combine(plan, cams)
+    for zone, result, state in zip(plan.sets[0], out.occupancy.zones(0), out.states[0], strict=True):
+        views = [healthy_view(cams.get(s.camera), zone.name) for s in zone.sources]
+        if any(v is not None and v.occupied for v in views):
+            assert result.occupied  # occupied (or unknown, which is reported occupied too)
+        assert result.people == max((v.people for v in views if v is not None), default=0)
+        if state.unknown:
+            assert result.occupied
+            if zone.role != "monitor":
+                assert out.for_safety() is None
+        if not result.occupied:
+            assert all(v is not None and not v.occupied for v in views) or zone.redundant
+
+
+@settings(max_examples=300, deadline=None)
+@given(scenes())
+def test_a_faulted_camera_always_makes_its_non_redundant_zones_unknown(scene):
+    plan, cams = scene
+    out = combine(plan, cams)
+    for zone, state in zip(plan.sets[0], out.states[0], strict=True):
+        views = [healthy_view(cams.get(s.camera), zone.name) for s in zone.sources]
+        if not zone.redundant:
+            assert state.unknown == any(v is None for v in views)
+        else:
+            assert state.unknown == all(v is None for v in views)
+        assert set(state.faulted) == {s.camera for s, v in zip(zone.sources, views, strict=True) if v is None}
+
+
+@st.composite
+def one_camera(draw: st.DrawFn) -> Occupancy:
+    sets = []
+    for si in range(draw(st.integers(1, 3))):
+        n = draw(st.integers(1, 5))
+        sets.append(tuple(ZoneOccupancy(si, zi, f"z{zi}", draw(st.sampled_from(ROLES)), occ := draw(st.booleans()),
+                                        draw(st.integers(0, 4)), draw(st.integers(0, 500)),
+                                        (draw(st.floats(0, 160)), draw(st.floats(0, 120))) if occ else None)
+                          for zi in range(n)))
+    return Occupancy(sets=tuple(sets), set_people=tuple(draw(st.integers(0, 9)) for _ in sets),
+                     people=draw(st.integers(0, 9)))
+
+
+@settings(max_examples=300, deadline=None)
+@given(one_camera())
+def test_a_one_camera_cell_is_that_cameras_occupancy_exactly(occ):
+    plan = CellPlan("cell", tuple(f"s{i}" for i in range(len(occ.sets))),
+                    tuple(tuple(CellZone(z.name, z.role, (ZoneSource("cam", si, z.name),)) for z in zones)
+                          for si, zones in enumerate(occ.sets)), 1, 32)
+    out = combine(plan, {"cam": CameraState(True, occ)})
+    assert out.occupancy == occ and out.for_safety() == occ and not out.unknown
