@@ -11,6 +11,7 @@ from pydantic import ValidationError
 
 from gateway.cells import (
     FIRST_CANOPEN_NODE_ID,
+    CameraConfig,
     CameraState,
     CellConfig,
     CellPlan,
@@ -63,6 +64,9 @@ def test_cell_timings_are_declared_where_the_safety_section_declares_them():
     with pytest.raises(ValidationError, match="clear_time_s"):
         CellConfig(name="a", clear_time_s=61, zone_sets=[])
     assert CellConfig.model_fields["clear_time_s"].metadata == SafetyConfig.model_fields["clear_time_s"].metadata
+    assert CameraConfig.model_fields["frame_timeout_s"].default == SafetyConfig.model_fields["frame_timeout_s"].default
+    with pytest.raises(ValidationError, match="frame_timeout_s"):
+        CameraConfig.model_validate({**camera("left", ("robot", "protective")), "frame_timeout_s": 3.0})
 
 
 def test_unit_and_node_ids_default_to_profile_order():
