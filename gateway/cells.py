@@ -293,6 +293,7 @@ class CameraState:
 
     healthy: bool
     occupancy: Occupancy | None = None
+    ready: bool = True  # its detector has warmed up (Detection.ready)
 
 
 @dataclass(frozen=True, slots=True)
@@ -316,6 +317,8 @@ class CellOccupancy:
 
     occupancy: Occupancy  # every cell zone; an unknown zone is reported occupied (never clear)
     states: tuple[tuple[CellZoneState, ...], ...]
+    ready: bool = True  # every camera of the cell is there and warmed up: Conditions.ready
+
 
     @property
     def unknown(self) -> tuple[CellZoneState, ...]:
@@ -382,7 +385,8 @@ def combine(plan: CellPlan, cameras: Mapping[str, CameraState]) -> CellOccupancy
     occupancy = Occupancy(sets=tuple(sets), set_people=tuple(set_people),
                           people=max((o.people for o in known), default=0), fences=tuple(fences),
                           crossings=crossings)
-    return CellOccupancy(occupancy=occupancy, states=tuple(states))
+    ready = all(s is not None and s.ready for s in used)
+    return CellOccupancy(occupancy=occupancy, states=tuple(states), ready=ready)
 
 
 def _set_people(plan: CellPlan, si: int, cameras: Mapping[str, CameraState],

@@ -240,6 +240,14 @@ def test_a_redundant_zone_is_unknown_only_when_all_its_cameras_are_faulted():
     assert out.states[0][0].unknown and out.for_safety() is None
 
 
+def test_the_cell_is_ready_when_every_one_of_its_cameras_is():
+    clear = cam_occ(robot=("protective", False, 0))
+    both_ready = {"left": CameraState(True, clear), "right": CameraState(True, clear)}
+    assert combine(plan_of(ROBOT), both_ready).ready
+    assert not combine(plan_of(ROBOT), {**both_ready, "right": CameraState(True, clear, ready=False)}).ready
+    assert not combine(plan_of(ROBOT), {"left": CameraState(True, clear)}).ready
+
+
 def test_an_unknown_monitor_zone_stops_nothing():
     bench = CellZone("bench", "monitor", (ZoneSource("right", 0, "bench"),))
     out = combine(plan_of(ROBOT, bench), {"left": CameraState(True, cam_occ(robot=("protective", False, 0))),

@@ -111,14 +111,13 @@ def test_the_cell_trips_when_only_one_of_two_cameras_sees_the_person(steps):
     left_alone = SafetyLogic(config, plan.layouts())  # what a cell watched by the left camera only would do
     only_right = tripped = left_alone_run = 0
     for s in steps:
-        states, ready = {}, True
+        states = {}
         for name, frame in s.frames.items():
             detection = detectors[name].detect(frame)
-            ready = ready and detection.ready
-            states[name] = CameraState(True, maps[name].update(detection))
+            states[name] = CameraState(True, maps[name].update(detection), ready=detection.ready)
         combined = combine(plan, states)
-        telegram = cell.step(s.t, Conditions(occupancy=combined.for_safety(), ready=ready))
-        alone = left_alone.step(s.t, Conditions(occupancy=states["left"].occupancy, ready=ready))
+        telegram = cell.step(s.t, Conditions(occupancy=combined.for_safety(), ready=combined.ready))
+        alone = left_alone.step(s.t, Conditions(occupancy=states["left"].occupancy, ready=states["left"].ready))
         if HIDDEN_S[0] + 1.0 <= s.t <= HIDDEN_S[1]:
             left_zone = states["left"].occupancy.zones(0)[0]
             right_zone = states["right"].occupancy.zones(0)[0]
