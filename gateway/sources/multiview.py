@@ -102,7 +102,11 @@ def camera_scenario(floor: Scenario, camera: FloorCamera, robot_heights_m: Seque
 
 @dataclass(frozen=True, slots=True)
 class MultiFrame:
-    """One step of every camera: scene time and one Frame (with its own `truth`) per camera name."""
+    """One step of every camera: scene time and one Frame (with its own `truth`) per camera name.
+
+    Each camera's `Frame.t` runs on that camera's own virtual clock (as separate cameras would); `t`, the
+    scenario time, is what the frames of one step share.
+    """
 
     t: float  # scenario time, seconds
     frames: dict[str, Frame]
@@ -141,7 +145,7 @@ class MultiViewScene:
         return tuple(out)
 
     def frames(self) -> Iterator[MultiFrame]:
-        """Every step of the scene, one frame per camera, until the scene ends."""
+        """Every step of the scene, one frame per camera, until the scene ends (one pass per scene object)."""
         for source in self.sources.values():
             source.open()
         try:
