@@ -130,8 +130,8 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
     out = {"modbus": mod, "publish_us": publish_us, "cpu": cpu, "wakeups": wakeups}
     if not quiet:
         print(f"{label}: {gw.stats.frames} frames, fps {gw.stats.fps():.1f}, late telegrams {gw.stats.late_telegrams}"
-              + (f", mqtt connected at the end: {mq.stats().connected}, pending events "
-                 f"{mq.stats().events_pending}" if mq else ""))
+              + (f", mqtt connects {mq.stats().connects}, state messages {mq.stats().state_messages}, "
+                 f"events pending at the end {mq.stats().events_pending}" if mq else ""))
         print(f"  capture -> read by a Modbus client: {latency_text(mod)}")
     for name, us in publish_us.items():
         if us and not quiet:
