@@ -141,9 +141,8 @@ class MqttPublisher:
         self._loop: asyncio.AbstractEventLoop | None = None
         # the worker sleeps in select() on the broker's socket and this pair: it wakes for traffic, a changed
         # state, an event or a due timer only (no polling: every wake-up wants the GIL of the frame loop)
-        self._wake_r, self._wake_w = socket.socketpair()
-        for s in (self._wake_r, self._wake_w):
-            s.setblocking(False)
+        self._wake_r: socket.socket | None = None  # made by start(), closed by stop()
+        self._wake_w: socket.socket | None = None
         self._poked = False
         self._poke_scheduled = False
         self._stopping = threading.Event()
@@ -173,6 +172,9 @@ class MqttPublisher:
             self._incoming.extend(self.events.recent)
             self.events.add_listener(self._on_event)
         self._stopping.clear()
+        self._wake_r, self._wake_w = socket.socketpair()
+        for end in (self._wake_r, self._wake_w):
+            end.setblocking(False)
         self._thread = threading.Thread(target=self._run, name="mqtt", daemon=True)
         self._thread.start()
         log.info("mqtt: reporting to %s:%d as %s (topics %s/%s/...)", self.config.host, self.config.port,
@@ -211,6 +213,11 @@ class MqttPublisher:
         self._stopping.set()
         self._poke()
         await asyncio.to_thread(self._thread.join, STOP_FLUSH_S + CONNECT_TIMEOUT_S)
+        if not self._thread.is_alive():  # (a worker still flushing keeps its wake pair)
+            for end in (self._wake_r, self._wake_w):
+                if end is not None:
+                    end.close()
+            self._wake_r = self._wake_w = None
         self._thread = None
 
     def stats(self) -> MqttStats:
@@ -223,11 +230,12 @@ class MqttPublisher:
     # --- waking the worker (any thread) -----------------------------------------------------------------
     def _poke(self) -> None:
         """Wake the worker: one byte, and none while one is unread (a burst of events is one system call)."""
-        if self._poked:
+        wake = self._wake_w
+        if self._poked or wake is None:
             return
         self._poked = True
         try:
-            self._wake_w.send(b"\0")
+            wake.send(b"\0")
         except OSError:  # full (it is awake anyway) or closed
             pass
 
@@ -244,7 +252,8 @@ class MqttPublisher:
         """Sleep until broker traffic, a poke or the timeout; then let paho read, write and keep alive
         (its external-loop API: loop_read / loop_write / loop_misc)."""
         sock = client.socket() if client is not None else None
-        rlist: list[Any] = [self._wake_r]
+        wake = self._wake_r
+        rlist: list[Any] = [wake] if wake is not None else []
         wlist: list[Any] = []
         pending = 0
         if client is not None and sock is not None:
@@ -257,10 +266,10 @@ class MqttPublisher:
             readable = select.select(rlist, wlist, [], 0.0 if pending else max(0.0, timeout))[0]
         except (OSError, ValueError):  # the socket was closed under us: paho reports the loss below
             readable = []
-        if self._wake_r in readable:
+        if wake is not None and wake in readable:
             self._poked = False  # first: a poke after this line writes a new byte
             with contextlib.suppress(OSError):
-                self._wake_r.recv(4096)
+                wake.recv(4096)
         if client is None or sock is None:
             return
         if sock in readable or pending:
