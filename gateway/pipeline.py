@@ -124,7 +124,7 @@ class Pipeline:
     """Stream health + detector + ZoneMap + SafetyLogic: one telegram per frame, and on every fault."""
 
     def __init__(self, profile: Profile, events: EventLog | None = None, detector: Detector | None = None,
-                 request_ffc: Callable[[], None] | None = None) -> None:
+                 request_ffc: Callable[[], bool] | None = None) -> None:
         self.events = events
         self.request_ffc = request_ffc
         self.profile = profile
@@ -422,13 +422,13 @@ class Pipeline:
     def _ffc(self, commands: Commands | None, now: float) -> None:
         if commands is None or not commands.ffc_request:
             return
-        self._emit(EventKind.FFC_REQUESTED, now, source=commands.ffc_source or "plc",
-                   forwarded=self.request_ffc is not None)
+        forwarded = False
         if self.request_ffc is not None:
             try:
-                self.request_ffc()
+                forwarded = bool(self.request_ffc())
             except Exception:
                 log.exception("the source failed to start an FFC")
+        self._emit(EventKind.FFC_REQUESTED, now, source=commands.ffc_source or "plc", forwarded=forwarded)
 
     def _static_conditions(self) -> tuple[int, dict[int, str]]:
         conditions = self._source_conditions

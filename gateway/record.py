@@ -46,8 +46,8 @@ class RecordResult:
 def build_source(profile: Profile, speed: float | None = None) -> FrameSource:
     """The profile's source, paced at `speed` when given; the synthetic one also gets the profile's zones."""
     src_cfg = profile.source
-    kind_cfg = getattr(src_cfg, src_cfg.kind)
-    if speed is not None and "speed" in type(kind_cfg).model_fields:
+    kind_cfg = src_cfg.selected()
+    if speed is not None and kind_cfg is not None and "speed" in type(kind_cfg).model_fields:
         kind_cfg = kind_cfg.model_copy(update={"speed": speed})
         src_cfg = src_cfg.model_copy(update={src_cfg.kind: kind_cfg})
     return make_source(src_cfg, zones=profile.zones)
@@ -63,7 +63,7 @@ def record_frames(source: FrameSource, seconds: float, timeout: float = 1.0) -> 
     n = 0
     t_first: float | None = None
     wall_start = time.monotonic()
-    realtime = bool(getattr(source, "realtime", True))
+    realtime = bool(source.realtime)
     idle = 0
     end_t = seconds - 0.5 / fps  # n frames of 1/fps cover n/fps seconds
     while True:

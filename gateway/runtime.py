@@ -165,8 +165,8 @@ class Gateway:
         # the camera's discovery and recovery steps go to the gateway's event log
         self.source = source if source is not None else make_source(profile.source, zones=profile.zones,
                                                                      events=self.events)
-        self.realtime = _source_realtime(self.source)
-        self.pipeline = Pipeline(profile, self.events, request_ffc=_source_ffc(self.source))
+        self.realtime = bool(self.source.realtime)
+        self.pipeline = Pipeline(profile, self.events, request_ffc=self.source.request_ffc)
         self.max_frames = max_frames
         self.max_seconds = max_seconds
         self.slot = FrameSlot()
@@ -488,16 +488,3 @@ def _version() -> str:
     from gateway import __version__
     return __version__
 
-
-# --- transition (issue #14): until gateway.sources.FrameSource declares `realtime` and `request_ffc` -------------
-# (helper A), sources are read with a default here, in this one place.
-
-
-def _source_realtime(source: FrameSource) -> bool:
-    """True when frame times are monotonic capture times (a camera, a paced replay), False for virtual time."""
-    return bool(getattr(source, "realtime", True))
-
-
-def _source_ffc(source: FrameSource) -> Any:
-    """The source's flat-field-correction request, None when it has none."""
-    return getattr(source, "request_ffc", None)

@@ -118,6 +118,10 @@ SOURCE_MODULE = '''
         kind = "flat"
         config_model = FlatConfig
         fps = 10.0
+        realtime = False
+
+        def request_ffc(self) -> bool:
+            return False
 
         def __init__(self, config: FlatConfig, zones=(), events=None) -> None:
             self.config, self.zones, self.events, self.seq = config, tuple(zones), events, 0

@@ -47,6 +47,9 @@ class HangingSource:
     fps = 20.0
     realtime = True
 
+    def request_ffc(self) -> bool:
+        return False
+
     def __init__(self, frames: int, fail: bool = False) -> None:
         self.frames, self.fail, self.seq = frames, fail, 0
         self.released = threading.Event()
@@ -262,6 +265,9 @@ class VirtualSource:
     kind = "test"
     fps = 10.0
     realtime = False
+
+    def request_ffc(self) -> bool:
+        return False
 
     def __init__(self, n: int, shape: tuple[int, int] = (120, 160)) -> None:
         self.n, self.shape, self.seq = n, shape, 0

@@ -41,6 +41,7 @@ class FrameSource(Protocol):
 
     kind: str
     fps: float
+    realtime: bool  # frame times are monotonic capture times (a camera, a paced replay); False = virtual time
     config_model: ClassVar[type[PluginConfig] | None]  # its own section, source.<kind>
 
     @classmethod
@@ -59,6 +60,9 @@ class FrameSource(Protocol):
     def read(self, timeout: float) -> Frame | None: ...
 
     def close(self) -> None: ...
+
+    def request_ffc(self) -> bool:
+        """Start a flat-field correction now (a PLC's FFC request); False when this source cannot."""
 
 
 # kind -> "module:Class"; adding a source is one new module and one entry here (the profile's

@@ -107,6 +107,10 @@ class ReplaySource:
     def close(self) -> None:
         pass
 
+    def request_ffc(self) -> bool:
+        """A recording has no shutter: the request is logged (ffc_requested, forwarded false), nothing else."""
+        return False
+
 
 def npy_frame_shape(path: Path) -> tuple[int, int] | None:
     """H, W from a recording's frames.npy header (N x H x W), without reading the frames; None if unknown."""
