@@ -14,8 +14,6 @@ from gateway.sources import FrameSource
 
 def configure_logging(level: str) -> None:
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    # pymodbus logs every bad request with a traceback at ERROR; ordinary bad requests are ours to report
-    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
 
 
 def replay_overrides(args: argparse.Namespace) -> list[str]:
