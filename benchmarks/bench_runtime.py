@@ -31,7 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from gateway.view import PublisherStats  # noqa: E402
+from tests.conftest import Observer  # noqa: E402  (a watching publisher, as the tests use)
 
 NODE_ID = 0x20
 
@@ -61,25 +61,13 @@ def poll_counters(port: int, first_seen: dict[int, float], stop: threading.Event
     client.close()
 
 
-class CaptureStamp:
+class CaptureStamp(Observer):
     """A publisher that notes, per telegram counter, its frame's capture time (and when it was published)."""
 
     name = "stamp"
 
     def __init__(self, gw, capture_t: dict[int, float], published_t: dict[int, float] | None = None) -> None:
         self.gw, self.capture_t, self.published_t = gw, capture_t, published_t
-
-    async def start(self) -> None: ...
-
-    async def stop(self) -> None: ...
-
-    def stats(self) -> PublisherStats:
-        return PublisherStats()
-
-    def linger_s(self) -> float:
-        return 0.0
-
-    def apply_profile(self, profile) -> None: ...
 
     def publish(self, telegram) -> None:
         frame = self.gw.pipeline.last_frame

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from gateway.view import PublisherStats
+
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"
 IN_CI = os.environ.get("CI") == "true"
@@ -98,3 +100,24 @@ def can_remote_server(channel: str, timeout: float = 15.0) -> Iterator[str]:
             proc.wait(5)
         except subprocess.TimeoutExpired:
             proc.kill()
+
+
+class Observer:
+    """A publisher that only watches the telegrams (tests, benchmarks): the protocol's other methods do nothing.
+    Subclasses set `name` and implement `publish`."""
+
+    name = "observer"
+
+    async def start(self) -> None: ...
+
+    async def stop(self) -> None: ...
+
+    def stats(self) -> PublisherStats:
+        return PublisherStats()
+
+    def linger_s(self) -> float:
+        return 0.0
+
+    def apply_profile(self, profile) -> None: ...
+
+    def publish(self, telegram) -> None: ...

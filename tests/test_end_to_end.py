@@ -37,8 +37,7 @@ from gateway.fieldbus.canopen import eds_path
 from gateway.profile import load_profile
 from gateway.runtime import Gateway
 from gateway.telegram import SafetyState, decode
-from gateway.view import PublisherStats
-from tests.conftest import ROOT, can_remote_server, free_port, modbus_client, require_tool
+from tests.conftest import ROOT, Observer, can_remote_server, free_port, modbus_client, require_tool
 
 NODE_ID = 0x20
 
@@ -77,7 +76,7 @@ class Seen:
     frame_t: float | None
 
 
-class Recorder:
+class Recorder(Observer):
     """One more publisher: notes, per telegram, what the pipeline saw in the frame behind it."""
 
     name = "recorder"
@@ -85,18 +84,6 @@ class Recorder:
     def __init__(self, gw: Gateway) -> None:
         self.gw = gw
         self.seen: list[Seen] = []
-
-    async def start(self) -> None: ...
-
-    async def stop(self) -> None: ...
-
-    def stats(self) -> PublisherStats:
-        return PublisherStats()
-
-    def linger_s(self) -> float:
-        return 0.0
-
-    def apply_profile(self, profile) -> None: ...
 
     def publish(self, telegram) -> None:
         p = self.gw.pipeline
