@@ -285,6 +285,13 @@ def cells_from_profile(profile: Profile) -> CellsLayout:
     return CellsLayout(cameras=[camera], cells=[cell])
 
 
+def layout_of(profile: Profile) -> CellsLayout:
+    """The cameras and cells a profile runs: its `cameras:` / `cells:` sections, or today's one-camera
+    profile as one camera and one cell (`cells_from_profile`). The one place publishers and the runtime
+    ask "which cells are there, with which unit ids and node ids"."""
+    return cells_from_profile(profile)
+
+
 # --- the combiner -----------------------------------------------------------------------------------
 
 @dataclass(frozen=True, slots=True)

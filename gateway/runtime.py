@@ -23,6 +23,7 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from gateway.cells import layout_of
 from gateway.commands import CommandInbox
 from gateway.detection import Detection
 from gateway.events import EventLog
@@ -35,6 +36,7 @@ from gateway.sources import EndOfStream, FrameSource, SourceError, make_source
 from gateway.telegram import SafetyState, Telegram
 from gateway.view import (
     BlobView,
+    CameraHealth,
     GatewayCommands,
     GatewaySnapshot,
     LoopStats,
@@ -241,6 +243,17 @@ class Gateway:
             stats=self.stats.loop_stats(self.slot, time.monotonic()),
             publishers=PublisherStatsMap(self.publishers),
         )
+
+    def camera_health(self) -> tuple[CameraHealth, ...]:
+        """Every camera's stream health (one camera until the runtime runs `cameras:`; docs/cells.md)."""
+        p = self.pipeline
+        t = self.last_telegram
+        last = p.last_frame
+        age = (self.now() - last.t) * 1000.0 if last is not None else 0.0
+        return (CameraHealth(index=0, name=layout_of(self.profile).cameras[0].name, fps=self.stats.fps(),
+                             frame_age_ms=max(0.0, age), frames=self.stats.frames, dropped=self.slot.dropped,
+                             fault_bits=t.fault_bits if t is not None else 0, ready=p.ready,
+                             source_kind=str(self.source.kind)),)
 
     def _zones(self) -> tuple[ZoneView, ...]:
         sets, active = self.pipeline.zone_sets, self.pipeline.active_set

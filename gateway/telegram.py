@@ -100,6 +100,9 @@ class Telegram:
     teach_crc: int = 0  # CRC-32 of the taught cell model in use, 0 = none
     active_zone_set: int = 0  # the zone set the safety logic uses now (the one source for every read-back)
     fence_counts: tuple[tuple[int, int], ...] = ()  # per profile fence: (in, out) since start, saturating 65535
+    # Not on the wire: the cell this telegram is for (index into the profile's cells, profile order; 0 in a
+    # one-cell profile). Every publisher gets every cell's telegrams and routes them by this index.
+    cell: int = 0
 
     def data_words(self) -> list[int]:
         """Registers 0..25 (everything the CRC covers)."""

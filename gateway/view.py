@@ -9,7 +9,7 @@ reflection, no private member of another class. The snapshot is built on the run
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -93,6 +93,53 @@ class LoopStats:
 
 
 @dataclass(frozen=True, slots=True)
+class CameraHealth:
+    """One camera's stream health, as the PLC reads it (the per-camera Modbus block, /metrics, the web
+    page). Cheap to build: no pixels. `fault_bits` are the camera's own (its image path: NO_FRAME,
+    FROZEN_STREAM, CAMERA_LOST, ...), latched as a cell latches them."""
+
+    index: int  # profile order of `cameras:` (0 in a one-camera profile)
+    name: str
+    fps: float = 0.0
+    frame_age_ms: float = 0.0  # now - capture time of its last frame (0 before the first frame)
+    frames: int = 0  # frames processed
+    dropped: int = 0  # frames the loop never took (the newest won)
+    fault_bits: int = 0
+    ready: bool = False  # its detector has warmed up
+    serial: str = ""  # the board's serial when the source knows it ("" = unknown)
+    source_kind: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class CameraView:
+    """One camera as the web page shows it: its health, image, zones of its active set, blobs, teach-in."""
+
+    health: CameraHealth
+    shape: tuple[int, int]  # (height, width) of its frames
+    frame: Frame | None  # its last frame (read-only)
+    active_zone_set: int  # the camera's zone set in use (docs/cells.md: which one a shared camera uses)
+    zones: tuple[ZoneView, ...]
+    blobs: tuple[BlobView, ...]
+    teach: TeachView
+    cells: tuple[str, ...]  # the cells it covers (a fault of this camera STOPs exactly these)
+
+
+@dataclass(frozen=True, slots=True)
+class CellView:
+    """One cell: its addresses, the cameras it is made of and its last telegram."""
+
+    index: int  # profile order of `cells:` (Telegram.cell)
+    name: str
+    modbus_unit_id: int
+    canopen_node_id: int
+    cameras: tuple[str, ...]
+    telegram: Telegram | None
+    active_zone_set: int
+    zone_names: tuple[str, ...]  # cell zones of the active set, telegram bit order
+    zone_roles: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
 class GatewaySnapshot:
     """Everything a publisher may read, taken at one instant."""
 
@@ -108,12 +155,20 @@ class GatewaySnapshot:
     teach: TeachView
     stats: LoopStats
     publishers: Mapping[str, PublisherStats] = field(default_factory=dict)
+    # Several cameras and cells (docs/cells.md). `telegram`, `frame`, `zones`, `blobs`, `teach` and
+    # `active_zone_set` above are those of cell 0 / camera 0, as in a one-camera profile.
+    cameras: tuple[CameraView, ...] = ()
+    cells: tuple[CellView, ...] = ()
 
 
 class GatewayView(Protocol):
     """Read-only access to the running gateway."""
 
     def snapshot(self) -> GatewaySnapshot: ...
+
+    def camera_health(self) -> tuple[CameraHealth, ...]:
+        """Every camera's stream health now, in profile order (cheap: for a Modbus read, a TPDO)."""
+        ...
 
 
 def telegram_dict(t: Telegram) -> dict[str, Any]:
@@ -173,11 +228,37 @@ class GatewayCommands:
     def __init__(self, inbox: CommandInbox | None = None, *,
                  apply_profile: Callable[[Profile, str], None] | None = None,
                  reset_refusal: Callable[[], str] | None = None,
-                 teach_refusal: Callable[[], str] | None = None) -> None:
+                 teach_refusal: Callable[[], str] | None = None,
+                 cells: Sequence[GatewayCommands] = (),
+                 cameras: Mapping[str, GatewayCommands] | None = None) -> None:
         self.inbox = inbox if inbox is not None else CommandInbox()
         self._apply_profile = apply_profile or _unsupported_profile
         self._reset_refusal = reset_refusal or _no_refusal
         self._teach_refusal = teach_refusal or _no_refusal
+        # Per cell (index = Telegram.cell): reset, zone set, lifesign, external fault, and teach/FFC of every
+        # camera of that cell. Empty = one cell, which is this object itself (`cell(0)` is `self`).
+        self._cells: tuple[GatewayCommands, ...] = tuple(cells)
+        # Per camera name: teach-in and FFC of that camera alone (the web page's per-camera buttons).
+        self._cameras: dict[str, GatewayCommands] = dict(cameras or {})
+
+    def cell(self, index: int) -> GatewayCommands:
+        """The commands of cell `index` (raises IndexError for a cell that does not exist)."""
+        if not self._cells:
+            if index != 0:
+                raise IndexError(f"no cell {index}: this gateway has one cell")
+            return self
+        return self._cells[index]
+
+    def camera(self, name: str) -> GatewayCommands:
+        """The commands of one camera (teach-in, FFC; raises KeyError for an unknown camera). In a
+        one-camera profile every name but the camera's is unknown and the camera is this object."""
+        if not self._cameras:
+            return self
+        return self._cameras[name]
+
+    @property
+    def cell_count(self) -> int:
+        return len(self._cells) or 1
 
     # --- requests, acted on at the next safety step ---
     def request_reset(self, source: str) -> None:
