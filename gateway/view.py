@@ -204,7 +204,25 @@ def status_dict(snap: GatewaySnapshot) -> dict[str, Any]:
         "uptime_s": round(snap.stats.uptime_s, 1),
         "profile": {"name": snap.identity.name, "crc32": f"{snap.identity.crc32:#010x}"},
         "publishers": {name: stats.as_dict() for name, stats in snap.publishers.items()},
+        "cameras": [camera_health_dict(c.health) for c in snap.cameras],
+        "cells": [cell_dict(c) for c in snap.cells],
     }
+
+
+def camera_health_dict(h: CameraHealth) -> dict[str, Any]:
+    """One camera's stream health as JSON-ready data (/status "cameras")."""
+    return {"index": h.index, "name": h.name, "fps": round(h.fps, 2), "frame_age_ms": round(h.frame_age_ms, 1),
+            "frames": h.frames, "dropped": h.dropped, "fault_bits": h.fault_bits,
+            "faults": fault_names(h.fault_bits), "ready": h.ready, "serial": h.serial,
+            "source_kind": h.source_kind}
+
+
+def cell_dict(c: CellView) -> dict[str, Any]:
+    """One cell as JSON-ready data (/status "cells"): its addresses, cameras, zones and last telegram."""
+    return {"index": c.index, "name": c.name, "modbus_unit_id": c.modbus_unit_id,
+            "canopen_node_id": c.canopen_node_id, "cameras": list(c.cameras), "active_zone_set": c.active_zone_set,
+            "zones": [{"name": n, "role": r} for n, r in zip(c.zone_names, c.zone_roles, strict=False)],
+            "telegram": telegram_dict(c.telegram) if c.telegram is not None else None}
 
 
 def _unsupported_profile(new: Profile, origin: str) -> None:
