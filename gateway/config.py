@@ -64,6 +64,10 @@ def key_path(loc: tuple[Any, ...]) -> str:
 class PluginConfig(Section):
     """Base of a plugin's own section (a detector's, a source's)."""
 
+    # A plugin added after profiles' CRCs were published sets this: its section, while at its defaults, is
+    # left out of the resolved configuration (so of the CRC), and every existing profile keeps its CRC.
+    omit_at_default: ClassVar[bool] = False
+
     def check_selected(self) -> None:
         """Raise ValueError naming the key when this section cannot run as the selected `kind`."""
 
@@ -112,6 +116,10 @@ class PluginSections(Section):
         return self
 
 
+def _at_default(section: Any) -> bool:
+    return bool(section == type(section)())
+
+
 def plugin_sections(name: str, doc: str, models: Mapping[str, type[PluginConfig] | None],
                     module: str) -> type[PluginSections]:
     """The section class `name`: `kind` (the first plugin is the default) and one sub-section per model."""
@@ -121,7 +129,9 @@ def plugin_sections(name: str, doc: str, models: Mapping[str, type[PluginConfig]
     kind_type: Any = Literal.__getitem__(kinds)
     fields: dict[str, Any] = {"kind": (kind_type, kinds[0])}
     for kind, model in models.items():
-        if model is not None:
+        if model is not None and model.omit_at_default:
+            fields[kind] = (model, Field(default_factory=model, exclude_if=_at_default))
+        elif model is not None:
             fields[kind] = (model, Field(default_factory=model))
     cls = create_model(name, __base__=PluginSections, __module__=module, __doc__=doc, **fields)
     cls.plugin_models = dict(models)

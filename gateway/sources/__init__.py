@@ -71,6 +71,7 @@ SOURCES: dict[str, str] = {
     "synthetic": "gateway.sources.synthetic:SyntheticSource",
     "replay": "gateway.sources.replay:ReplaySource",
     "purethermal": "gateway.sources.purethermal:PureThermalSource",
+    "floor": "gateway.sources.multiview:FloorSource",
 }
 
 

@@ -1,7 +1,10 @@
 """Several synthetic cameras over one floor (issue #15): overlapping views, one scene, truth per camera.
 
-NOT WIRED INTO THE GATEWAY YET (docs/cells.md): no `source.kind` selects it; tests and the coming
-multi-camera runtime build it directly.
+`source.kind: floor` (FloorSource) is one camera of a built-in floor scene (FLOOR_SCENES): each camera of
+a multi-camera profile names the scene and which of its cameras it is, e.g.
+`source: {kind: floor, floor: {scene: two_camera_walk, camera: left}}`, and renders that camera's view
+of the one shared scene, paced at its fps (speed 1) or on virtual time (speed 0), with that camera's
+seed and its ground truth per frame. `MultiViewScene` renders every camera of a scene in step (tests).
 
 The floor scene is a `gateway.scenario.Scenario` whose coordinates are metres on the floor (x right,
 y down as seen from above; `scene_size` is not used). Each `FloorCamera` looks straight down from
@@ -21,14 +24,21 @@ scenario in that camera's pixels (`camera_scenario`) and rendered by the ordinar
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, ClassVar, Literal
 
+from pydantic import Field, model_validator
+
+from gateway.config import PluginConfig
 from gateway.frame import Frame
 from gateway.scenario import LinkSpec, PersonSpec, RobotSpec, Scenario, Waypoint
 from gateway.sources import EndOfStream, ZoneOutline
 from gateway.sources.scene import PathTrack, pixels_per_metre
 from gateway.sources.synthetic import SyntheticConfig, SyntheticSource
+
+if TYPE_CHECKING:
+    from gateway.events import EventLog
 
 ROBOT_HEIGHT_M = 1.9  # a robot arm (and what it carries) above the floor, for the parallax between cameras
 NOT_MAPPED = ("equipment", "windows", "objects", "conveyors", "events")
@@ -100,6 +110,25 @@ def camera_scenario(floor: Scenario, camera: FloorCamera, robot_heights_m: Seque
                                     "mounting_height_m": camera.mounting_height_m})
 
 
+def camera_seed(seed: int, index: int) -> int:
+    """The seed of the scene's camera number `index` (its own noise and fixed pattern)."""
+    return seed + 1000 * index
+
+
+def camera_source(floor: Scenario, camera: FloorCamera, index: int, *, fps: float = 8.7, seed: int = 1,
+                  speed: float = 0.0, loop: bool = False,
+                  noise_k: float = SyntheticConfig.model_fields["noise_k"].default, ffc_interval_s: float = 0.0,
+                  robot_heights_m: Sequence[float] = (), zones: Sequence[ZoneOutline] | None = None,
+                  ) -> SyntheticSource:
+    """The synthetic camera that renders `camera`'s view of `floor` (camera number `index` of the scene:
+    seed `camera_seed(seed, index)`); truth per zone of `zones` (default: the camera's own)."""
+    config = SyntheticConfig(width=camera.width, height=camera.height, fps=fps, seed=camera_seed(seed, index),
+                             mounting_height_m=camera.mounting_height_m, hfov_deg=camera.hfov_deg,
+                             speed=speed, loop=loop, noise_k=noise_k, ffc_interval_s=ffc_interval_s)
+    return SyntheticSource(config, zones=camera.zones if zones is None else zones,
+                           scenario=camera_scenario(floor, camera, robot_heights_m))
+
+
 @dataclass(frozen=True, slots=True)
 class MultiFrame:
     """One step of every camera: scene time and one Frame (with its own `truth`) per camera name.
@@ -128,11 +157,8 @@ class MultiViewScene:
         self.robot_heights_m = tuple(robot_heights_m)
         self.sources: dict[str, SyntheticSource] = {}
         for i, cam in enumerate(self.cameras):
-            config = SyntheticConfig(width=cam.width, height=cam.height, fps=fps, seed=seed + 1000 * i,
-                                     mounting_height_m=cam.mounting_height_m, hfov_deg=cam.hfov_deg,
-                                     speed=0, loop=False, noise_k=noise_k, ffc_interval_s=0)
-            self.sources[cam.name] = SyntheticSource(config, zones=cam.zones,
-                                                     scenario=camera_scenario(floor, cam, robot_heights_m))
+            self.sources[cam.name] = camera_source(floor, cam, i, fps=fps, seed=seed, noise_k=noise_k,
+                                                   robot_heights_m=robot_heights_m)
         self._floor_tracks = [PathTrack(p.path, 1.0, 1.0, open_ended=True) for p in floor.people]
 
     def floor_people(self, t: float) -> tuple[tuple[float, float], ...]:
@@ -206,3 +232,117 @@ def two_camera_walk(duration_s: float = 22.0) -> Scenario:
     return Scenario(name="two-camera-walk", description="a person walks from one camera's view into the other's",
                     duration_s=duration_s, people=[person], robots=[robot])
 
+
+
+# --- floor scenes as a source kind -----------------------------------------------------------------
+
+@dataclass(frozen=True, slots=True)
+class FloorScene:
+    """A floor scene and the cameras over it (profile order of the scene), as `source.kind: floor` names it."""
+
+    floor: Scenario
+    cameras: tuple[FloorCamera, ...]
+    robot_heights_m: tuple[float, ...] = ()
+
+    def camera(self, name: str) -> tuple[int, FloorCamera]:
+        """(index, camera) of the scene's camera `name` (ValueError naming the allowed ones)."""
+        for i, cam in enumerate(self.cameras):
+            if cam.name == name:
+                return i, cam
+        raise ValueError(f"{name!r} is not a camera of scene {self.floor.name!r}; allowed: "
+                         f"{', '.join(c.name for c in self.cameras)}")
+
+
+# scene name -> its builder; adding a floor scene is one function and one entry here
+FLOOR_SCENES: dict[str, Callable[[], FloorScene]] = {
+    "two_camera_walk": lambda: FloorScene(two_camera_walk(), (LEFT, RIGHT)),
+}
+FloorSceneName = Literal["two_camera_walk"]  # = the keys of FLOOR_SCENES (tests/sources/test_floor_source.py)
+
+
+def floor_scene(name: str) -> FloorScene:
+    """The built-in floor scene `name` (ValueError listing the allowed ones)."""
+    try:
+        build = FLOOR_SCENES[name]
+    except KeyError:
+        raise ValueError(f"floor scene {name!r} is unknown; allowed: {', '.join(FLOOR_SCENES)}") from None
+    return build()
+
+
+class FloorConfig(PluginConfig):
+    """One camera of a synthetic floor scene watched by several cameras (issue #15)."""
+
+    omit_at_default: ClassVar[bool] = True  # added after the profiles' CRCs were published
+
+    scene: FloorSceneName = "two_camera_walk"  # a built-in floor scene
+    camera: str = ""  # which of the scene's cameras this one is (two_camera_walk: left, right)
+    fps: float = Field(8.7, gt=0, le=1000)
+    seed: int = 1  # the scene's seed; camera number i of the scene renders with seed + 1000 i
+    speed: float = Field(1.0, ge=0, le=1000)  # 1 = real time, 0 = as fast as possible (virtual time)
+    loop: bool = True
+    noise_k: float = Field(SyntheticConfig.model_fields["noise_k"].default, ge=0, le=5)
+    ffc_interval_s: float = Field(180.0, ge=0, le=3600)  # automatic FFC period; 0 = none
+
+    @model_validator(mode="after")
+    def _camera_of_the_scene(self) -> FloorConfig:
+        if self.camera:
+            try:
+                floor_scene(self.scene).camera(self.camera)
+            except ValueError as err:
+                raise ValueError(f"camera: {err}") from None
+        return self
+
+    def check_selected(self) -> None:
+        if not self.camera:
+            names = ", ".join(c.name for c in floor_scene(self.scene).cameras)
+            raise ValueError(f"camera: needed when source.kind is floor (scene {self.scene}: one of {names})")
+
+
+class FloorSource:
+    """`source.kind: floor`: one camera's view of a floor scene, rendered by the synthetic camera.
+
+    Frame times, pacing, looping, FFC and end of stream are the synthetic source's (speed 0: virtual time,
+    frames as fast as read; loop false: EndOfStream at the scene's end). Two FloorSources of the same scene
+    and seed, one per camera, give exactly MultiViewScene's frames of those cameras (with ffc_interval_s 0).
+    """
+
+    kind = "floor"
+    config_model: ClassVar[type[PluginConfig] | None] = FloorConfig
+
+    def __init__(self, config: FloorConfig, zones: Sequence[ZoneOutline] | None = None) -> None:
+        self.config = config
+        scene = floor_scene(config.scene)
+        index, camera = scene.camera(config.camera)
+        self.camera = camera
+        self.camera_index = index
+        self.camera_source = camera_source(scene.floor, camera, index, fps=config.fps, seed=config.seed,
+                                           speed=config.speed, loop=config.loop, noise_k=config.noise_k,
+                                           ffc_interval_s=config.ffc_interval_s,
+                                           robot_heights_m=scene.robot_heights_m, zones=zones)
+        self.fps = config.fps
+        self.realtime = config.speed > 0
+        self.scenario = self.camera_source.scenario  # the scene as this camera sees it (in its pixels)
+
+    @classmethod
+    def from_config(cls, config: FloorConfig, *, zones: Sequence[ZoneOutline] = (),
+                    events: EventLog | None = None) -> FloorSource:
+        return cls(config, zones=zones)
+
+    @classmethod
+    def frame_shape(cls, config: FloorConfig) -> tuple[int, int] | None:
+        if not config.camera:
+            return None
+        _, camera = floor_scene(config.scene).camera(config.camera)
+        return camera.height, camera.width
+
+    def open(self) -> None:
+        self.camera_source.open()
+
+    def read(self, timeout: float) -> Frame | None:
+        return self.camera_source.read(timeout)
+
+    def close(self) -> None:
+        self.camera_source.close()
+
+    def request_ffc(self) -> bool:
+        return self.camera_source.request_ffc()
