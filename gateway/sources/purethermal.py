@@ -301,16 +301,28 @@ class PureThermalSource:
                     if self.board is None:
                         raise DiscoveryError("no board known (source.purethermal.device forces a node): "
                                              "cannot reset its USB port")
-                    if not reset_board(self.board, self.usb_backend):
+                    # only the board with this serial at the address it had: after a re-enumeration that
+                    # address may be another board's (the next rung finds this one wherever it is now)
+                    if not self._still_at_its_address() or not reset_board(self.board, self.usb_backend):
                         raise DiscoveryError(f"board {self.board.serial} is not on the bus any more")
-                node = self.node if step is Step.REOPEN and self.node else self._locate()
-                self._start(node)
+                # even a reopen asks where the board is now: after a re-enumeration its old /dev/video node
+                # may be another board's, and opening it would show that board's image as this camera's
+                self._start(self._locate())
             except Exception as err:  # every failure is logged and the ladder goes on; frames stay absent
                 self._drop_capture()
                 self.events.emit("camera_recovery", step=step.value, result="failed", error=str(err))
             else:
                 self.lost = False
                 self.events.emit("camera_recovery", step=step.value, result="stream restarted", node=self.node)
+
+    def _still_at_its_address(self) -> bool:
+        """True when the board with this one's serial is on the bus at the bus and address it had."""
+        assert self.board is not None
+        try:
+            now = find_board(self.board.serial, self.usb_backend, self.sysfs_root)
+        except DiscoveryError:
+            return False
+        return (now.bus, now.address) == (self.board.bus, self.board.address)
 
     def _drop_capture(self) -> None:
         if self.capture is not None:
