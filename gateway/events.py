@@ -33,7 +33,7 @@ from datetime import UTC, datetime
 from enum import StrEnum
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 log = logging.getLogger(__name__)
 
@@ -256,6 +256,27 @@ class RecentEvents(tuple[dict[str, Any], ...]):
 
 
 EventListener = Callable[[dict[str, Any]], None]
+
+
+class EventSink(Protocol):
+    """What emitters need of an event log: `emit` (an EventLog, or a LabelledEvents view of one)."""
+
+    def emit(self, kind: EventKind | str, **fields: Any) -> dict[str, Any]: ...
+
+
+class LabelledEvents:
+    """A view of an event log whose every event carries `labels` (e.g. `cell="cell-a"`, `camera="left"`):
+    several cameras and cells write into one log and each event says whose it is. The labels come first
+    after the kind and win over a field of the same name; the kind is checked by the log as ever."""
+
+    def __init__(self, log: EventSink, **labels: str) -> None:
+        self.log = log
+        self.labels = dict(labels)
+
+    def emit(self, kind: EventKind | str, **fields: Any) -> dict[str, Any]:
+        merged = {**self.labels, **fields}
+        merged.update(self.labels)
+        return self.log.emit(kind, **merged)
 
 
 class EventLog:

@@ -17,7 +17,7 @@ import logging
 import re
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
@@ -25,11 +25,11 @@ import numpy as np
 
 from gateway.commands import Commands
 from gateway.detection import Detection, Detector, make_detector
-from gateway.events import EventKind, EventLog
+from gateway.events import EventKind, EventSink
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
 from gateway.layout import DEFAULT_SHAPE, blanking_mask, check_layout, layout_shape, zone_map_for  # noqa: F401 (DEFAULT_SHAPE re-exported)
-from gateway.profile import Profile, ProfileError
+from gateway.profile import Profile, ProfileError, SafetyConfig
 from gateway.protection import ProtectionDiff, protection_changes
 from gateway.safety import Conditions, SafetyLogic
 from gateway.stream_health import StreamHealth
@@ -46,7 +46,7 @@ LEPTON_FFC_IMMINENT = 1
 LEPTON_FFC_IN_PROGRESS = 2
 
 
-def _merge(older: Commands | None, newer: Commands) -> Commands:
+def merge_commands(older: Commands | None, newer: Commands) -> Commands:
     """Edge commands seen by a tick that produced no telegram are kept for the next step."""
     if older is None:
         return newer
@@ -120,13 +120,47 @@ class TeachRun:
     frames: int = 0
 
 
-class Pipeline:
-    """Stream health + detector + ZoneMap + SafetyLogic: one telegram per frame, and on every fault."""
+class ZoneEvents:
+    """Zone entry/exit events of the active set, from one occupancy per step (a camera's or a cell's)."""
 
-    def __init__(self, profile: Profile, events: EventLog | None = None, detector: Detector | None = None,
-                 request_ffc: Callable[[], bool] | None = None) -> None:
+    def __init__(self) -> None:
+        self._occupied: dict[tuple[int, int], list[float]] = {}  # (set, zone) -> last position seen inside
+
+    def clear(self) -> None:
+        self._occupied.clear()
+
+    def update(self, occupancy: Occupancy, active: int, now: float,
+               emit: Callable[..., None]) -> None:
+        for z in occupancy.zones(active):
+            key = (active, z.index)
+            last = self._occupied.get(key)  # None = free, else the last position seen inside
+            pos = [round(v, 1) for v in z.position] if z.position else []
+            if z.occupied and last is None:
+                emit(EventKind.ZONE_ENTRY, now, zone=z.name, role=z.role, set=active,
+                     position=pos or None, people=z.people)
+            elif last is not None and not z.occupied:
+                emit(EventKind.ZONE_EXIT, now, zone=z.name, role=z.role, set=active, position=last or None)
+            if z.occupied:
+                self._occupied[key] = pos
+            else:
+                self._occupied.pop(key, None)
+
+
+class Pipeline:
+    """Stream health + detector + ZoneMap + SafetyLogic: one telegram per frame, and on every fault.
+
+    `camera_only=True` (gateway.cell_pipeline, a profile with several cameras or cells): this pipeline is one
+    camera of a cell; its own telegram is internal, the cells decide on `last_conditions`. Its safety logic
+    then emits no events and watches no PLC life-sign (the cells do), it emits no zone entry/exit (the cells
+    do, from their combined occupancy; fence crossings stay the camera's), and its detector's blanking and
+    guarded area follow the zone sets its cells use (`use_zone_sets`).
+    """
+
+    def __init__(self, profile: Profile, events: EventSink | None = None, detector: Detector | None = None,
+                 request_ffc: Callable[[], bool] | None = None, *, camera_only: bool = False) -> None:
         self.events = events
         self.request_ffc = request_ffc
+        self.camera_only = camera_only
         self.profile = profile
         self._detector_problem = ""
         self.detector = detector if detector is not None else self._make_detector(profile)
@@ -134,8 +168,10 @@ class Pipeline:
         self.health = StreamHealth(profile.safety)
         self.zone_map = self._make_zone_map(profile)
         set_list = profile.zone_set_list()
-        self.safety = SafetyLogic(profile.safety, self.zone_map.specs, profile_crc=profile.crc32(), events=events,
+        self.safety = SafetyLogic(self._safety_config(profile), self.zone_map.specs, profile_crc=profile.crc32(),
+                                  events=None if camera_only else events,
                                   zone_set_names=[s.name for s in set_list])
+        self.last_conditions: Conditions | None = None  # what the last step decided on (the cells read it)
         self.last_frame: Frame | None = None
         self.last_detection: Detection | None = None
         self.last_occupancy: Occupancy | None = None
@@ -146,7 +182,8 @@ class Pipeline:
         self._source_conditions = 0
         self._source_messages: dict[int, str] = {}
         self._pending: Commands | None = None
-        self._occupied: dict[tuple[int, int], list[float]] = {}
+        self._zone_events = ZoneEvents()
+        self._sets_in_use: tuple[int, ...] | None = None  # use_zone_sets; None = the safety logic's sets
         self._resolved: tuple[ResolvedZoneSet, ...] | None = None
         self._zones_key: tuple | None = None  # (shape, active set, previous set, map) given to configure_zones
         self._layout_problem = ""  # check_layout on the real frame size failed (CONFIG_ERROR)
@@ -330,18 +367,32 @@ class Pipeline:
 
     # --- detector zones (blanking per zone set) -----------------------------------------------------
 
+    def use_zone_sets(self, sets: Sequence[int] | None) -> None:
+        """The zone sets of this camera in use now (its cells' active sets, and their previous ones while they
+        switch; gateway.cell_pipeline): the detector blanks only what every one of them blanks and guards the
+        union of their protective and warning zones. None: the safety logic's active set (and the previous one
+        while switching), as for one camera."""
+        self._sets_in_use = tuple(dict.fromkeys(int(i) for i in sets)) if sets is not None else None
+
+    def sets_in_use(self) -> tuple[int, ...]:
+        """The zone sets the detector's blanking and guarded area are made of now (see use_zone_sets)."""
+        if self._sets_in_use is not None:
+            return self._sets_in_use
+        s = self.safety
+        previous = s.previous_set if s.previous_set is not None and s.switching else None
+        return (s.active_set,) + ((previous,) if previous is not None and previous != s.active_set else ())
+
     def _configure_zones(self, shape: tuple[int, int]) -> None:
-        """Tell the detector what is blanked and guarded in the active set (and the previous one while switching)."""
+        """Tell the detector what is blanked and guarded in the sets in use: the active set (and the previous one
+        while switching), or the sets a camera's cells use (`use_zone_sets`)."""
         detector = self.detector
         if not isinstance(detector, ZoneAwareDetector):
             return
-        s = self.safety
-        previous = s.previous_set if s.previous_set is not None and s.switching else None
-        key = (shape, s.active_set, previous, id(self.zone_map))
+        sets = self.sets_in_use()
+        key = (shape, sets, id(self.zone_map))
         if key == self._zones_key:
             return
         self._zones_key = key
-        sets = [s.active_set] + ([previous] if previous is not None else [])
         blanking, guarded = None, None
         configs = self.zone_map.set_configs
         resolved = self.zone_map.resolve(shape)
@@ -349,7 +400,7 @@ class Pipeline:
             if si >= len(configs):
                 continue
             b = blanking_mask(self.profile, si, shape)
-            # while switching, only what both sets blank stays blank: the stricter of the two
+            # while switching (or shared by cells on different sets), only what every set blanks stays blank
             blanking = b if blanking is None else (blanking & b)
             g = np.zeros(shape, dtype=bool)
             for z in resolved[si].zones:
@@ -415,9 +466,16 @@ class Pipeline:
     # --- steps --------------------------------------------------------------------------------------
 
     def _commands(self, commands: Commands | None, now: float) -> Commands:
-        cmds = _merge(self._pending, commands or Commands())
+        cmds = merge_commands(self._pending, commands or Commands())
         self._pending = None
         return cmds
+
+    def camera_command(self, commands: Commands, now: float) -> None:
+        """A camera's own commands at once, between its frames (gateway.cell_pipeline): an FFC request goes to
+        the source, a teach-in start or cancel is acted on (or refused with the reason, as on a frame)."""
+        self._ffc(commands, now)
+        if commands.teach is not None:
+            self._teach_command(commands, now)
 
     def _ffc(self, commands: Commands | None, now: float) -> None:
         if commands is None or not commands.ffc_request:
@@ -450,6 +508,12 @@ class Pipeline:
             return f"the layout does not fit the {shape[1]}x{shape[0]} frames: {err}"
         return ""
 
+    def _safety_config(self, profile: Profile) -> SafetyConfig:
+        """The settings of this pipeline's own safety logic: the profile's; a camera of a cell watches no PLC."""
+        if self.camera_only and profile.safety.plc_watchdog_s:
+            return profile.safety.model_copy(update={"plc_watchdog_s": 0.0})
+        return profile.safety
+
     def _configure_safety(self) -> None:
         """The safety settings and the configuration identity (profile CRC and taught model) of every
         telegram; called whenever the profile or the taught model changes (the CRC costs ~0.1 ms)."""
@@ -458,9 +522,10 @@ class Pipeline:
         self._identity = Identity(config=config_identity(self.profile.crc32(), sha),
                                   teach_crc=m.crc32 if m is not None else 0,
                                   teach_sha256=sha.hex() if sha else None)
-        self.safety.configure(self.profile.safety, self._identity.config, self._identity.teach_crc)
+        self.safety.configure(self._safety_config(self.profile), self._identity.config, self._identity.teach_crc)
 
     def _step(self, now: float, conditions: Conditions) -> Telegram:
+        self.last_conditions = conditions
         telegram = self.safety.step(now, conditions)
         self.last_telegram = telegram
         return telegram
@@ -552,31 +617,18 @@ class Pipeline:
             fault_messages=messages, flags=flags, hold=hold, frame_age_ms=age_s * 1000.0,
             processing_us=min(0xFFFF, int(elapsed_us)), fence_counts=self.zone_map.fence_counts()))
         if telegram.fault_bits == 0 and occupancy is not None and self.ready:
-            self._zone_events(occupancy, now)
+            self._emit_zone_events(occupancy, now)
         self.last_frame = frame
         self.last_detection = detection
         self.last_occupancy = occupancy
         self._last_frame_now = now
         return telegram
 
-    def _zone_events(self, occupancy: Occupancy, now: float) -> None:
+    def _emit_zone_events(self, occupancy: Occupancy, now: float) -> None:
         if self.events is None:
             return
-        active = self.safety.active_set
-        for z in occupancy.zones(active):
-            key = (active, z.index)
-            last = self._occupied.get(key)  # None = free, else the last position seen inside
-            pos = [round(v, 1) for v in z.position] if z.position else []
-            if z.occupied and last is None:
-                self._emit(EventKind.ZONE_ENTRY, now, zone=z.name, role=z.role, set=active,
-                           position=pos or None, people=z.people)
-            elif last is not None and not z.occupied:
-                self._emit(EventKind.ZONE_EXIT, now, zone=z.name, role=z.role, set=active,
-                           position=last or None)
-            if z.occupied:
-                self._occupied[key] = pos
-            else:
-                self._occupied.pop(key, None)
+        if not self.camera_only:  # a camera of a cell: the cell emits entries and exits of its zones
+            self._zone_events.update(occupancy, self.safety.active_set, now, self._emit)
         for c in occupancy.crossings:
             self._emit(EventKind.FENCE_CROSSED, now, fence=c.fence, direction=c.direction,
                        track=c.track_id, position=[round(v, 1) for v in c.position])
@@ -593,7 +645,7 @@ class Pipeline:
         timeout = self.profile.safety.frame_timeout_s
         last = self._last_frame_now
         if last is not None and now - last <= timeout:
-            self._pending = _merge(self._pending, commands or Commands())
+            self._pending = merge_commands(self._pending, commands or Commands())
             return None
         conditions, messages = self._static_conditions()
         since = last if last is not None else self._start
@@ -686,7 +738,7 @@ class Pipeline:
                         if (si, spec.name) not in changed}
             self.safety.set_layouts(self.zone_map.specs, [s.name for s in profile.zone_set_list()], now, keep=keep)
             self.safety.set_problems({s.index: s.problem() for s in self.zone_sets if s.problem()})
-            self._occupied.clear()
+            self._zone_events.clear()
             self._resolved = None
         if diff.protective_changed:
             self.safety.protective_change(now, "profile changed: protection "

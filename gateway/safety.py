@@ -28,7 +28,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from gateway.commands import Commands
-from gateway.events import EventKind, EventLog
+from gateway.events import EventKind, EventSink
 from gateway.faults import Fault, fault_names
 from gateway.profile import SafetyConfig
 from gateway.telegram import MAX_ZONES, Flag, SafetyState, Telegram, next_counter
@@ -75,10 +75,12 @@ class SafetyLogic:
     """The state machine that decides STOP, SLOW or RUN and builds the telegram."""
 
     def __init__(self, config: SafetyConfig, layouts: Sequence[Sequence[ZoneSpec]], *, profile_crc: int = 0,
-                 events: EventLog | None = None, zone_set_names: Sequence[str] = (),
-                 counter: int = 0) -> None:
-        """`counter`: the sequence counter before the first telegram (0 = none; tests start near the wrap)."""
+                 events: EventSink | None = None, zone_set_names: Sequence[str] = (),
+                 counter: int = 0, cell: int = 0) -> None:
+        """`counter`: the sequence counter before the first telegram (0 = none; tests start near the wrap);
+        `cell`: the index of the cell whose telegrams it builds (Telegram.cell, gateway.cell_pipeline)."""
         self.events = events
+        self.cell = int(cell)
         self._config = config
         self._profile_crc = profile_crc
         self._teach_crc = 0
@@ -282,7 +284,7 @@ class SafetyLogic:
                         people=people, flags=int(out_flags), frame_age_ms=int(max(0.0, c.frame_age_ms)),
                         processing_us=int(max(0.0, c.processing_us)), profile_crc=self._profile_crc,
                         zone_people=tuple(zone_people), reason=reason, t=now, teach_crc=self._teach_crc,
-                        active_zone_set=self._active_set, fence_counts=c.fence_counts)
+                        active_zone_set=self._active_set, fence_counts=c.fence_counts, cell=self.cell)
 
     # --- parts of the step --------------------------------------------------------------------------
 
