@@ -3,17 +3,29 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gateway.cell_pipeline import CellPipeline
 from gateway.commands import Commands
 from gateway.events import EventLog
+from gateway.faults import Fault
 from gateway.frame import Frame
 from gateway.pipeline import Pipeline
-from gateway.profile import load_profile
+from gateway.profile import Profile, load_profile, profile_from_dict
 from gateway.sources import make_source
+from gateway.sources.multiview import (
+    HIDDEN_S,
+    LEFT,
+    RIGHT,
+    FloorCamera,
+    MultiFrame,
+    MultiViewScene,
+    two_camera_walk,
+)
 from gateway.telegram import SafetyState, Telegram
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles"
@@ -104,3 +116,146 @@ def test_the_cell_path_with_one_camera_decides_as_todays_pipeline(frames):
         assert [wire(t) for t in a] == [wire(t) for t in b], (kind, now, a, b)
         n += len(b)
     assert n > 150
+
+
+# --- two cameras, two cells (gateway.sources.multiview.two_camera_walk) -------------------------------
+
+ROBOT_M = (2.2, 0.4, 3.4, 2.0)  # floor rectangle (metres) of the protective zone around the robot
+BENCH_M = (3.7, 0.0, 4.6, 0.45)  # a second cell's protective zone, seen by the right camera only
+TICK = 0.05
+
+
+def floor_zone(camera: FloorCamera, name: str, rect_m: tuple[float, float, float, float],
+               role: str = "protective") -> dict:
+    return {"name": name, "role": role, "rect": [round(v, 2) for v in camera.rect_px(*rect_m)]}
+
+
+def two_camera_profile(redundant: bool = False, restart: str = "auto", tmp: Path | None = None,
+                       **safety: object) -> Profile:
+    """Cell `a` (index 0): zone robot from both cameras; cell `b` (index 1): zone bench from the right one."""
+    both = [{"camera": "left", "zone": "robot"}, {"camera": "right", "zone": "robot"}]
+    return profile_from_dict({
+        "name": "two", "data_dir": str(tmp) if tmp else "data",
+        "cameras": [
+            {"name": "left", "zones": [floor_zone(LEFT, "robot", ROBOT_M)], "frame_timeout_s": 0.5},
+            {"name": "right", "zones": [floor_zone(RIGHT, "robot", ROBOT_M), floor_zone(RIGHT, "bench", BENCH_M)],
+             "frame_timeout_s": 0.3}],
+        "cells": [
+            {"name": "a", "restart": restart, "clear_time_s": 0.5, "zone_sets": [{"name": "main", "zones": [
+                {"name": "robot", "cameras": both, "redundant": redundant}]}]},
+            {"name": "b", "restart": restart, "clear_time_s": 0.5, "zone_sets": [{"name": "main", "zones": [
+                {"name": "bench", "cameras": [{"camera": "right", "zone": "bench"}]}]}]}],
+        "safety": {"fault_clear_s": 0.3, **safety},
+    })
+
+
+@pytest.fixture(scope="module")
+def walk() -> list[MultiFrame]:
+    """The walk's steps, every frame on one clock (capture time = scene time, as the runtime's clock is one)."""
+    return [MultiFrame(s.t, {n: dataclasses.replace(f, t=s.t) for n, f in s.frames.items()}, s.floor_people)
+            for s in MultiViewScene(two_camera_walk(), [LEFT, RIGHT]).frames()]
+
+
+Log = list[tuple[float, Telegram]]
+
+
+def run(cp: CellPipeline, steps: list[MultiFrame], log: Log | None = None,
+        left: Callable[[MultiFrame], Frame | None] | None = None) -> Log:
+    """Each step: the left camera's frame, then the right one's; the watchdog ticks every TICK in between."""
+    log = [] if log is None else log
+    for k, s in enumerate(steps):
+        for name in ("left", "right"):
+            frame = s.frames[name] if name == "right" or left is None else left(s)
+            if frame is not None:
+                log += [(s.t, t) for t in cp.process(name, frame, [None, None], None, s.t)]
+        end = steps[k + 1].t if k + 1 < len(steps) else s.t + 0.115
+        now = s.t + TICK
+        while now < end - 1e-9:
+            log += [(now, t) for t in cp.tick([None, None], now)]
+            now += TICK
+    return log
+
+
+def of(log: Log, cell: int, since: float = float("-inf")) -> list[tuple[float, Telegram]]:
+    return [(t, tel) for t, tel in log if tel.cell == cell and t >= since]
+
+
+def test_a_person_seen_by_only_one_of_two_cameras_trips_the_cell(walk):
+    events = EventLog()
+    cp = CellPipeline(two_camera_profile(), events)
+    assert not cp.single and list(cp.cameras) == ["left", "right"] and [p.name for p in cp.plans] == ["a", "b"]
+    only_right = 0
+    for s in walk:
+        log = run(cp, [s])
+        a = [tel for _, tel in of(log, 0)]
+        if HIDDEN_S[0] + 1.0 <= s.t <= HIDDEN_S[1]:
+            left_zone = cp.cameras["left"].last_conditions.occupancy.zones(0)[0]
+            right_zone = cp.cameras["right"].last_conditions.occupancy.zones(0)[0]
+            assert right_zone.occupied and not left_zone.occupied  # hidden from the left camera by the panel
+            assert a and all(tel.state == STOP for tel in a)  # the right camera alone trips cell a
+            assert cp.last_combined[0].states[0][0].seen_by == ("right",)
+            only_right += 1
+        if s.t > 3.0:  # cell b's bench is never entered: it runs on the right camera throughout
+            assert all(tel.state == RUN for _, tel in of(log, 1)), s.t
+    assert only_right > 40
+    entries = [e for e in events.recent if e["kind"] == "zone_entry"]
+    assert entries and all(e["cell"] == "a" and e["zone"] == "robot" for e in entries)
+    changes = [e for e in events.recent if e["kind"] == "state_change"]
+    assert {e["cell"] for e in changes} == {"a", "b"} and all("camera" not in e for e in changes)
+
+
+def warmed(cp: CellPipeline, walk: list[MultiFrame], n: int = 30) -> Log:
+    log = run(cp, walk[:n])
+    assert [tel.state for tel in (cp.last_telegrams[0], cp.last_telegrams[1])] == [RUN, RUN]
+    return log
+
+
+@pytest.mark.parametrize("camera, timeout, stopped", [("left", 0.5, {0}), ("right", 0.3, {0, 1})])
+def test_a_camera_without_frames_stops_exactly_its_cells_within_its_timeout_and_one_tick(walk, camera, timeout,
+                                                                                          stopped):
+    cp = CellPipeline(two_camera_profile())
+    warmed(cp, walk)
+    last = walk[29].t
+    log: Log = []
+    for s in walk[30:43]:  # nobody on the floor before 5 s; the camera sends nothing more
+        frames = {n: f for n, f in s.frames.items() if n != camera}
+        step = MultiFrame(s.t, frames)
+        for name, frame in step.frames.items():
+            log += [(s.t, t) for t in cp.process(name, frame, [None, None], None, s.t)]
+        now = s.t + TICK
+        while now < s.t + 0.115 - 1e-9:
+            log += [(now, t) for t in cp.tick([None, None], now)]
+            now += TICK
+    for cell in (0, 1):
+        tels = of(log, cell)
+        if cell in stopped:
+            first = next(t for t, tel in tels if tel.fault_bits & Fault.NO_FRAME)
+            assert last + timeout < first <= last + timeout + TICK + 1e-9
+            assert all(tel.state == STOP for t, tel in tels if t >= first)
+            assert "camera " + camera in tels[-1][1].reason or tels[-1][1].fault_bits & Fault.NO_FRAME
+        else:
+            assert tels and all(tel.state == RUN and tel.fault_bits == 0 for _, tel in tels)
+    (health,) = [h for h in cp.camera_health(walk[42].t) if h.name == camera]
+    assert health.fault_bits & Fault.NO_FRAME and health.frame_age_ms > timeout * 1000
+
+
+def corrupt(s: MultiFrame) -> Frame:
+    f = s.frames["left"]
+    return dataclasses.replace(f, pixels=np.full_like(f.pixels, np.nan))
+
+
+def test_a_corrupt_frame_or_a_lost_camera_stops_only_the_cells_of_that_camera(walk):
+    cp = CellPipeline(two_camera_profile())
+    warmed(cp, walk)
+    log = run(cp, walk[30:33], left=corrupt)
+    assert all(tel.state == STOP and tel.fault_bits & Fault.INVALID_FRAME for _, tel in of(log, 0))
+    assert all(tel.state == RUN for _, tel in of(log, 1))
+    run(cp, walk[33:43])  # good frames again: fault_clear_s + clear_time_s later cell a runs again
+    assert cp.last_telegrams[0].state == RUN
+    (a,) = cp.source_fault("left", int(Fault.CAMERA_LOST), True, walk[43].t, "unplugged")
+    assert a.cell == 0 and a.state == STOP and a.fault_bits & Fault.CAMERA_LOST
+    log = run(cp, walk[43:46], left=lambda s: None)
+    assert all(tel.fault_bits & Fault.CAMERA_LOST for _, tel in of(log, 0))
+    assert of(log, 1) and all(tel.state == RUN for _, tel in of(log, 1))
+    (h_left, h_right) = cp.camera_health(walk[45].t)
+    assert h_left.fault_bits & Fault.CAMERA_LOST and h_right.fault_bits == 0 and h_right.fps > 5
