@@ -2,8 +2,10 @@
 
 Our own small server on asyncio (docs/modbus.md, "Why our own MBAP layer"): `ModbusConnection` splits each
 client's stream into ADUs (gateway.fieldbus.mbap), and `ModbusPublisher` checks every request (unit id,
-write permission by peer address, structure, quantities, addresses: `check_request`), answers it from its
-four tables, built from `gateway.fieldbus.register_map`, and turns accepted writes into `GatewayCommands`.
+write permission by peer address, structure, quantities, addresses: `check_request`), answers it from the
+four tables of the addressed unit (`ModbusUnit`, one per cell, built from `gateway.fieldbus.register_map`;
+the cameras' stream-health blocks are the same on every unit), and turns accepted writes into the
+`GatewayCommands` of that unit's cell.
 Each request is answered inside the callback that received it, so answers go out in order and `publish()`
 (which replaces the status block in one step) can never run between a request's checks and its answer.
 pymodbus is not used here: it is the real peer of the tests.
@@ -22,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gateway import __version__
+from gateway.cells import layout_of
 from gateway.events import EventLog
 from gateway.fieldbus import mbap
 from gateway.fieldbus import register_map as rmap
@@ -30,7 +33,7 @@ from gateway.fieldbus.register_map import Table
 from gateway.profile import Profile, ProfileError, TlsConfig
 from gateway.publisher import PublisherContext
 from gateway.telegram import REGISTER_COUNT, Telegram
-from gateway.view import GatewayCommands, PublisherStats
+from gateway.view import GatewayCommands, GatewayView, PublisherStats
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +42,8 @@ PRODUCT_CODE = "TG-L35"
 PRODUCT_NAME = "Thermal presence gateway (supplementary sensor, not certified)"
 MODEL_NAME = "thermal-gateway for FLIR Lepton 3.5 / PureThermal2"
 
-ANY_UNIT_IDS = (0, 255)  # answered like modbus.unit_id: the usual "this device" ids of Modbus TCP clients
+ANY_UNIT_IDS = rmap.ANY_UNIT_IDS  # one cell: answered as its unit id; several cells: the gateway itself
+CAMERA_HEALTH_MAX_AGE_S = 0.02  # camera blocks are rebuilt from view.camera_health() at most this often
 SUPPORTED_FUNCTIONS = (1, 2, 3, 4, 5, 6, 15, 16, 23, 43)
 WRITE_FUNCTIONS = frozenset({5, 6, 15, 16, 23})
 READ_TABLES = {1: Table.COILS, 2: Table.DISCRETE_INPUTS, 3: Table.HOLDING_REGISTERS, 4: Table.INPUT_REGISTERS}
@@ -152,7 +156,7 @@ def write_target(pdu: bytes) -> tuple[Table, int]:
 
 _NOT_ALLOWED = "peer not in modbus.write_allow"
 _REFUSAL: dict[int, str] = {
-    ExceptionCode.GATEWAY_NO_RESPONSE: "unknown unit id",
+    ExceptionCode.GATEWAY_NO_RESPONSE: "no cell answers on this unit id",
     ExceptionCode.ILLEGAL_ADDRESS: "read-only or undefined address",
     ExceptionCode.ILLEGAL_VALUE: "value out of range or malformed request",
 }
@@ -179,10 +183,44 @@ def server_ssl_context(tls: TlsConfig) -> ssl.SSLContext:
     return ctx
 
 
-def identity_objects(profile: Profile) -> dict[int, bytes]:
-    """The FC 43/14 objects served, by object id (VendorUrl, id 3, is not served)."""
-    texts = {0: VENDOR_NAME, 1: PRODUCT_CODE, 2: __version__, 4: PRODUCT_NAME, 5: MODEL_NAME, 6: profile.name}
+def identity_objects(profile: Profile, cell: str | None = None) -> dict[int, bytes]:
+    """The FC 43/14 objects served, by object id (VendorUrl, id 3, is not served). UserApplicationName (6)
+    is the profile's name, and `<profile>.<cell>` for a unit of a profile with several cells."""
+    application = profile.name if cell is None else f"{profile.name}.{cell}"
+    texts = {0: VENDOR_NAME, 1: PRODUCT_CODE, 2: __version__, 4: PRODUCT_NAME, 5: MODEL_NAME, 6: application}
     return {oid: text.encode("utf-8")[:120] for oid, text in texts.items()}
+
+
+class ModbusUnit:
+    """One cell as a Modbus unit: its four tables and the commands of its cell.
+
+    Input registers 0-63 are kept as the bytes they go on the wire as (one object, replaced whole by
+    `publish`: a read sees all of a telegram or none of it); discrete inputs and coils as bit fields (bit 0
+    = address 0); holding registers as a list (0 as the PLC wrote it, 1-18 the read-back)."""
+
+    __slots__ = ("active_set", "cell", "coils", "commands", "discrete", "extra", "holding", "input_bytes", "name",
+                 "objects", "readback", "status", "unit_id")
+
+    def __init__(self, cell: int, name: str, commands: GatewayCommands, readback: rmap.CellReadback,
+                 objects: dict[int, bytes]) -> None:
+        self.cell = cell
+        self.name = name
+        self.unit_id = readback.unit_id
+        self.commands = commands
+        self.readback = readback
+        self.objects = objects
+        self.status = [0] * REGISTER_COUNT  # input registers 0-27, as last published
+        self.extra = [0] * (rmap.CELL_REGISTERS - REGISTER_COUNT)  # input registers 28-63
+        self.input_bytes = mbap.registers_bytes(self.status + self.extra)
+        self.discrete = 0
+        self.coils = 0
+        self.active_set = 0  # the zone set the holding registers read back (Telegram.active_zone_set)
+        self.holding = rmap.readback_values(readback)
+
+    def refresh_readback(self) -> None:
+        """Holding register 1 and the read-back (2-18) show the ACTIVE zone set; 0 keeps the life-sign."""
+        readback = rmap.readback_values(self.readback, self.active_set)
+        self.holding[1:len(readback)] = readback[1:]
 
 
 class ModbusConnection(asyncio.Protocol):
@@ -316,35 +354,61 @@ class ModbusPublisher:
     name = "modbus"
 
     def __init__(self, profile: Profile, commands: GatewayCommands, events: EventLog | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, view: GatewayView | None = None) -> None:
         self.profile = profile
         self.config = profile.modbus
         self.commands = commands
         self.events = events
         self.clock = clock
-        self.unit_id = self.config.unit_id
+        self.view = view  # the cameras' stream health (None: every camera slot reads 0)
         self.stopping = False
         self._allow = [ipaddress.ip_network(cidr, strict=False) for cidr in self.config.write_allow]
         self._servers: list[asyncio.Server] = []
         self._connections: set[ModbusConnection] = set()
-        # The four tables. Input registers are kept as the bytes they go on the wire as (one object,
-        # replaced whole by `publish`); discrete inputs and coils as bit fields (bit 0 = address 0).
-        self._status = [0] * REGISTER_COUNT  # input registers 0-27, as last published
-        self._extra = [0] * (rmap.table_size(Table.INPUT_REGISTERS) - REGISTER_COUNT)  # input registers 28-63
-        self._input_bytes = mbap.registers_bytes(self._status + self._extra)
-        self._discrete = 0
-        self._coils = 0
-        self._holding = rmap.holding_values(profile)
-        self._active_set = 0  # the zone set the holding registers read back (Telegram.active_zone_set)
-        self._objects = identity_objects(profile)
+        self.units: list[ModbusUnit] = []  # by cell index (Telegram.cell)
+        self._by_id: dict[int, ModbusUnit] = {}  # every unit id answered as a cell
+        self._gateway_objects: dict[int, bytes] = {}
+        self._cell_bits: tuple[int, ...] = ()
+        self._build_units(profile)
+        self._camera_bytes = bytes(2 * rmap.CAMERA_STRIDE * rmap.CAMERA_SLOTS)
+        self._camera_t = float("-inf")  # time.monotonic() of _camera_bytes
         self._counts = dict.fromkeys(COUNTERS, 0)
+        self._stray: set[int] = set()  # cell indices of telegrams without a unit (logged once each)
         self._warned: dict[tuple[str, str], tuple[float, int]] = {}
         self._aggregates: dict[tuple[str, str, str], _Window] = {}
         self._next_sweep = float("inf")
 
     @classmethod
     def from_context(cls, context: PublisherContext) -> ModbusPublisher:
-        return cls(context.profile, context.commands, context.events)
+        return cls(context.profile, context.commands, context.events, view=context.view)
+
+    def _build_units(self, profile: Profile) -> None:
+        """One unit per cell of `profile` (docs/modbus.md, Unit ids); a cell that stays (same index, name and
+        unit id) keeps its tables: what was published, the coils, the life-sign."""
+        layout = layout_of(profile)
+        plans = layout.plans()
+        readbacks = rmap.cell_readbacks(profile, layout)
+        several = len(plans) > 1
+        old = {(u.cell, u.name, u.unit_id): u for u in self.units}
+        units = []
+        for i, (plan, readback) in enumerate(zip(plans, readbacks, strict=True)):
+            objects = identity_objects(profile, plan.name if several else None)
+            unit = old.get((i, plan.name, readback.unit_id))
+            if unit is None:
+                unit = ModbusUnit(i, plan.name, self.commands.cell(i), readback, objects)
+            else:
+                unit.commands, unit.readback, unit.objects = self.commands.cell(i), readback, objects
+                unit.refresh_readback()
+            units.append(unit)
+        self.units = units
+        self._by_id = {uid: units[cell] for uid, cell in rmap.unit_ids(layout).items()}
+        self._gateway_objects = identity_objects(profile)
+        self._cell_bits = rmap.camera_cell_bits(layout)
+
+    @property
+    def unit_id(self) -> int:
+        """The unit id of cell 0 (the only cell of a one-cell profile)."""
+        return self.units[0].unit_id
 
     # -- the Publisher interface --
     async def start(self) -> None:
@@ -357,8 +421,9 @@ class ModbusPublisher:
         await self._listen(self.config.port, "modbus.port", None)
         if ctx is not None:
             await self._listen(self.config.tls.port, "modbus.tls.port", ctx)
-        log.info("modbus: listening on %s:%d%s (unit id %d)", self.config.host, self.port,
-                 f", TLS on {self.tls_port}" if ctx is not None else "", self.unit_id)
+        ids = ", ".join(f"{u.unit_id} ({u.name})" for u in self.units) if len(self.units) > 1 else str(self.unit_id)
+        log.info("modbus: listening on %s:%d%s (unit id %s)", self.config.host, self.port,
+                 f", TLS on {self.tls_port}" if ctx is not None else "", ids)
 
     async def _listen(self, port: int, key: str, ctx: ssl.SSLContext | None) -> None:
         loop = asyncio.get_running_loop()
@@ -374,29 +439,34 @@ class ModbusPublisher:
         self._servers.append(server)
 
     def publish(self, telegram: Telegram) -> None:
-        """Make `telegram` the status block (input registers 0-63, discrete inputs) in one step."""
-        self._extra = rmap.extra_input_registers(telegram)
-        self.publish_registers(telegram.registers())
+        """Make `telegram` the status block (input registers 0-63, discrete inputs) of its cell's unit
+        (`telegram.cell`) in one step."""
+        if not 0 <= telegram.cell < len(self.units):
+            if telegram.cell not in self._stray:  # a bug of the caller: the cell has no unit id to show it
+                self._stray.add(telegram.cell)
+                log.error("modbus: telegram for cell %d, but the profile has %d cell(s): not served",
+                          telegram.cell, len(self.units))
+            return
+        unit = self.units[telegram.cell]
+        unit.extra = rmap.extra_input_registers(telegram)
+        self.publish_registers(telegram.registers(), telegram.cell)
         self._counts["telegrams"] += 1
-        if telegram.active_zone_set != self._active_set:
-            self._active_set = telegram.active_zone_set
-            self._refresh_readback()
+        if telegram.active_zone_set != unit.active_set:
+            unit.active_set = telegram.active_zone_set
+            unit.refresh_readback()
+        self._camera_t = float("-inf")  # the next read of a camera block asks the view again
         if self.clock() >= self._next_sweep:
             self._sweep_aggregates(self.clock())
 
-    def publish_registers(self, registers: list[int]) -> None:
-        """The 28 status registers as they stand (e.g. a block from `Telegram.registers()`); registers 28-63
-        keep what the last `publish` put there."""
-        self._status = list(registers)
+    def publish_registers(self, registers: list[int], cell: int = 0) -> None:
+        """The 28 status registers of cell `cell` as they stand (e.g. a block from `Telegram.registers()`);
+        registers 28-63 keep what the last `publish` put there."""
+        unit = self.units[cell]
+        unit.status = list(registers)
         # One object each, replaced whole: a read sees all of a telegram or none of it.
-        self._input_bytes = mbap.registers_bytes(self._status + self._extra)
-        words = rmap.discrete_input_words(self._status)
-        self._discrete = words[0] | words[1] << 16
-
-    def _refresh_readback(self) -> None:
-        """Holding register 1 and the zone-set read-back (2-6) show the ACTIVE zone set."""
-        readback = rmap.holding_values(self.profile, self._active_set)
-        self._holding[1:len(readback)] = readback[1:]
+        unit.input_bytes = mbap.registers_bytes(unit.status + unit.extra)
+        words = rmap.discrete_input_words(unit.status)
+        unit.discrete = words[0] | words[1] << 16
 
     def apply_profile(self, profile: Profile) -> None:
         """A changed profile (zone editor, CANopen threshold write): refresh the configuration read-back.
@@ -404,8 +474,18 @@ class ModbusPublisher:
         Holding register 0 (life-sign) keeps what the PLC wrote; the rest follow `profile` and the active set.
         """
         self.profile = profile
-        self._objects = identity_objects(profile)
-        self._refresh_readback()
+        self._build_units(profile)
+
+    def camera_bytes(self) -> bytes:
+        """Input registers 64-191 as sent: the cameras' stream health from the view, rebuilt when a telegram
+        was published since or CAMERA_HEALTH_MAX_AGE_S have passed (a flood of reads costs the gateway at
+        most one `camera_health()` per that interval)."""
+        now = time.monotonic()
+        if now - self._camera_t >= CAMERA_HEALTH_MAX_AGE_S:
+            health = self.view.camera_health() if self.view is not None else ()
+            self._camera_bytes = mbap.registers_bytes(rmap.camera_registers(health, self._cell_bits))
+            self._camera_t = now
+        return self._camera_bytes
 
     def linger_s(self) -> float:
         """How long to go on serving after the final STOP telegram: two poll periods of the slowest
@@ -459,119 +539,144 @@ class ModbusPublisher:
     # -- requests (called by ModbusConnection) --
     def answer(self, conn: ModbusConnection, adu: bytes) -> bytes:
         """The answer ADU to one request ADU from `conn` (framed: length and protocol id checked)."""
-        tid, unit, pdu = adu[0] << 8 | adu[1], adu[6], adu[7:]
+        tid, unit_id, pdu = adu[0] << 8 | adu[1], adu[6], adu[7:]
         self._counts["requests"] += 1
         fc = pdu[0]
         code: int
-        if unit != self.unit_id and unit not in ANY_UNIT_IDS:
-            code = ExceptionCode.GATEWAY_NO_RESPONSE
+        unit = self._by_id.get(unit_id)
+        if unit is None and not (unit_id in ANY_UNIT_IDS and self._gateway_request(pdu)):
+            code = ExceptionCode.GATEWAY_NO_RESPONSE  # no cell answers on this unit id
         elif fc in WRITE_FUNCTIONS and not conn.write_allowed:
             code = ExceptionCode.ILLEGAL_FUNCTION
         else:
             code = check_request(pdu)
         if not code:
             try:
-                result = self._execute(pdu, conn.peer)
+                result = self._execute(unit, pdu, conn.peer)
             except Exception:  # a bug, not a bad request (check_request has vetted it): answer 04, keep serving
                 log.exception("modbus: request %s from %s failed", pdu[:16].hex(), conn.peer)
                 result = ExceptionCode.DEVICE_FAILURE
             if isinstance(result, bytes):
-                return mbap.frame(tid, unit, result)
+                return mbap.frame(tid, unit_id, result)
             code = result
         self._counts["exceptions"] += 1
         if fc in WRITE_FUNCTIONS:
             reason = _REFUSAL.get(code, f"exception {code}") if conn.write_allowed else _NOT_ALLOWED
             self._refused(conn, pdu, reason)
-        return mbap.frame(tid, unit, mbap.exception_pdu(fc, code))
+        return mbap.frame(tid, unit_id, mbap.exception_pdu(fc, code))
 
-    def _execute(self, pdu: bytes, peer: str) -> bytes | int:
-        """The answer PDU to a request `check_request` accepted, or the exception code of a refused write."""
+    @staticmethod
+    def _gateway_request(pdu: bytes) -> bool:
+        """What unit ids 0 and 255 are answered in a profile of several cells, where they are no cell but
+        the gateway itself: FC 43 (its identification) and FC 4 reads of the camera blocks (64-191)."""
+        if pdu[0] == 43:
+            return True
+        return pdu[0] == 4 and len(pdu) == 5 and struct.unpack_from(">H", pdu, 1)[0] >= rmap.CAMERA_START
+
+    def _input_registers(self, unit: ModbusUnit | None, address: int, count: int) -> bytes:
+        end = address + count
+        if end <= rmap.CAMERA_START and unit is not None:  # the cell's block alone: the common case
+            return unit.input_bytes[2 * address:2 * end]
+        cells = unit.input_bytes if unit is not None else bytes(2 * rmap.CELL_REGISTERS)
+        return (cells + self.camera_bytes())[2 * address:2 * end]
+
+    def _execute(self, unit: ModbusUnit | None, pdu: bytes, peer: str) -> bytes | int:
+        """The answer PDU to a request `check_request` accepted, or the exception code of a refused write.
+        `unit` None: unit id 0/255 of a profile of several cells (only what `_gateway_request` lets through)."""
         fc = pdu[0]
         if fc == 4:
             address, count = struct.unpack_from(">HH", pdu, 1)
-            return bytes((4, 2 * count)) + self._input_bytes[2 * address:2 * (address + count)]
+            return bytes((4, 2 * count)) + self._input_registers(unit, address, count)
+        if unit is None:
+            return self._device_identification(pdu, self._gateway_objects)
         if fc == 3:
             address, count = struct.unpack_from(">HH", pdu, 1)
-            return mbap.registers_pdu(3, self._holding[address:address + count])
+            return mbap.registers_pdu(3, unit.holding[address:address + count])
         if fc in (1, 2):
             address, count = struct.unpack_from(">HH", pdu, 1)
-            return mbap.bits_pdu(fc, self._coils if fc == 1 else self._discrete, address, count)
+            return mbap.bits_pdu(fc, unit.coils if fc == 1 else unit.discrete, address, count)
         if fc == 5:
             address, value = struct.unpack_from(">HH", pdu, 1)
-            return self._write_coils(address, [value == 0xFF00], peer) or pdu
+            return self._write_coils(unit, address, [value == 0xFF00], peer) or pdu
         if fc == 15:
             address, count = struct.unpack_from(">HH", pdu, 1)
-            return self._write_coils(address, mbap.unpack_bits(pdu[6:], count), peer) or pdu[:5]
+            return self._write_coils(unit, address, mbap.unpack_bits(pdu[6:], count), peer) or pdu[:5]
         if fc == 6:
             address, value = struct.unpack_from(">HH", pdu, 1)
-            return self._write_holding(address, [value], peer) or pdu
+            return self._write_holding(unit, address, [value], peer) or pdu
         if fc == 16:
             address, count = struct.unpack_from(">HH", pdu, 1)
-            return self._write_holding(address, list(struct.unpack_from(f">{count}H", pdu, 6)), peer) or pdu[:5]
+            values = list(struct.unpack_from(f">{count}H", pdu, 6))
+            return self._write_holding(unit, address, values, peer) or pdu[:5]
         if fc == 23:  # the write is done before the read (application protocol 6.17)
             read_address, read_count, write_address, write_count = struct.unpack_from(">HHHH", pdu, 1)
             values = list(struct.unpack_from(f">{write_count}H", pdu, 10))
-            return (self._write_holding(write_address, values, peer)
-                    or mbap.registers_pdu(23, self._holding[read_address:read_address + read_count]))
-        return self._device_identification(pdu)  # 43/14: check_request let nothing else through
+            return (self._write_holding(unit, write_address, values, peer)
+                    or mbap.registers_pdu(23, unit.holding[read_address:read_address + read_count]))
+        return self._device_identification(pdu, unit.objects)  # 43/14: check_request let nothing else through
 
-    def _write_coils(self, address: int, bits: list[bool], peer: str) -> int:
-        """Store coil values; a rising edge of coils 0-3 is a command. 0 = accepted."""
-        source = f"modbus {peer}"
+    def _source(self, unit: ModbusUnit, peer: str) -> str:
+        return f"modbus {peer}" if len(self.units) == 1 else f"modbus {peer} unit {unit.unit_id}"
+
+    def _write_coils(self, unit: ModbusUnit, address: int, bits: list[bool], peer: str) -> int:
+        """Store coil values of `unit`; a rising edge of coils 0-3 is a command to its cell. 0 = accepted."""
+        source = self._source(unit, peer)
+        commands = unit.commands
         for i, bit in enumerate(bits):
             coil = address + i
-            if bit and not (self._coils >> coil) & 1:  # rising edge
+            if bit and not (unit.coils >> coil) & 1:  # rising edge
                 if coil == 0:
-                    self.commands.request_reset(source)
+                    commands.request_reset(source)
                     self._counts["resets"] += 1
-                    log.info("modbus: reset requested by %s", source)
+                    log.info("modbus: reset of cell %s requested by %s", unit.name, source)
                 elif coil == 1:
-                    self.commands.request_ffc(source)
+                    commands.request_ffc(source)
                     self._counts["ffc_requests"] += 1
-                    log.info("modbus: FFC requested by %s", source)
+                    log.info("modbus: FFC of cell %s requested by %s", unit.name, source)
                 elif coil in (2, 3):
                     action = "start" if coil == 2 else "cancel"
-                    self.commands.request_teach(action, source)
+                    commands.request_teach(action, source)
                     self._counts["teach_requests"] += 1
-                    log.info("modbus: teach-in %s requested by %s", action, source)
-            self._coils = self._coils | 1 << coil if bit else self._coils & ~(1 << coil)
+                    log.info("modbus: teach-in %s of cell %s requested by %s", action, unit.name, source)
+            unit.coils = unit.coils | 1 << coil if bit else unit.coils & ~(1 << coil)
         return 0
 
-    def _write_holding(self, address: int, values: list[int], peer: str) -> int:
-        """Check, store and act on a holding-register write: a read-only address anywhere in it is 02 and a
-        value out of range 03, and then nothing is written. 0 = accepted."""
+    def _write_holding(self, unit: ModbusUnit, address: int, values: list[int], peer: str) -> int:
+        """Check, store and act on a holding-register write to `unit`: a read-only address anywhere in it is
+        02 and a value out of range 03, and then nothing is written. 0 = accepted."""
         points = [rmap.point_at(Table.HOLDING_REGISTERS, address + i) for i in range(len(values))]
         writable = [p for p in points if p is not None and p.writable]
         if len(writable) != len(values):
             return ExceptionCode.ILLEGAL_ADDRESS
-        source = f"modbus {peer}"
+        source = self._source(unit, peer)
+        commands = unit.commands
+        zone_sets = len(unit.readback.set_roles)
         for point, value in zip(writable, values, strict=True):
-            low, high = rmap.value_range(point, self.profile)
+            low, high = rmap.value_range(point, zone_sets)
             if not low <= value <= high:
                 if point.name == "zone_set":
                     # the answer is exception 03, and the safety logic hears of it too: CONFIG_ERROR (STOP)
-                    self.commands.select_zone_set(value, source)
+                    commands.select_zone_set(value, source)
                     self._counts["zone_set_writes"] += 1
                 return ExceptionCode.ILLEGAL_VALUE
         for point, value in zip(writable, values, strict=True):
             if point.name == "plc_lifesign":
-                self.commands.set_lifesign(value, self.clock())
+                commands.set_lifesign(value, self.clock())
                 self._counts["lifesign_writes"] += 1
-                self._holding[point.address] = value
+                unit.holding[point.address] = value
             elif point.name == "zone_set":
-                self.commands.select_zone_set(value, source)
+                commands.select_zone_set(value, source)
                 self._counts["zone_set_writes"] += 1
                 # register 1 reads back the ACTIVE set (also in the read part of this FC 23): the switch
                 # shows when the safety logic has made it (input register 30), not when it was asked for
-                self._holding[point.address] = self._active_set
+                unit.holding[point.address] = unit.active_set
         return 0
 
-    def _device_identification(self, pdu: bytes) -> bytes | int:
+    def _device_identification(self, pdu: bytes, objects: dict[int, bytes]) -> bytes | int:
         """FC 43/14 as the Modbus application protocol (6.21) says: a stream (read codes 1-3) starting at
         an object id that is not a known object of that category restarts at object 0; read code 4 asks for
         one object, and one that is not served is exception 02."""
         read_code, object_id = pdu[2], pdu[3]
-        objects = self._objects
         if read_code == 4:
             if object_id not in objects:
                 return ExceptionCode.ILLEGAL_ADDRESS

@@ -380,7 +380,7 @@ def test_another_unit_id_gets_gateway_target_failed_to_respond():
     (struct.pack(">BHHB", 4, 0, 1, 0), 3),  # wrong length
     (struct.pack(">BHH", 5, 0, 0x1234), 3),  # coil value neither 0x0000 nor 0xFF00
     (struct.pack(">BHHBH", 16, 0, 2, 2, 1), 3),  # byte count does not match quantity
-    (struct.pack(">BHH", 4, 60, 10), 2),  # beyond the input registers (0-63)
+    (struct.pack(">BHH", 4, 190, 10), 2),  # beyond the input registers (0-191)
     (struct.pack(">BHH", 2, 30, 3), 2),
     (struct.pack(">BHH", 1, 4, 1), 2),  # coils 0-3
 ])
@@ -642,7 +642,7 @@ def test_the_probe_reads_the_block_and_reports_exception_answers():
                 with Probe("127.0.0.1", pub.port, unit=1, timeout=3) as p:
                     block = p.read_registers(0, 28)
                     try:
-                        p.read_registers(60, 10)
+                        p.read_registers(190, 10)
                     except ModbusError as err:
                         return block, err.code
                 return block, 0

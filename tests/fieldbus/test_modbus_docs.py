@@ -48,8 +48,11 @@ def test_input_registers_are_the_status_block_of_the_telegram_codec():
         [(f.address, f.words, f.name) for f in STATUS_BLOCK]
     assert rmap.EXTRA_START == REGISTER_COUNT
     assert [(p.address, p.size, p.name) for p in rmap.INPUT_REGISTERS[len(STATUS_BLOCK):]] == [
-        (28, 2, "teach_crc"), (30, 1, "active_zone_set"), (31, 1, "reserved_31"), (32, 32, "fence_counts")]
-    assert rmap.table_size(rmap.Table.INPUT_REGISTERS) == 64
+        (28, 2, "teach_crc"), (30, 1, "active_zone_set"), (31, 1, "reserved_31"), (32, 32, "fence_counts"),
+        (64, 128, "camera_health")]
+    assert rmap.table_size(rmap.Table.INPUT_REGISTERS) == 192
+    # the camera block: 8 words, no gap, no overlap
+    assert [a for f in rmap.CAMERA_BLOCK for a in range(f.offset, f.offset + f.words)] == list(range(8))
 
 
 def test_every_fault_has_its_discrete_input_and_its_row_in_the_docs():
@@ -80,11 +83,11 @@ def test_configuration_codes_cover_every_choice_of_the_profile_schema():
 
 def test_holding_values_fill_the_table_and_saturate_long_times():
     profile = make_profile().model_copy(deep=True)
-    profile.safety.__dict__["clear_time_s"] = 100.0  # beyond the schema's bound: the read-back saturates
+    profile.safety.__dict__["plc_watchdog_s"] = 100.0  # beyond the schema's bound: the read-back saturates
     values = rmap.holding_values(profile)
     assert len(values) == rmap.table_size(rmap.Table.HOLDING_REGISTERS)
     assert all(0 <= v <= 0xFFFF for v in values)
-    assert values[9] == 0xFFFF
+    assert values[12] == 0xFFFF
 
 
 def test_the_documented_function_codes_are_the_served_ones():
