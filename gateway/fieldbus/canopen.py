@@ -1,14 +1,12 @@
-"""CANopen node (CiA 301, LSS CiA 305) that publishes the status telegram and takes commands from the controller.
+"""The CANopen publisher: one bus, one local node per cell (CiA 301, LSS CiA 305).
 
-The node composes one module per CANopen concept: the object dictionary as data (`od`) and its EDS (`eds`),
-the SDO server (`sdo_server`) over the index -> handler table (`canopen_handlers`, on `canopen_objects`), the
-communication parameters (`canopen_params`), the command objects (`canopen_commands`), the 0x2040 thresholds
-(`canopen_thresholds`), the telegram's object values (`canopen_telegram`), NMT (`nmt`), heartbeat producer and
-consumer (`heartbeat`), EMCY with 0x1001/0x1003/0x1015 (`emcy`), PDOs (`pdo`), SYNC (`sync`), the SRDO-like
-safety telegram (`srdo`), LSS (`lss`) and store/restore parameters (`stored_params`). This module is the
-publisher (gateway.publisher.Publisher): the bus, the timers, what each received frame does and the NMT
-state. canopen (the library) is used through its public API only (`import_od`,
-`ODVariable.encode_raw/decode_raw`); the bus is any python-can interface.
+`CanopenPublisher` opens the python-can bus named by the profile's `canopen:` section and runs one
+`gateway.fieldbus.canopen_node.CanopenNode` per cell of `gateway.cells.layout_of(profile)`, each with the
+cell's node-ID (`CellPlan.canopen_node_id`; `canopen.node_id` in a one-cell profile), its own object
+dictionary, identity, NMT state machine, heartbeat, EMCY, SDO server and PDOs, fed with the telegrams of its
+cell (`Telegram.cell`) and sending its commands to `GatewayCommands.cell(i)`. A one-cell profile is one node,
+exactly as before. What several nodes on one bus mean (identity, NMT, LSS) is in docs/canopen.md,
+"Several cells".
 
 Threading: python-can's reader thread only hands frames to the asyncio loop; every service runs on the loop.
 If the loop stalls, heartbeats stop, which is what a controller must see when the gateway hangs.
@@ -17,121 +15,44 @@ If the loop stalls, heartbeats stop, which is what a controller must see when th
 from __future__ import annotations
 
 import asyncio
-import logging
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from contextlib import suppress
-from dataclasses import dataclass, field, fields
-from typing import TYPE_CHECKING, Any
+from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import can
 
-from gateway.faults import Fault, error_register
-from gateway.fieldbus import canopen_thresholds as thresholds
-from gateway.fieldbus import emcy, heartbeat, lss, nmt, pdo, srdo, stored_params, sync
-from gateway.fieldbus import sdo_server as abort
-from gateway.fieldbus.canopen_commands import CommandObjects
-from gateway.fieldbus.canopen_handlers import object_table
-from gateway.fieldbus.canopen_objects import Value
-from gateway.fieldbus.canopen_params import COMM_ERROR_NO_CHANGE, COMM_ERROR_STOPPED, CommParams
-from gateway.fieldbus.canopen_telegram import decode_tpdo, telegram_values
+from gateway.cells import CellsLayout
+from gateway.fieldbus import stored_params
+from gateway.fieldbus.canopen_cell import gateway_cells
+from gateway.fieldbus.canopen_node import CanopenNode, CanopenStats, log
+from gateway.fieldbus.canopen_telegram import decode_tpdo
 from gateway.fieldbus.eds import eds_path, load_object_dictionary
 from gateway.fieldbus.nmt import NmtState
-from gateway.fieldbus.od import (
-    CONSUMER_HEARTBEAT,
-    EMCY_INHIBIT,
-    ERROR_BEHAVIOUR,
-    PRODUCER_HEARTBEAT,
-    PRODUCT_CODE,
-    REVISION,
-    RPDO1_COMM,
-    RPDO1_MAP,
-    SYNC_COB_ID,
-    THRESHOLDS,
-    TPDO_COMM,
-    TPDO_MAP,
-    VENDOR_ID,
-    machine_serial,
-)
-from gateway.fieldbus.sdo_server import SDO_RX_BASE, SDO_TX_BASE, SdoAbort, SdoServer
-from gateway.profile import Profile, ProfileError
-from gateway.telegram import Telegram, next_counter, stop_telegram
-from gateway.view import GatewayCommands, PublisherStats
+from gateway.fieldbus.od import TPDO_COMM, TPDO_MAP, machine_serial
+from gateway.profile import Profile
+from gateway.telegram import Telegram
+from gateway.view import GatewayCommands, GatewayView
 
 if TYPE_CHECKING:
     from gateway.events import EventLog
     from gateway.publisher import PublisherContext
 
 # Kept importable from here for the callers of the previous single module (tests, benchmarks, the plant and
-# web modules); their one definition is in eds / od / canopen_telegram.
+# web modules); their one definition is in canopen_node / eds / od / canopen_telegram.
 __all__ = ["CanopenError", "CanopenPublisher", "CanopenStats", "TPDO_COMM", "TPDO_MAP", "decode_tpdo", "eds_path",
-           "load_object_dictionary", "machine_serial"]
-
-log = logging.getLogger(__name__)
-
-SOURCE = "canopen"
-WARN_INTERVAL_S = 10.0  # refused frames: one log line per kind this often (as the Modbus refusals)
-LINGER_MIN_S = 0.2
+           "load_object_dictionary", "machine_serial", "node_serial"]
 
 
 class CanopenError(RuntimeError):
     """The CAN interface named in the profile could not be opened."""
 
 
-def _counted() -> Any:
-    """A field the node counts up itself (the others are read from its services when stats() is taken)."""
-    return field(default=0, metadata={"counted": True})
-
-
-@dataclass(frozen=True, slots=True)
-class CanopenStats(PublisherStats):
-    """Counters and state of the node, for /metrics and the status page."""
-
-    frames_sent: int = _counted()
-    frames_received: int = _counted()
-    send_errors: int = _counted()
-    receive_errors: int = _counted()
-    sdo_requests: int = _counted()
-    sdo_aborts: int = _counted()
-    sdo_ignored: int = _counted()
-    sdo_protocol_errors: int = 0
-    nmt_commands: int = _counted()
-    nmt_ignored: int = _counted()
-    rpdo_received: int = _counted()
-    rpdo_errors: int = _counted()
-    tpdo_sent: int = _counted()
-    srdo_sent: int = _counted()
-    emcy_sent: int = _counted()
-    emcy_dropped: int = 0
-    heartbeats_sent: int = _counted()
-    boot_ups: int = _counted()
-    sync_received: int = _counted()
-    lss_requests: int = _counted()
-    frames_refused: int = _counted()
-    last_error: str = ""
-    nmt_state: str = NmtState.INITIALISING.name
-    nmt_state_code: int = 0  # as in the heartbeat: 0x7F pre-operational, 5 operational, 4 stopped
-    node_id: int = 0
-    profile_node_id: int = 0
-    interface: str = ""
-    channel: str = ""
-    heartbeat_ms: int = 0
-    consumer_lost: bool = False
-    consumer_node_id: int = 0
-    rpdo_timeout: bool = False
-    error_register: int = 0
-    error_history: int = 0
-    counter: int = 0
-    serial_number: int = 0
-    lss: Mapping[str, Any] = field(default_factory=dict)  # state, pending_node_id, bit_timing_kbit
-    stored: Mapping[str, Any] = field(default_factory=dict)  # StoredParameters.info()
-    # (TPDO name, hex of the last payload sent; "" = none sent yet), decoded with canopen_telegram.decode_tpdo
-    # and the mapping in force, `tpdo_maps`
-    tpdo_payloads: tuple[tuple[str, str], ...] = ()
-    tpdo_maps: tuple[pdo.PdoMap, ...] = ()
-
-
-COUNTED = tuple(f.name for f in fields(CanopenStats) if f.metadata.get("counted"))
+def node_serial(base: int, cell: int) -> int:
+    """0x1018 sub 4 of cell `cell`'s node: the device serial + the cell index (mod 2^32). Cell 0's node keeps
+    the device serial, so a one-cell gateway's identity and LSS address are those of before."""
+    return (base + cell) & 0xFFFFFFFF
 
 
 class _Forwarder(can.Listener):
@@ -156,75 +77,76 @@ class _Forwarder(can.Listener):
 
 
 class CanopenPublisher:
-    """The gateway as a CANopen node: TPDOs of the telegram, heartbeat, EMCY, SDO, SYNC, LSS; commands in."""
+    """The gateway on a CAN bus: one local CANopen node per cell."""
 
     name = "canopen"
 
     @classmethod
     def from_context(cls, context: PublisherContext) -> CanopenPublisher:
-        return cls(context.profile, context.commands, context.events)
+        return cls(context.profile, context.commands, context.events, view=context.view)
 
     def __init__(self, profile: Profile, commands: GatewayCommands, events: EventLog | None = None,
-                 clock: Callable[[], float] = time.monotonic, bus: can.BusABC | None = None) -> None:
+                 clock: Callable[[], float] = time.monotonic, bus: can.BusABC | None = None, *,
+                 view: GatewayView | None = None, layout: CellsLayout | None = None) -> None:
         self.profile = profile
         self.commands = commands
         self.cfg = profile.canopen
         self.events = events
         self.clock = clock
+        self.view = view
         self._bus = bus
         self._own_bus = bus is None
-        self._counts: dict[str, Any] = dict.fromkeys(COUNTED, 0)  # a name not in CanopenStats is a KeyError
-        self._last_error = ""
-        self.stored = stored_params.StoredParameters.load(profile.data_dir if self.cfg.store_parameters else None)
-        stored_id = self.stored.lss.get("node_id")
-        self.node_id = stored_id if stored_id is not None and 1 <= stored_id <= 127 else self.cfg.node_id
-        self.serial = self.cfg.serial_number if self.cfg.serial_number is not None else machine_serial()
-        timing = self.stored.lss.get("bit_timing", lss.bit_timing_index(self.cfg.bitrate))
-        self.lss = lss.LssSlave((VENDOR_ID, PRODUCT_CODE, REVISION, self.serial), self.node_id, timing,
-                                store=self.stored.save_lss if self.stored.path else None)
-        self.state = NmtState.INITIALISING
-        self.history = emcy.ErrorHistory()
-        self._emcy_out = emcy.EmcyProducer()
-        self._emcy_reported = 0  # the fault bits the bus has been told about by EMCY
-        self._rpdo_length_error = False  # latched: one EMCY 0x8210 per OPERATIONAL session, not per frame
-        self._telegram = Telegram()
-        self._values: dict[tuple[int, int], int] = telegram_values(self._telegram)
-        self.command_objects = CommandObjects(self.commands, events, lambda: len(self.profile.zone_set_list()))
-        self._threshold_power_on = thresholds.power_on_values(profile)
-        self._rpdo_pending: bytes | None = None  # a synchronous RPDO waits for the next SYNC
-        self._rpdo_deadline: float | None = None
-        self._hb = heartbeat.HeartbeatSchedule(0.0)
-        self._consumer = heartbeat.HeartbeatConsumer(0, 0.0)
-        self._external = 0  # fault bits this node reports to the gateway
-        self._routes: dict[int, Callable[[bytes], None]] = {}
-        self._warned: dict[str, tuple[float, int]] = {}
         self._notifier: can.Notifier | None = None
-        self._tasks: list[asyncio.Task] = []
-        self._wake_pdo = asyncio.Event()
-        self._wake_hb = asyncio.Event()
-        self._wake_watch = asyncio.Event()
-        self._running = False
-        self.od = load_object_dictionary(self.node_id)
-        self.params = CommParams(self.od)
-        self._read_maps()
-        self._timers = [pdo.TransmitTimer(0.0, 0.0) for _ in self.tpdos]
-        self._tpdo_last: list[bytes | None] = [None for _ in self.tpdos]
-        self._sync_counters = [sync.SyncCounter() for _ in self.tpdos]
-        self._srdo_timer = pdo.TransmitTimer(0.0, 0.0)
-        self._srdo_valid = False
-        self.objects = object_table(self)  # index -> handler (canopen_handlers)
-        self.sdo = SdoServer(self.objects)
+        # `layout`: the cells to serve when not the profile's own (a test of several cells before the profile
+        # has its cameras and cells)
+        self._layout = layout
+        cells = gateway_cells(profile, layout)
+        several = len(cells) > 1
+        base = self.cfg.serial_number if self.cfg.serial_number is not None else machine_serial()
+        data_dir = profile.data_dir if self.cfg.store_parameters else None
+        self.nodes: tuple[CanopenNode, ...] = tuple(
+            CanopenNode(profile, commands.cell(i), events, clock, self._transmit, cell=cell,
+                        node_id=cell.node_id if several else self.cfg.node_id, serial=node_serial(base, i),
+                        stored=stored_params.StoredParameters.load(
+                            data_dir, stored_params.file_name(cell.name if several else None)),
+                        lss_served=not several, several=several, view=view, gateway_commands=commands)
+            for i, cell in enumerate(cells))
+        if several:
+            stale = [n.cell.name for n in self.nodes if n.stored.lss]
+            if stale:
+                log.warning("canopen: LSS values stored for cells %s are ignored: with several cells the "
+                            "node-IDs are the profile's", ", ".join(stale))
 
-    def _read_maps(self) -> None:
-        """The PDO and SRDO layouts of the EDS (the TPDO mappings then follow 0x1A00/0x1A01)."""
-        self.tpdos = tuple(pdo.read_map(self.od, f"TPDO{n + 1}", TPDO_COMM[n], TPDO_MAP[n]) for n in range(2))
-        self.rpdo1 = pdo.read_map(self.od, "RPDO1", RPDO1_COMM, RPDO1_MAP)
-        self.srdo1 = srdo.read_map(self.od)
+    # --- what the first node is (a one-cell gateway: the node) --------------------------------------
+
+    @property
+    def node(self) -> CanopenNode:
+        """Cell 0's node (the one node of a one-cell gateway)."""
+        return self.nodes[0]
+
+    @property
+    def state(self) -> NmtState:
+        return self.node.state
+
+    @property
+    def node_id(self) -> int:
+        return self.node.node_id
+
+    @property
+    def serial(self) -> int:
+        return self.node.serial
+
+    def node_of(self, node_id: int) -> CanopenNode:
+        """The local node with this node-ID (KeyError when none has it)."""
+        for node in self.nodes:
+            if node.node_id == node_id:
+                return node
+        raise KeyError(f"no local node {node_id}; nodes: {', '.join(str(n.node_id) for n in self.nodes)}")
 
     # --- life cycle ---------------------------------------------------------------------------------
 
     async def start(self) -> None:
-        """Open the bus, send the boot-up message, enter PRE-OPERATIONAL and start the timers."""
+        """Open the bus; every node sends its boot-up message, enters PRE-OPERATIONAL and starts its timers."""
         loop = asyncio.get_running_loop()
         if self._bus is None:
             try:
@@ -233,46 +155,19 @@ class CanopenPublisher:
             except Exception as err:
                 raise CanopenError(f"canopen: cannot open interface {self.cfg.interface!r} channel "
                                    f"{self.cfg.channel!r}: {err}") from err
-        self._running = True
-        self._notifier = can.Notifier(self._bus, [_Forwarder(loop, self._on_message, self._receive_error)], timeout=0.1)
-        self._apply_stored_application()
-        self._boot(nmt.Reset.NODE, reason="power-on")
-        self._tasks = [loop.create_task(coro, name=f"canopen-{name}") for name, coro in (
-            ("heartbeat", self._heartbeat_loop()), ("tpdo", self._pdo_loop()), ("watch", self._watch_loop()))]
+        self._notifier = can.Notifier(self._bus, [_Forwarder(loop, self._on_message, self._receive_error)],
+                                      timeout=0.1)
+        for node in self.nodes:
+            node.start(loop)
 
     def linger_s(self) -> float:
-        """How long the node must stay on the bus after the final STOP telegram: the final TPDO (after its
-        inhibit time) and at least two heartbeats / event-timer periods, so the controller sees STOP + SHUTDOWN."""
-        periods = [self._hb.period_s] + [t.event_s for t in self._timers if t.event_s > 0]
-        inhibit = max((t.inhibit_s for t in self._timers), default=0.0)
-        return min(2.0, max(LINGER_MIN_S, 2 * max(periods) + inhibit))
+        """How long the nodes must stay on the bus after the final STOP telegrams (the longest of theirs)."""
+        return max(node.linger_s() for node in self.nodes)
 
     async def stop(self) -> None:
-        """Send the last STOP telegram (with EMCY SHUTDOWN) unless it went already, a last heartbeat as
-        STOPPED, then close."""
-        if self._running:
-            last = self._telegram
-            if not last.fault_bits & Fault.SHUTDOWN:
-                self.publish(stop_telegram("canopen stopping", fault_bits=last.fault_bits | Fault.SHUTDOWN,
-                                           flags=last.flags, profile_crc=last.profile_crc,
-                                           counter=next_counter(last.counter), t=self.clock()))
-            now = self.clock()
-            waits = [w - now for t, w in ((t, t.next_wake(now)) for t in self._timers) if t.pending and w]
-            emcy_wake = self._emcy_out.next_wake()
-            if emcy_wake is not None:
-                waits.append(emcy_wake - now)
-            if waits:  # respect the inhibit times for the final TPDO and EMCY, briefly
-                await asyncio.sleep(min(0.2, max(0.0, *waits)))
-                self._service(self.clock())
-            self._set_state(NmtState.STOPPED, "shutdown")
-            self._send_heartbeat()
-        self._running = False
-        for task in self._tasks:
-            task.cancel()
-        for task in self._tasks:
-            with suppress(asyncio.CancelledError):
-                await task
-        self._tasks = []
+        """Every node sends its last STOP telegram (with EMCY SHUTDOWN) and a last heartbeat as STOPPED, at
+        once; then the bus is closed."""
+        await asyncio.gather(*(node.stop() for node in self.nodes))
         if self._notifier is not None:
             await asyncio.to_thread(self._notifier.stop, 1.0)
             self._notifier = None
@@ -282,504 +177,47 @@ class CanopenPublisher:
             self._bus = None
 
     def stats(self) -> CanopenStats:
-        """Counters and state (with what is stored and merged over the profile, and the TPDOs last sent)."""
-        return CanopenStats(
-            **self._counts,
-            last_error=self._last_error,
-            sdo_protocol_errors=self.sdo.protocol_errors,
-            emcy_dropped=self._emcy_out.dropped,
-            nmt_state=self.state.name,
-            nmt_state_code=int(self.state),
-            node_id=self.node_id,
-            profile_node_id=self.cfg.node_id,
-            interface=self.cfg.interface,
-            channel=self.cfg.channel,
-            heartbeat_ms=round(self._hb.period_s * 1000),
-            consumer_lost=self._consumer.lost,
-            consumer_node_id=self._consumer.node_id,
-            rpdo_timeout=bool(self._external & Fault.RPDO_TIMEOUT),
-            error_register=error_register(self._telegram.fault_bits),
-            error_history=len(self.history),
-            counter=self._telegram.counter,
-            serial_number=self.serial,
-            lss={"state": "configuration" if self.lss.state == lss.CONFIGURATION else "waiting",
-                 "pending_node_id": self.lss.pending_node_id,
-                 "bit_timing_kbit": lss.BIT_TIMINGS_KBIT.get(self.lss.bit_timing)},
-            stored=self.stored.info(),
-            tpdo_payloads=tuple((m.name, last.hex() if last is not None else "")
-                                for m, last in zip(self.tpdos, self._tpdo_last, strict=True)),
-            tpdo_maps=self.tpdos,
-        )
+        """Cell 0's node (the node of a one-cell gateway), with every node's own stats in `nodes`."""
+        every = tuple(node.stats() for node in self.nodes)
+        return replace(every[0], nodes=every)
 
     def apply_profile(self, profile: Profile) -> None:
-        """A changed profile (zone editor, SDO threshold write) from now on."""
+        """A changed profile (zone editor, SDO threshold write) from now on, in every node. The cells and
+        their node-IDs are those the publisher started with (a changed layout takes a restart)."""
         self.profile = profile
+        cells = gateway_cells(profile, self._layout)
+        if [c.node_id for c in cells] != [n.cell.node_id for n in self.nodes]:
+            log.warning("canopen: the changed profile has other cells or node-IDs; they apply after a restart")
+            cells = tuple(n.cell for n in self.nodes)
+        for node, cell in zip(self.nodes, cells, strict=True):
+            node.apply_profile(profile, cell)
 
     # --- telegrams ----------------------------------------------------------------------------------
 
     def publish(self, telegram: Telegram) -> None:
-        """Take a new telegram: EMCY on a fault change, TPDOs on change (NMT, SYNC and inhibit time permitting)."""
-        old_faults = self._telegram.fault_bits
-        self._telegram = telegram
-        self._values = telegram_values(telegram)
-        if telegram.fault_bits != old_faults:
-            for message in emcy.fault_change_messages(old_faults, telegram.fault_bits):
-                self.history.record(message)
-            self._report_faults()
-        for timer in (*self._timers, self._srdo_timer):
-            timer.change()
-        if self._running:
-            self._service(self.clock())
-            self._wake_pdo.set()
+        """A cell's new telegram goes to that cell's node (a cell without a node is not this bus's)."""
+        if 0 <= telegram.cell < len(self.nodes):
+            self.nodes[telegram.cell].publish(telegram)
 
-    def value_of(self, index: int, subindex: int) -> int:
-        """The current value of a mappable object (what a TPDO carries, for pdo.pack), 0 when it has none."""
-        value = self._values.get((index, subindex))
-        return value if value is not None else self.command_objects.value(index)
+    # --- the bus ------------------------------------------------------------------------------------
 
-    def current_value(self, index: int, subindex: int) -> Value | None:
-        """What an SDO upload reads for an object without a reader: the telegram's value, else the parameter."""
-        value = self._values.get((index, subindex))
-        return value if value is not None else self.params.values.get((index, subindex))
-
-    def _service(self, now: float) -> None:
-        """Send what is due: queued EMCY (inhibit time), event-driven TPDOs, the SRDO."""
-        while nmt.emcy_allowed(self.state) and (message := self._emcy_out.due(now)) is not None:
-            self._send(emcy.emcy_cob_id(self.node_id), message.payload())
-            self._counts["emcy_sent"] += 1
-        if not nmt.pdo_allowed(self.state):
-            return
-        for n, timer in enumerate(self._timers):
-            if self.params.tpdo_enabled(n) and not sync.is_synchronous(self.params.get(TPDO_COMM[n], 2)) \
-                    and timer.due(now):
-                self._send_tpdo(n, now)
-        if self._srdo_valid and self._srdo_timer.due(now):
-            normal, inverted = srdo.frames(self.srdo1, self.value_of, self.node_id)
-            self._send(self.srdo1.cob_id_normal, normal)
-            self._send(self.srdo1.cob_id_inverted, inverted)
-            self._counts["srdo_sent"] += 1
-            self._srdo_timer.sent(now)
-
-    def _send_tpdo(self, n: int, now: float) -> None:
-        payload = pdo.pack(self.tpdos[n], self.value_of, self.node_id)
-        if self._send(self.params.tpdo_cob(n), payload):
-            self._tpdo_last[n] = payload
-        self._counts["tpdo_sent"] += 1
-        self._timers[n].sent(now)
-
-    def _report_faults(self) -> None:
-        """EMCY for the change between what the bus was told and the fault bits now (when EMCY may go out)."""
-        current = self._telegram.fault_bits
-        if not nmt.emcy_allowed(self.state) or current == self._emcy_reported:
-            return
-        for message in emcy.fault_change_messages(self._emcy_reported, current):
-            self._emcy(message)
-        self._emcy_reported = current
-
-    def _emcy(self, message: emcy.EmcyMessage) -> None:
-        if self.events is not None:
-            self.events.emit("emcy", source=SOURCE, code=f"0x{message.code:04X}", register=message.register,
-                             fault_bits=message.fault_bits, changed_bits=message.changed_bits,
-                             sent=self._running and nmt.emcy_allowed(self.state))
-        self._emcy_out.offer(message)
-        if self._running:
-            self._service(self.clock())
-            self._wake_pdo.set()
-
-    def _receive_error(self, exc: Exception) -> None:
-        """python-can's reader thread could not read (a dead bus raises on every read)."""
-        self._counts["receive_errors"] += 1
-        self._last_error = f"receive: {exc}"
-
-    def _send(self, cob_id: int, data: bytes) -> bool:
-        """Put one frame on the bus; False when it could not be sent (counted and logged, rate-limited)."""
-        if self._bus is None or not self._running:
-            return False
-        if cob_id == SDO_TX_BASE + self.node_id and data and data[0] == 0x80:
-            self._counts["sdo_aborts"] += 1
-        try:
-            self._bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
-        except (can.CanError, OSError, RuntimeError, ValueError) as err:
-            self._counts["send_errors"] += 1
-            self._last_error = f"send 0x{cob_id:03X}: {err}"
-            self._warn("send", "canopen: sending 0x%03X failed: %s", cob_id, err)
-            return False
-        self._counts["frames_sent"] += 1
-        return True
-
-    def _warn(self, kind: str, fmt: str, *args: Any) -> None:
-        """One log line per kind per WARN_INTERVAL_S; how many were suppressed is said with the next one."""
-        now = self.clock()
-        last, suppressed = self._warned.get(kind, (float("-inf"), 0))
-        if now - last < WARN_INTERVAL_S:
-            self._warned[kind] = (last, suppressed + 1)
-            return
-        self._warned[kind] = (now, 0)
-        if suppressed:
-            fmt += f" ({suppressed} more like it in the last {WARN_INTERVAL_S:.0f} s)"
-        log.warning(fmt, *args)
-
-    # --- NMT ----------------------------------------------------------------------------------------
-
-    def _set_state(self, state: NmtState, reason: str) -> None:
-        previous, self.state = self.state, state
-        if previous == state:
-            return
-        log.info("canopen node %d: NMT %s -> %s (%s)", self.node_id, previous.name, state.name, reason)
-        if self.events is not None:
-            self.events.emit("nmt_state", source=SOURCE, state=state.name, previous=previous.name, reason=reason)
-        if state == NmtState.OPERATIONAL:
-            self._rpdo_length_error = False
-            timeout_ms = self.params.get(RPDO1_COMM, 5)
-            self._rpdo_deadline = self.clock() + timeout_ms / 1000.0 if timeout_ms else None  # armed at start
-            self._wake_watch.set()
-            for timer in (*self._timers, self._srdo_timer):  # the controller gets the current telegram at once
-                timer.restart()
-                timer.change()
-            for counter in self._sync_counters:
-                counter.reset()
-        self._report_faults()  # a fault raised while STOPPED gets its EMCY now
-        self._service(self.clock())
-        self._wake_pdo.set()
-
-    def _boot(self, reset: nmt.Reset, reason: str) -> None:
-        """Reset (communication area, or everything), boot-up message, PRE-OPERATIONAL."""
-        self._set_state(NmtState.INITIALISING, reason)
-        pending = self.lss.pending_node_id
-        if pending is not None and pending != self.node_id and 1 <= pending <= 127:
-            self._change_node_id(pending)
-        self.lss.pending_node_id = None
-        if reset == nmt.Reset.NODE:
-            self.command_objects.clear()
-            self._restore_power_on_thresholds()
-        self._commission()
-        self._emcy_reported = 0  # after a boot-up the master knows nothing: active faults get their EMCY again
-        self._send(heartbeat.heartbeat_cob_id(self.node_id), b"\x00")
-        self._counts["boot_ups"] += 1
-        self._set_state(nmt.booted(self.state).state, "boot-up")
-
-    def _change_node_id(self, node_id: int) -> None:
-        log.info("canopen: node-ID %d -> %d (LSS)", self.node_id, node_id)
-        if self.events is not None:
-            self.events.emit("parameter", source=SOURCE, key="canopen.node_id", value=node_id,
-                             previous=self.node_id, object="LSS")
-        self.node_id = node_id
-        self.lss.node_id = node_id
-        self.od = self.params.od = self.objects.od = load_object_dictionary(node_id)  # $NODEID COB-IDs
-        self._read_maps()
-        self._tpdo_last = [None for _ in self.tpdos]  # their check values were of the old node-ID
-
-    def _commission(self) -> None:
-        """Communication parameters: EDS defaults, then the profile's values, then what 0x1010 stored."""
-        self.params.commission(self.cfg, self.stored.objects,
-                               lambda why: self._warn("stored", "canopen: %s", why))
-        for index in (PRODUCER_HEARTBEAT, CONSUMER_HEARTBEAT, *TPDO_COMM, EMCY_INHIBIT, srdo.COMM_INDEX):
-            self.apply_parameter(index)
-
-    def _apply_stored_application(self) -> None:
-        """Stored application parameters (0x2040) merged over the profile, at start-up."""
-        new = self.profile
-        for (index, sub), value in self.stored.objects.items():
-            if index == THRESHOLDS and sub in thresholds.THRESHOLD_KEYS:
-                try:
-                    new = thresholds.with_threshold(new, sub, value)
-                except SdoAbort:
-                    self._warn("stored", "canopen: stored 0x%04X sub %d = %d refused by the profile schema",
-                               index, sub, value)
-        if new is not self.profile:
-            self._change_profile_at_boot(new, "stored 0x2040")
-        self._threshold_power_on = thresholds.power_on_values(self.profile)
-
-    def _restore_power_on_thresholds(self) -> None:
-        """Reset node: the application parameters get their power-on values again."""
-        new = self.profile
-        for sub, value in self._threshold_power_on.items():
-            path = thresholds.THRESHOLD_KEYS[sub][0]
-            if thresholds.profile_value(new, path) != value:
-                try:
-                    new = thresholds.with_value(new, path, value)
-                except SdoAbort:
-                    self._warn("stored", "canopen: power-on value of 0x2040 sub %d refused by the profile", sub)
-        if new is not self.profile:
-            self._change_profile_at_boot(new, "reset node")
-
-    def _change_profile_at_boot(self, new: Profile, why: str) -> None:
-        try:
-            self.change_profile(new)
-        except SdoAbort as err:
-            self._warn("profile", "canopen: %s not applied: %s", why, err)
-
-    def apply_parameter(self, index: int) -> None:
-        """Put a changed communication parameter into effect (only what it touches: a write to one object
-        must not re-arm the heartbeat consumer or restart another timer)."""
-        if index == PRODUCER_HEARTBEAT:
-            self._apply_heartbeat(self.params.get(PRODUCER_HEARTBEAT, 0))
-        elif index == CONSUMER_HEARTBEAT:
-            self._apply_consumer(self.params.get(CONSUMER_HEARTBEAT, 1))
-        elif index in TPDO_COMM:
-            self._apply_tpdo(TPDO_COMM.index(index))
-        elif index in TPDO_MAP:
-            self._apply_tpdo(TPDO_MAP.index(index))
-        elif index == EMCY_INHIBIT:
-            self._emcy_out.inhibit_s = self.params.get(EMCY_INHIBIT, 0) / 10000.0
-        elif index in (srdo.COMM_INDEX, srdo.CONFIG_VALID_INDEX):
-            self._apply_srdo()
-        self._route()  # COB-IDs: 0x1005, 0x1016, 0x1400
-
-    def _route(self) -> None:
-        """COB-ID -> handler for what this node receives now (its node-ID, 0x1005, 0x1016, 0x1400)."""
-        routes: dict[int, Callable[[bytes], None]] = {
-            nmt.NMT_COB_ID: self._on_nmt,
-            SDO_RX_BASE + self.node_id: self._on_sdo_request,
-            lss.MASTER_COB_ID: self._on_lss,
-            sync.sync_cob_id(self.params.get(SYNC_COB_ID, 0)): self._on_sync,
-        }
-        rpdo_cob = self.params.get(RPDO1_COMM, 1)
-        if not rpdo_cob & pdo.PDO_INVALID:
-            routes[rpdo_cob & pdo.COB_MASK] = self._on_rpdo1
-        if self._consumer.enabled:
-            routes[heartbeat.heartbeat_cob_id(self._consumer.node_id)] = self._on_consumer_heartbeat
-        self._routes = routes
-
-    def _apply_heartbeat(self, period_ms: int) -> None:
-        self._hb = heartbeat.HeartbeatSchedule(period_ms / 1000.0)
-        self._hb.restart(self.clock())
-        self._wake_hb.set()
-
-    def _apply_consumer(self, entry: int) -> None:
-        node_id, timeout_ms = heartbeat.decode_consumer_entry(entry)
-        was_lost = self._consumer.lost
-        self._consumer = heartbeat.HeartbeatConsumer(node_id, timeout_ms / 1000.0)
-        self._consumer.arm(self.clock())
-        if was_lost and self._consumer.enabled:
-            self._consumer.lost = True  # a reset or a rewrite does not clear a loss; only a heartbeat does
-        elif was_lost:
-            self._set_external(Fault.CAN_HEARTBEAT_LOST, False)  # consumer disabled: nothing is watched any more
-        self._wake_watch.set()
-
-    def _apply_tpdo(self, n: int) -> None:
-        entries = self.params.mapped(n)
-        if entries != self.tpdos[n].entries:
-            self._tpdo_last[n] = None  # the last payload was packed with another mapping: not decodable with this
-        self.tpdos = tuple(pdo.PdoMap(m.name, self.params.tpdo_cob(i), entries) if i == n else m
-                           for i, m in enumerate(self.tpdos))
-        comm = TPDO_COMM[n]
-        timer = self._timers[n]
-        timer.inhibit_s, timer.event_s = self.params.get(comm, 3) / 10000.0, self.params.get(comm, 5) / 1000.0
-        self._sync_counters[n].transmission_type = self.params.get(comm, 2)
-        self._sync_counters[n].reset()
-        if n == 0:
-            self._srdo_timer.inhibit_s = timer.inhibit_s
-        self._wake_pdo.set()
-
-    def _apply_srdo(self) -> None:
-        """SRDO1 runs when the profile enables it and 0x13FE says the configuration is valid."""
-        self._srdo_valid = self.cfg.srdo and self.node_id <= srdo.MAX_NODE_ID and self.params.srdo_valid()
-        self._srdo_timer.inhibit_s = self._timers[0].inhibit_s
-        self._srdo_timer.event_s = self.params.get(srdo.COMM_INDEX, 2) / 1000.0
-        self._wake_pdo.set()
-
-    def _set_external(self, bit: int, active: bool) -> None:
-        bits = (self._external | bit) if active else (self._external & ~bit)
-        if bits != self._external:
-            self._external = bits
-            self.commands.set_external_fault(SOURCE, bits)
-
-    def _communication_error(self, what: str) -> None:
-        """0x1029 sub 1: what a lost heartbeat or an RPDO timeout does to the NMT state (OPERATIONAL only)."""
-        behaviour = self.params.get(ERROR_BEHAVIOUR, 1)
-        if self.state != NmtState.OPERATIONAL or behaviour == COMM_ERROR_NO_CHANGE:
-            return
-        target = NmtState.STOPPED if behaviour == COMM_ERROR_STOPPED else NmtState.PRE_OPERATIONAL
-        self._set_state(target, f"communication error: {what} (0x1029 sub 1 = {behaviour})")
-
-    # --- received frames ----------------------------------------------------------------------------
+    def _transmit(self, msg: can.Message) -> None:
+        """Put one frame on the bus (raises as python-can's send does; the node counts and logs it)."""
+        if self._bus is None:
+            raise can.CanOperationError("the bus is closed")
+        self._bus.send(msg)
 
     def _on_message(self, msg: can.Message) -> None:
-        self._counts["frames_received"] += 1
-        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or not self._running:
+        """Every node sees every frame (NMT to node 0 and SYNC reach all of them; the rest is by COB-ID)."""
+        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+            for node in self.nodes:
+                node.frame_seen()
             return
-        handler = self._routes.get(msg.arbitration_id)
-        if handler is None:
-            return
-        try:
-            handler(bytes(msg.data))
-        except Exception as err:  # a bad frame must never stop the node, nor flood the log
-            self._counts["receive_errors"] += 1
-            self._last_error = f"handling 0x{msg.arbitration_id:03X}: {err!r}"
-            self._warn(f"handler 0x{msg.arbitration_id:03X}", "canopen: handling 0x%03X failed: %r",
-                       msg.arbitration_id, err)
-            log.debug("canopen: handling 0x%03X failed", msg.arbitration_id, exc_info=True)
+        data = bytes(msg.data)
+        for node in self.nodes:
+            node.on_frame(msg.arbitration_id, data)
 
-    def _on_nmt(self, data: bytes) -> None:
-        command = nmt.parse_command(data, self.node_id)
-        if command is None:
-            self._counts["nmt_ignored"] += 1
-            return
-        self._counts["nmt_commands"] += 1
-        transition = nmt.apply(self.state, command)
-        if transition.reset != nmt.Reset.NONE:
-            self._boot(transition.reset, reason=command.name.lower())
-        else:
-            self._set_state(transition.state, reason=command.name.lower())
-
-    def _on_sdo_request(self, data: bytes) -> None:
-        if not nmt.sdo_allowed(self.state):
-            self._counts["sdo_ignored"] += 1  # CiA 301: no SDO in STOPPED, not even an abort
-            return
-        self._counts["sdo_requests"] += 1
-        errors = self.sdo.protocol_errors
-        for frame in self.sdo.on_request(data, self.clock()):
-            self._send(SDO_TX_BASE + self.node_id, frame)
-        if self.sdo.protocol_errors != errors:
-            self._counts["frames_refused"] += 1
-            self._warn("sdo", "canopen: SDO request %s refused (no transfer in progress or unknown command "
-                       "specifier): abort 0x%08X", data.hex(" "), abort.INVALID_COMMAND)
-
-    def _on_lss(self, data: bytes) -> None:
-        self._counts["lss_requests"] += 1
-        before = (self.lss.state, self.lss.pending_node_id, self.lss.bit_timing)
-        response = self.lss.on_request(data)
-        if response is not None:
-            self._send(lss.SLAVE_COB_ID, response)
-        after = (self.lss.state, self.lss.pending_node_id, self.lss.bit_timing)
-        if after[1:] != before[1:] and self.events is not None:  # what LSS configured (not mere state switches)
-            self.events.emit("parameter", source=SOURCE, key="canopen.lss", object="LSS", value=after[1],
-                             pending_node_id=after[1], bit_timing_kbit=lss.BIT_TIMINGS_KBIT.get(after[2]))
-
-    def _on_sync(self, data: bytes) -> None:
-        if len(data) > 1:
-            self._counts["frames_refused"] += 1  # CiA 301: a SYNC carries 0 bytes or a 1-byte counter
-            return
-        self._counts["sync_received"] += 1
-        if not nmt.pdo_allowed(self.state):
-            return
-        now = self.clock()
-        if self._rpdo_pending is not None:
-            pending, self._rpdo_pending = self._rpdo_pending, None
-            self.command_objects.on_rpdo(pdo.unpack(self.rpdo1, pending))
-        for n, (timer, counter) in enumerate(zip(self._timers, self._sync_counters, strict=True)):
-            if self.params.tpdo_enabled(n) and sync.is_synchronous(counter.transmission_type) \
-                    and counter.on_sync(timer.pending):
-                self._send_tpdo(n, now)
-
-    def _on_rpdo1(self, data: bytes) -> None:
-        if not nmt.pdo_allowed(self.state):
-            return
-        if len(data) < self.rpdo1.length:
-            self._counts["rpdo_errors"] += 1
-            if not self._rpdo_length_error:  # one EMCY for the error, not one per frame
-                self._rpdo_length_error = True
-                message = emcy.EmcyMessage(emcy.PDO_LENGTH_ERROR, error_register(self._telegram.fault_bits),
-                                           self._telegram.fault_bits)
-                self.history.record(message)
-                self._emcy(message)
-            return
-        self._counts["rpdo_received"] += 1
-        timeout_ms = self.params.get(RPDO1_COMM, 5)
-        self._rpdo_deadline = self.clock() + timeout_ms / 1000.0 if timeout_ms else None
-        if self._external & Fault.RPDO_TIMEOUT:
-            self._set_external(Fault.RPDO_TIMEOUT, False)  # the safety logic logs fault_cleared after its clear time
-        self._wake_watch.set()
-        if sync.is_synchronous(self.params.get(RPDO1_COMM, 2)):
-            self._rpdo_pending = data  # CiA 301: a synchronous RPDO takes effect at the next SYNC
-            return
-        self.command_objects.on_rpdo(pdo.unpack(self.rpdo1, data))
-
-    def _on_consumer_heartbeat(self, data: bytes) -> None:
-        if not heartbeat.is_heartbeat(data):
-            self._counts["frames_refused"] += 1  # a zero-length or garbage frame is no sign of life
-            return
-        if self._consumer.heard(self.clock()):
-            self._set_external(Fault.CAN_HEARTBEAT_LOST, False)
-            if self.events is not None:
-                self.events.emit("canopen_heartbeat", source=SOURCE, node_id=self._consumer.node_id,
-                                 status="restored")
-        self._wake_watch.set()
-
-    # --- what the SDO handlers use (canopen_handlers.Node) ------------------------------------------
-
-    @property
-    def telegram(self) -> Telegram:
-        """The last telegram published."""
-        return self._telegram
-
-    def rpdo_timeout_written(self, timeout_ms: int) -> None:
-        """0x1400 sub 5 was written: a new RPDO1 deadline starts now (0: none, and no RPDO_TIMEOUT)."""
-        self._rpdo_deadline = self.clock() + timeout_ms / 1000.0 if timeout_ms else None
-        if not timeout_ms:
-            self._set_external(Fault.RPDO_TIMEOUT, False)
-        self._wake_watch.set()
-
-    def change_profile(self, new: Profile) -> None:
-        """Apply a changed profile through the gateway, so the pipeline, the published profile CRC and every
-        publisher (this one too) take it. Raises SdoAbort(CANNOT_TRANSFER) with the reason when refused."""
-        try:
-            self.commands.apply_profile(new, self.name)
-        except ProfileError as err:
-            raise SdoAbort(abort.CANNOT_TRANSFER, str(err)) from None
-
-    # --- timers -------------------------------------------------------------------------------------
-
-    def _send_heartbeat(self) -> None:
-        self._send(heartbeat.heartbeat_cob_id(self.node_id), bytes([int(self.state)]))
-        self._counts["heartbeats_sent"] += 1
-
-    async def _wait(self, event: asyncio.Event, until: float | None) -> None:
-        delay = None if until is None else max(0.0, until - self.clock())
-        with suppress(TimeoutError):  # not wait_for: on 3.11 it can swallow a cancellation
-            async with asyncio.timeout(delay):
-                await event.wait()
-
-    async def _heartbeat_loop(self) -> None:
-        while True:
-            now = self.clock()
-            if self._hb.due(now):
-                if self.state != NmtState.INITIALISING:
-                    self._send_heartbeat()
-                self._hb.sent(now)
-            self._wake_hb.clear()
-            await self._wait(self._wake_hb, self._hb.next_t)
-
-    async def _pdo_loop(self) -> None:
-        while True:
-            now = self.clock()
-            self._service(now)
-            wakes: list[float] = []
-            if nmt.pdo_allowed(self.state):
-                timers = [t for n, t in enumerate(self._timers)
-                          if self.params.tpdo_enabled(n)
-                          and not sync.is_synchronous(self._sync_counters[n].transmission_type)]
-                if self._srdo_valid:
-                    timers.append(self._srdo_timer)
-                wakes += [w for w in (t.next_wake(now) for t in timers) if w is not None]
-            emcy_wake = self._emcy_out.next_wake() if nmt.emcy_allowed(self.state) else None
-            if emcy_wake is not None:
-                wakes.append(emcy_wake)
-            self._wake_pdo.clear()
-            await self._wait(self._wake_pdo, min(wakes) if wakes else None)
-
-    async def _watch_loop(self) -> None:
-        """The controller's heartbeat (0x1016) and the RPDO deadline (0x1400 sub 5)."""
-        while True:
-            now = self.clock()
-            consumer = self._consumer
-            if consumer.check(now):
-                self._set_external(Fault.CAN_HEARTBEAT_LOST, True)
-                log.warning("canopen: heartbeat of node %d lost", consumer.node_id)
-                if self.events is not None:
-                    self.events.emit("canopen_heartbeat", source=SOURCE, node_id=consumer.node_id, status="lost")
-                self._communication_error(f"heartbeat of node {consumer.node_id} lost")
-            deadline = self._rpdo_deadline
-            if deadline is not None and now > deadline and self.state == NmtState.OPERATIONAL:
-                self._rpdo_deadline = None
-                if not self._external & Fault.RPDO_TIMEOUT:
-                    self._set_external(Fault.RPDO_TIMEOUT, True)
-                    log.warning("canopen: RPDO1 not received within %d ms", self.params.get(RPDO1_COMM, 5))
-                    self._communication_error("RPDO1 timeout")
-            wakes = [w for w in (consumer.deadline() + 0.001 if consumer.enabled and not consumer.lost else None,
-                                 self._rpdo_deadline + 0.001 if self._rpdo_deadline is not None else None)
-                     if w is not None]
-            self._wake_watch.clear()
-            await self._wait(self._wake_watch, min(wakes) if wakes else None)
+    def _receive_error(self, exc: Exception) -> None:
+        for node in self.nodes:
+            node.receive_error(exc)
 

@@ -9,15 +9,13 @@ separate requests). A command goes to the gateway through `GatewayCommands`; a r
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from gateway.fieldbus import sdo_server as abort
+from gateway.fieldbus.canopen_objects import EventSink
 from gateway.fieldbus.od import FFC_REQUEST, RESET_REQUEST, TEACH, ZONE_SET
 from gateway.fieldbus.sdo_server import SdoAbort
 from gateway.view import GatewayCommands
-
-if TYPE_CHECKING:
-    from gateway.events import EventLog
 
 SOURCE = "canopen"
 TEACH_START, TEACH_CANCEL = 1, 2
@@ -26,7 +24,7 @@ TEACH_START, TEACH_CANCEL = 1, 2
 class CommandObjects:
     """What the controller last wrote to each command object, per path, and what it asked of the gateway."""
 
-    def __init__(self, commands: GatewayCommands, events: EventLog | None,
+    def __init__(self, commands: GatewayCommands, events: EventSink | None,
                  zone_set_count: Callable[[], int]) -> None:
         self.commands = commands
         self.events = events

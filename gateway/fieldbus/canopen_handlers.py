@@ -16,9 +16,13 @@ from typing import TYPE_CHECKING, Protocol
 from gateway.fieldbus import canopen_thresholds as thresholds
 from gateway.fieldbus import pdo, srdo, stored_params
 from gateway.fieldbus import sdo_server as abort
-from gateway.fieldbus.canopen_objects import ObjectTable, Reader, Value, Writer
+from gateway.fieldbus.canopen_cell import CellObjects, camera_value
+from gateway.fieldbus.canopen_objects import EventSink, ObjectTable, Reader, Value, Writer
 from gateway.fieldbus.nmt import NmtState
 from gateway.fieldbus.od import (
+    CAMERA_BASE,
+    CAMERAS,
+    CELL,
     CHECK,
     COMMANDS,
     CONSUMER_HEARTBEAT,
@@ -35,6 +39,7 @@ from gateway.fieldbus.od import (
     TPDO_COMM,
     TPDO_MAP,
     ZONE_NAMES,
+    ZONE_ROLES,
     ZONE_SET,
 )
 from gateway.fieldbus.sdo_server import SdoAbort
@@ -42,13 +47,13 @@ from gateway.fieldbus.sdo_server import SdoAbort
 if TYPE_CHECKING:
     from canopen import objectdictionary
 
-    from gateway.events import EventLog
     from gateway.fieldbus.canopen_commands import CommandObjects
     from gateway.fieldbus.canopen_params import CommParams
     from gateway.fieldbus.emcy import ErrorHistory
     from gateway.fieldbus.stored_params import StoredParameters
     from gateway.profile import CanopenConfig, Profile
     from gateway.telegram import Telegram
+    from gateway.view import GatewayView
 
 SOURCE = "canopen"
 
@@ -62,12 +67,15 @@ class Node(Protocol):
     cfg: CanopenConfig
     serial: int
     node_id: int
-    events: EventLog | None
+    events: EventSink | None
     history: ErrorHistory
     stored: StoredParameters
     params: CommParams
     command_objects: CommandObjects
     tpdos: tuple[pdo.PdoMap, ...]
+    cell: CellObjects  # what it serves about its cell (canopen_cell)
+    several: bool  # one of several local nodes: the thresholds are the cell's, read-only
+    view: GatewayView | None  # the cameras' stream health (None: no cameras to show, e.g. a test)
 
     @property
     def telegram(self) -> Telegram: ...
@@ -93,8 +101,11 @@ def object_table(node: Node) -> ObjectTable:
         ZONE_SET: lambda sub: node.telegram.active_zone_set & 0xFF,
         **{index: partial(read_command, node, index) for index in (RESET_REQUEST, FFC_REQUEST, TEACH)},
         srdo.COMM_INDEX: lambda sub: (srdo.DIRECTION_TRANSMIT if node.cfg.srdo else 0) if sub == 1 else None,
-        ZONE_NAMES: partial(zone_name, node),
-        THRESHOLDS: lambda sub: thresholds.threshold_value(node.profile, sub),
+        ZONE_NAMES: lambda sub: node.cell.zone_name(node.telegram.active_zone_set, sub) if sub else None,
+        ZONE_ROLES: lambda sub: node.cell.zone_role(node.telegram.active_zone_set, sub) if sub else None,
+        THRESHOLDS: partial(read_threshold, node),
+        CELL: lambda sub: node.cell.record(sub) if sub else None,
+        **{index: partial(read_camera, node, index - CAMERA_BASE) for index in CAMERAS},
     }
     writers: dict[int, Writer] = {
         ERROR_HISTORY: partial(write_history, node),
@@ -134,13 +145,18 @@ def read_command(node: Node, index: int, subindex: int) -> int:
     return node.command_objects.value(index)
 
 
-def zone_name(node: Node, subindex: int) -> str | None:
+def read_threshold(node: Node, subindex: int) -> int | None:
+    """0x2040: the profile's values; with several cells, the values as the node's cell applies them."""
+    if node.several:
+        return node.cell.threshold(subindex)
+    return thresholds.threshold_value(node.profile, subindex)
+
+
+def read_camera(node: Node, camera: int, subindex: int) -> Value | None:
+    """0x2100 + camera: that camera's stream health, asked of the gateway now (cheap: no pixels)."""
     if subindex == 0:
         return None
-    sets = node.profile.zone_set_list()
-    active = node.telegram.active_zone_set
-    zones = sets[active].zones if 0 <= active < len(sets) else []
-    return zones[subindex - 1].name if subindex <= len(zones) else ""
+    return camera_value(node.view.camera_health() if node.view is not None else (), camera, subindex)
 
 
 # --- writers ---------------------------------------------------------------------------------------------
@@ -263,6 +279,8 @@ def write_restore(node: Node, subindex: int, value: int) -> None:
 
 def write_threshold(node: Node, subindex: int, value: int) -> None:
     """Guarded write: PRE-OPERATIONAL only, the profile schema validates it, the gateway applies it."""
+    if node.several:  # the top-level keys are not what a cell applies: the profile sets them per cell/camera
+        raise SdoAbort(abort.CANNOT_TRANSFER, "with several cells the thresholds are set in the profile")
     if node.state != NmtState.PRE_OPERATIONAL:
         raise SdoAbort(abort.DEVICE_STATE)
     node.change_profile(thresholds.with_threshold(node.profile, subindex, value))

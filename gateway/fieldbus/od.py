@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gateway import __version__
+from gateway.cells import MAX_CAMERAS  # the one definition
 from gateway.config import MAX_ZONES  # the one definition
 
 BOOLEAN, UNSIGNED8, UNSIGNED16, UNSIGNED32, VISIBLE_STRING = 0x1, 0x5, 0x6, 0x7, 0x9
@@ -23,11 +24,11 @@ TYPE_NAMES = {BOOLEAN: "BOOLEAN", UNSIGNED8: "UNSIGNED8", UNSIGNED16: "UNSIGNED1
 
 VENDOR_ID = 0x00000000  # no CiA vendor ID assigned
 PRODUCT_CODE = 0x00003501
-REVISION = 0x00020000  # major.minor of the object dictionary (high/low word)
+REVISION = 0x00020001  # major.minor of the object dictionary (high/low word)
 MAX_FENCES = 16
 HISTORY_DEPTH = 8
 # when the file was last changed by hand: the drift test regenerates, so this moves only with OBJECTS
-MODIFIED = ("12-15-2026", "05:00PM")
+MODIFIED = ("12-22-2026", "05:00AM")
 
 
 @dataclass(frozen=True)
@@ -119,6 +120,29 @@ def _entry(index: int, sub: int, bits: int) -> int:
     return (index << 16) | (sub << 8) | bits
 
 
+# 0x2023: the role of a zone as a number (0 = no such zone)
+ZONE_ROLE_CODES = {"protective": 1, "warning": 2, "monitor": 3}
+# 0x2050 (the node's cell) and 0x2100 + j (camera j): sub-index -> what it holds (gateway.fieldbus.canopen_cell)
+CELL_SUBS = {1: "index", 2: "name", 3: "cells", 4: "cameras", 5: "camera_mask", 6: "restart", 7: "clear_time",
+             8: "fault_clear", 9: "switch_time", 10: "plc_watchdog", 11: "modbus_unit_id"}
+CAMERA_SUBS = {1: "name", 2: "fps", 3: "frame_age", 4: "fault_bits", 5: "frames", 6: "dropped", 7: "ready"}
+CAMERA_BASE = 0x2100
+
+
+def _camera_record(j: int) -> Obj:
+    return compound(CAMERA_BASE + j, f"Camera {j}", "RECORD", {
+        1: Var("Name", VISIBLE_STRING, "ro", "", doc=f"camera {j} of the profile's cameras ('' = none)"),
+        2: Var("Frame rate", UNSIGNED16, "ro", 0, doc="frames per second processed, in 0.01 Hz"),
+        3: Var("Frame age", UNSIGNED16, "ro", 0, doc="ms since its last frame was captured, saturating at 65535"),
+        4: Var("Fault bits", UNSIGNED16, "ro", 0,
+               doc="the camera's own faults (NO_FRAME, FROZEN_STREAM, CAMERA_LOST, ...), as in the fault table"),
+        5: Var("Frames", UNSIGNED32, "ro", 0, doc="frames processed since start"),
+        6: Var("Dropped", UNSIGNED32, "ro", 0, doc="frames the loop never took (the newest won)"),
+        7: Var("Ready", UNSIGNED8, "ro", 0, doc="1 = its detector has warmed up"),
+    }, doc=f"stream health of camera {j}, the same on every node (read when asked; not PDO-mappable)",
+        area="manufacturer", count_name="Highest sub-index supported")
+
+
 STORE_SUBS = {1: "all parameters", 2: "communication parameters (0x1000-0x1FFF)",
               3: "application parameters (0x2000-0x9FFF)"}
 
@@ -169,7 +193,8 @@ OBJECTS: tuple[Obj, ...] = (
         2: Var("Product code", UNSIGNED32, "ro", PRODUCT_CODE, doc="thermal gateway, Lepton 3.5"),
         3: Var("Revision number", UNSIGNED32, "ro", REVISION, doc="major.minor of the object dictionary (high/low word)"),
         4: Var("Serial number", UNSIGNED32, "ro", 0,
-               doc="from the machine (CRC-32 of /etc/machine-id) or canopen.serial_number; the LSS address uses it"),
+               doc="from the machine (CRC-32 of /etc/machine-id) or canopen.serial_number, + the cell index "
+                   "(cell 0's node has it unchanged); the LSS address uses it"),
     }, area="mandatory", count_name="Number of entries"),
     compound(0x1029, "Error behaviour", "ARRAY",
              {1: Var("Communication error", UNSIGNED8, "rw", 0,
@@ -253,8 +278,13 @@ OBJECTS: tuple[Obj, ...] = (
               for i in range(MAX_ZONES)}, area="manufacturer", count_name="Number of zones"),
     compound(0x2022, "Zone names", "ARRAY",
              {i + 1: Var(f"Zone {i} name", VISIBLE_STRING, "ro", "",
-                         doc=f"name of zone {i} in the active zone set (empty: no such zone)")
+                         doc=f"name of zone {i} in the cell's active zone set (empty: no such zone)")
               for i in range(MAX_ZONES)}, area="manufacturer", count_name="Number of zones"),
+    compound(0x2023, "Zone roles", "ARRAY",
+             {i + 1: Var(f"Zone {i} role", UNSIGNED8, "ro", 0,
+                         doc=f"role of zone {i} in the active zone set: 1 protective, 2 warning, 3 monitor, "
+                             "0 no such zone") for i in range(MAX_ZONES)},
+             area="manufacturer", count_name="Number of zones"),
     compound(0x2030, "Fence counts", "ARRAY",
              {2 * i + 1 + k: Var(f"Fence {i} {'out' if k else 'in'}", UNSIGNED16, "ro", 0, True,
                                  f"crossings of fence {i} {'out' if k else 'in'} since start, saturating at 65535 "
@@ -264,13 +294,31 @@ OBJECTS: tuple[Obj, ...] = (
              count_name="Number of counts"),
     compound(0x2040, "Thresholds", "RECORD", {
         1: Var("Clear time", UNSIGNED16, "rw", 1000,
-               doc="ms a zone must be clear before release (safety.clear_time_s); write only in PRE-OPERATIONAL"),
+               doc="ms a zone must be clear before release (safety.clear_time_s; the cell's); write only in "
+                   "PRE-OPERATIONAL, and only with one cell"),
         2: Var("Frame timeout", UNSIGNED16, "rw", 500,
-               doc="ms without a frame before fault NO_FRAME (safety.frame_timeout_s); write only in PRE-OPERATIONAL"),
+               doc="ms without a frame before fault NO_FRAME (safety.frame_timeout_s; the longest of the cell's "
+                   "cameras'); write only in PRE-OPERATIONAL, and only with one cell"),
         3: Var("Minimum margin", UNSIGNED16, "rw", 800,
-               doc="mK above background for foreground (detector.presence.min_margin_k); write only in "
-                   "PRE-OPERATIONAL"),
+               doc="mK above background for foreground (detector.presence.min_margin_k; the smallest of the cell's "
+                   "cameras'); write only in PRE-OPERATIONAL, and only with one cell"),
     }, area="manufacturer"),
+    compound(0x2050, "Cell", "RECORD", {
+        1: Var("Cell index", UNSIGNED8, "ro", 0, doc="this node's cell in the profile's cells (0 = the first)"),
+        2: Var("Cell name", VISIBLE_STRING, "ro", "", doc="its name (cells[i].name; 'cell' in a one-camera profile)"),
+        3: Var("Number of cells", UNSIGNED8, "ro", 1, doc="cells of the gateway: one local node each"),
+        4: Var("Number of cameras", UNSIGNED8, "ro", 1, doc="cameras of the gateway (0x2100 + j, j < this)"),
+        5: Var("Cameras of the cell", UNSIGNED16, "ro", 0,
+               doc="bit j = camera j covers this cell (a fault of camera j STOPs it)"),
+        6: Var("Restart mode", UNSIGNED8, "ro", 1, doc="0 = auto, 1 = manual (the cell's restart)"),
+        7: Var("Clear time", UNSIGNED16, "ro", 1000, doc="ms a zone must be clear before release (the cell's)"),
+        8: Var("Fault clear time", UNSIGNED16, "ro", 1000, doc="ms a fault condition must be gone before it clears"),
+        9: Var("Switch time", UNSIGNED16, "ro", 1000,
+               doc="ms the more restrictive layout applies after a zone-set switch"),
+        10: Var("PLC watchdog", UNSIGNED16, "ro", 0, doc="ms of the PLC life-sign watchdog, 0 = off"),
+        11: Var("Modbus unit id", UNSIGNED8, "ro", 1, doc="the Modbus unit id of the same cell"),
+    }, doc="the cell this node is the node of (read-only; the profile sets it)", area="manufacturer"),
+    *(_camera_record(j) for j in range(MAX_CAMERAS)),
 )
 
 OBJECT_BY_INDEX: dict[int, Obj] = {o.index: o for o in OBJECTS}
@@ -294,8 +342,10 @@ STATE, ZONE_CLEAR, FAULTS, COUNTER, CHECK, PEOPLE, FLAGS = 0x2000, 0x2001, 0x200
 FRAME_AGE, PROCESSING, PROFILE_CRC, TEACH_CRC = 0x2007, 0x2008, 0x2009, 0x200A
 RESET_REQUEST, ZONE_SET, FFC_REQUEST, TEACH = 0x2010, 0x2011, 0x2012, 0x2013
 COMMANDS = (RESET_REQUEST, ZONE_SET, FFC_REQUEST, TEACH)
-ZONE_PEOPLE, ZONE_STATES, ZONE_NAMES, FENCE_COUNTS = 0x2020, 0x2021, 0x2022, 0x2030
+ZONE_PEOPLE, ZONE_STATES, ZONE_NAMES, ZONE_ROLES, FENCE_COUNTS = 0x2020, 0x2021, 0x2022, 0x2023, 0x2030
 THRESHOLDS = 0x2040
+CELL = 0x2050
+CAMERAS = range(CAMERA_BASE, CAMERA_BASE + MAX_CAMERAS)
 COMMUNICATION_AREA = range(0x1000, 0x2000)
 
 

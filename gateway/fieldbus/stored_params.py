@@ -21,6 +21,12 @@ SAVE_SIGNATURE = 0x65766173  # "save", little-endian ASCII, as CiA 301 prescribe
 LOAD_SIGNATURE = 0x64616F6C  # "load"
 FILE_NAME = "canopen-stored.json"
 
+
+def file_name(cell: str | None) -> str:
+    """The stored file of a node: canopen-stored.json for the one node of a one-cell gateway, else
+    canopen-stored.<cell name>.json (cell names are [A-Za-z0-9_.-]: safe in a file name)."""
+    return FILE_NAME if cell is None else f"canopen-stored.{cell}.json"
+
 ALL, COMMUNICATION, APPLICATION = 1, 2, 3
 
 
@@ -48,11 +54,11 @@ class StoredParameters:
     error: str = ""
 
     @classmethod
-    def load(cls, data_dir: str | Path | None) -> StoredParameters:
+    def load(cls, data_dir: str | Path | None, file_name: str = FILE_NAME) -> StoredParameters:
         """The stored file under `data_dir` (None: nothing is stored, store answers 'cannot transfer')."""
         if data_dir is None:
             return cls(None)
-        path = Path(data_dir) / FILE_NAME
+        path = Path(data_dir) / file_name
         store = cls(path)
         try:
             raw = json.loads(path.read_text(encoding="utf-8"))
