@@ -12,6 +12,8 @@ import ipaddress
 import json
 import re
 import zlib
+from collections.abc import Sequence
+from copy import copy
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
@@ -126,6 +128,9 @@ class ZoneConfig(Section):
         return [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
 
 
+QUADRANT_NAMES = ("q0", "q1", "q2", "q3")  # preset quadrants: row-major, all protective (gateway.zones places them)
+
+
 class ZoneSetConfig(Section):
     """A named layout of zones, selectable at run time (Modbus holding register 1, CANopen RPDO1)."""
 
@@ -143,12 +148,18 @@ class ZoneSetConfig(Section):
     @model_validator(mode="after")
     def _preset_fits(self) -> ZoneSetConfig:
         if self.preset == "quadrants":  # q0..q3 come first, then `zones`
-            if len(self.zones) > MAX_ZONES - 4:
-                raise ValueError(f"zones: at most {MAX_ZONES - 4} zones besides the 4 of preset quadrants")
+            if len(self.zones) > MAX_ZONES - len(QUADRANT_NAMES):
+                raise ValueError(f"zones: at most {MAX_ZONES - len(QUADRANT_NAMES)} zones besides the "
+                                 f"{len(QUADRANT_NAMES)} of preset quadrants")
             for i, z in enumerate(self.zones):
-                if z.name in ("q0", "q1", "q2", "q3"):
+                if z.name in QUADRANT_NAMES:
                     raise ValueError(f"zones[{i}].name: {z.name!r} is taken by preset quadrants")
         return self
+
+    def roles(self) -> dict[str, str]:
+        """Zone name -> role in index order: a preset's zones first (all protective), then `zones`."""
+        preset = dict.fromkeys(QUADRANT_NAMES, "protective") if self.preset == "quadrants" else {}
+        return {**preset, **{z.name: z.role for z in self.zones}}
 
 
 class FenceConfig(Section):
@@ -373,6 +384,254 @@ class MountingConfig(Section):
     hfov_deg: float = Field(57.0, gt=10, lt=170)  # Lepton 3.5: 57 degrees horizontal
     vfov_deg: float | None = Field(None, gt=5, lt=170)  # None = hfov_deg * H / W
 
+# --- several cameras and cells (docs/cells.md) ---------------------------------------------------------
+
+MAX_CAMERAS = 16
+MAX_CELLS = 16
+MODBUS_UNIT_IDS = (1, 247)  # Modbus unit ids a cell may answer on (0 and 255 are broadcast / "any")
+CANOPEN_NODE_IDS = (1, 127)
+FIRST_CANOPEN_NODE_ID = 0x20  # today's canopen.node_id default: cell i defaults to 0x20 + i
+NAME_PATTERN = r"^[A-Za-z0-9_.-]+$"  # camera and cell names label /metrics, MQTT topics and recording folders
+
+# The top-level keys a profile with `cameras:` must not give (each camera has its own).
+ONE_CAMERA_KEYS = ("source", "detector", "mounting", "zones", "zone_sets", "masks", "fences")
+# `safety` keys that a profile with cameras and cells gives per camera or per cell (key -> the list that has it)
+MULTI_SAFETY_KEYS = {"frame_timeout_s": "cameras", "restart": "cells", "clear_time_s": "cells"}
+# `safety` keys about one image stream: a camera may override each (None = the profile's `safety:`)
+STREAM_HEALTH_KEYS = ("ffc_stop", "frozen_frames", "min_valid_c", "max_valid_c", "tamper_uniform_k",
+                      "tamper_shift_k", "expected_shape")
+# `safety` timings a cell may override (None = the profile's `safety:`)
+CELL_TIMING_KEYS = ("fault_clear_s", "switch_time_s", "plc_watchdog_s")
+
+
+def _like(model: type[Section], name: str) -> Any:
+    """The field `name` declared exactly as `model` declares it (its default and bounds stay in one place)."""
+    return copy(model.model_fields[name])
+
+
+def _override(model: type[Section], name: str) -> Any:
+    """The field `name` of `model` with its bounds, but optional: None = the value of that section."""
+    field = copy(model.model_fields[name])
+    field.default = None
+    field.default_factory = None
+    return field
+
+
+def _zone_set_list(zones: list[ZoneConfig], zone_sets: list[ZoneSetConfig],
+                   masks: list[list[Point]]) -> list[ZoneSetConfig]:
+    """Zone sets in index order: set 0 is `zones` (with `masks`), named 'default', then `zone_sets`."""
+    sets = []
+    if zones or not zone_sets:
+        sets.append(ZoneSetConfig(name="default", zones=zones, masks=masks))
+    sets.extend(zone_sets)
+    return sets
+
+
+def _check_zone_keys(zones: list[ZoneConfig], zone_sets: list[ZoneSetConfig], masks: list[list[Point]],
+                     fences: list[FenceConfig]) -> None:
+    """The rules of `zones`, `zone_sets`, `masks` and `fences` together (a profile's or a camera's)."""
+    if masks and not zones and zone_sets:
+        raise ValueError("masks: the top-level masks belong to the top-level zones (set 0), and there are "
+                         "none; give them as zone_sets[0].masks")
+    _check_unique([z.name for z in zones], "zones")
+    _check_unique([s.name for s in zone_sets], "zone_sets")
+    _check_unique([f.name for f in fences], "fences")
+    for i, s in enumerate(zone_sets):
+        _check_unique([z.name for z in s.zones], f"zone_sets[{i}].zones")
+
+
+class CameraConfig(Section):
+    """One camera: its source, detector, the zones drawn on its image, its frame timeout and stream checks."""
+
+    name: str = Field(min_length=1, max_length=32, pattern=NAME_PATTERN)
+    source: SourceConfig = Field(default_factory=SourceConfig)
+    detector: DetectorConfig = Field(default_factory=DetectorConfig)
+    mounting: MountingConfig | None = None
+    # the zones on this camera's image, as a one-camera profile gives them: `zones` (with `masks`) is its set 0,
+    # `zone_sets` follow; a cell zone names a camera's zone set by name or by index
+    zones: list[ZoneConfig] = Field(default_factory=list, max_length=MAX_ZONES)
+    zone_sets: list[ZoneSetConfig] = Field(default_factory=list, max_length=16)
+    masks: list[list[Point]] = Field(default_factory=list, max_length=32)  # blanked while its set 0 is active
+    fences: list[FenceConfig] = Field(default_factory=list, max_length=16)
+    frame_timeout_s: float = _like(SafetyConfig, "frame_timeout_s")
+    # stream health of this camera (gateway.stream_health); None = the profile's `safety:` value
+    ffc_stop: bool | None = None
+    frozen_frames: int | None = _override(SafetyConfig, "frozen_frames")
+    min_valid_c: float | None = _override(SafetyConfig, "min_valid_c")
+    max_valid_c: float | None = _override(SafetyConfig, "max_valid_c")
+    tamper_uniform_k: float | None = _override(SafetyConfig, "tamper_uniform_k")
+    tamper_shift_k: float | None = _override(SafetyConfig, "tamper_shift_k")
+    expected_shape: tuple[Annotated[int, Field(ge=2, le=4096)], Annotated[int, Field(ge=2, le=4096)]] | None = None
+
+    @field_validator("masks")
+    @classmethod
+    def _mask_points(cls, v: list[list[Point]]) -> list[list[Point]]:
+        return check_polygons(v)
+
+    @model_validator(mode="after")
+    def _zones(self) -> CameraConfig:
+        if not self.zones and not self.zone_sets:
+            raise ValueError("zones: a camera needs zones (or zone_sets): what it watches for its cells")
+        _check_zone_keys(self.zones, self.zone_sets, self.masks, self.fences)
+        return self
+
+    def zone_set_list(self) -> list[ZoneSetConfig]:
+        """Its zone sets in index order: set 0 is `zones` (when given), then `zone_sets` (Profile's rule)."""
+        return _zone_set_list(self.zones, self.zone_sets, self.masks)
+
+    def zone_names(self, set_index: int) -> tuple[str, ...]:
+        """The zone names of one of its sets in index order (a preset's zones included)."""
+        return tuple(self.zone_set_list()[set_index].roles())
+
+    def zone_roles(self, set_index: int) -> dict[str, str]:
+        return self.zone_set_list()[set_index].roles()
+
+    def set_index(self, name: str) -> int | None:
+        return next((i for i, s in enumerate(self.zone_set_list()) if s.name == name), None)
+
+    def safety(self, base: SafetyConfig) -> SafetyConfig:
+        """`base` with this camera's frame timeout and stream-health overrides (ValueError naming the key)."""
+        update: dict[str, Any] = {"frame_timeout_s": self.frame_timeout_s}
+        update.update({k: getattr(self, k) for k in STREAM_HEALTH_KEYS if getattr(self, k) is not None})
+        low, high = update.get("min_valid_c", base.min_valid_c), update.get("max_valid_c", base.max_valid_c)
+        if low >= high:
+            key = "min_valid_c" if self.min_valid_c is not None else "max_valid_c"
+            raise ValueError(f"{key}: min_valid_c must be below max_valid_c ({low:g} >= {high:g}; "
+                             "a key left out is the profile's safety value)")
+        return base.model_copy(update=update)
+
+
+class ZoneRefConfig(Section):
+    """One camera zone a cell zone is made of: which camera, which of its zones (and of which of its sets)."""
+
+    camera: str = Field(min_length=1, max_length=32)
+    zone: str = Field(min_length=1, max_length=32)
+    zone_set: str | None = None  # the camera's zone set by name; None = the set at the cell set's index
+
+
+class CellZoneConfig(Section):
+    """A zone of a cell: the camera zones it is made of (all of one role, which becomes its role)."""
+
+    name: str = Field(min_length=1, max_length=32)
+    cameras: list[ZoneRefConfig] = Field(min_length=1, max_length=MAX_CAMERAS)
+    # true: the cameras watch the same floor, so the zone is unknown only when ALL of them are faulted
+    redundant: bool = False
+
+
+class CellZoneSetConfig(Section):
+    """A named layout of cell zones, selected at run time like today's zone sets."""
+
+    name: str = Field(min_length=1, max_length=32)
+    zones: list[CellZoneConfig] = Field(min_length=1, max_length=MAX_ZONES)
+
+
+class CellConfig(Section):
+    """One cell: a safety state machine with its zone sets, its timings and its fieldbus addresses."""
+
+    name: str = Field(min_length=1, max_length=32, pattern=NAME_PATTERN)
+    restart: Literal["auto", "manual"] = _like(SafetyConfig, "restart")
+    clear_time_s: float = _like(SafetyConfig, "clear_time_s")
+    # the cell's other timings; None = the profile's `safety:` value
+    fault_clear_s: float | None = _override(SafetyConfig, "fault_clear_s")
+    switch_time_s: float | None = _override(SafetyConfig, "switch_time_s")
+    plc_watchdog_s: float | None = _override(SafetyConfig, "plc_watchdog_s")
+    zone_sets: list[CellZoneSetConfig] = Field(min_length=1, max_length=16)
+    # None = 1, 2, ... in profile order; unique (a default counts)
+    modbus_unit_id: int | None = Field(None, ge=MODBUS_UNIT_IDS[0], le=MODBUS_UNIT_IDS[1])
+    # None = 0x20, 0x21, ... in profile order; unique (a default counts)
+    canopen_node_id: int | None = Field(None, ge=CANOPEN_NODE_IDS[0], le=CANOPEN_NODE_IDS[1])
+
+    def safety(self, base: SafetyConfig) -> SafetyConfig:
+        """The SafetyConfig of this cell's state machine: `base` with the cell's restart, clear time and the
+        timings it overrides."""
+        update: dict[str, Any] = {"restart": self.restart, "clear_time_s": self.clear_time_s}
+        update.update({k: getattr(self, k) for k in CELL_TIMING_KEYS if getattr(self, k) is not None})
+        return base.model_copy(update=update)
+
+
+ResolvedRef = tuple[str, int, str]  # a camera zone: camera name, index of its zone set, zone name
+
+
+def resolve_cell_zone(cameras: Sequence[CameraConfig], zone: CellZoneConfig, cell_set: int,
+                      where: str) -> tuple[str, tuple[ResolvedRef, ...]]:
+    """The role and the camera zones of a cell zone in cell set `cell_set` (ValueError naming `where`...)."""
+    by_name = {c.name: c for c in cameras}
+    sources: list[ResolvedRef] = []
+    roles: dict[str, str] = {}
+    for ri, ref in enumerate(zone.cameras):
+        at = f"{where}.cameras[{ri}]"
+        cam = by_name.get(ref.camera)
+        if cam is None:
+            raise ValueError(f"{at}.camera: no camera {ref.camera!r}; cameras: {', '.join(by_name)}")
+        sets = cam.zone_set_list()
+        if ref.zone_set is None:
+            set_index: int | None = cell_set
+            if cell_set >= len(sets):
+                raise ValueError(f"{at}.zone_set: camera {cam.name!r} has no zone set {cell_set} "
+                                 f"(it has {len(sets)}); name one")
+        else:
+            set_index = next((i for i, s in enumerate(sets) if s.name == ref.zone_set), None)
+            if set_index is None:
+                raise ValueError(f"{at}.zone_set: camera {cam.name!r} has no zone set {ref.zone_set!r}; "
+                                 f"its sets: {', '.join(s.name for s in sets)}")
+        assert set_index is not None  # for the type checker: both branches set it or raised
+        cam_roles = sets[set_index].roles()
+        if ref.zone not in cam_roles:
+            raise ValueError(f"{at}.zone: camera {cam.name!r}, zone set {sets[set_index].name!r} has no zone "
+                             f"{ref.zone!r}; its zones: {', '.join(cam_roles) or '(none)'}")
+        source = (cam.name, set_index, ref.zone)
+        if source in sources:
+            raise ValueError(f"{at}: camera {cam.name!r} zone {ref.zone!r} is listed twice")
+        sources.append(source)
+        roles[f"{cam.name}/{ref.zone}"] = cam_roles[ref.zone]
+    if len(set(roles.values())) > 1:
+        listed = ", ".join(f"{k} is {v}" for k, v in roles.items())
+        raise ValueError(f"{where}.cameras: a cell zone is made of zones of one role; here {listed}")
+    return next(iter(roles.values())), tuple(sources)
+
+
+def cell_ids(cells: Sequence[CellConfig]) -> list[tuple[int, int]]:
+    """(Modbus unit id, CANopen node id) of each cell, defaults filled in (1, 2, ...; 0x20, 0x21, ...);
+    ValueError naming the key when one is outside its range or used twice (a default counts)."""
+    units = _unique_ids([c.modbus_unit_id for c in cells], "modbus_unit_id", MODBUS_UNIT_IDS, 1)
+    nodes = _unique_ids([c.canopen_node_id for c in cells], "canopen_node_id", CANOPEN_NODE_IDS,
+                        FIRST_CANOPEN_NODE_ID)
+    return list(zip(units, nodes, strict=True))
+
+
+def _unique_ids(ids: Sequence[int | None], key: str, bounds: tuple[int, int], first: int) -> list[int]:
+    lo, hi = bounds
+    used: dict[int, int] = {}
+    for i, given in enumerate(ids):
+        value = given if given is not None else first + i
+        how = "" if given is not None else " (the default for this position)"
+        if not lo <= value <= hi:
+            raise ValueError(f"cells[{i}].{key}: {value}{how} is outside {lo}..{hi}")
+        if value in used:
+            raise ValueError(f"cells[{i}].{key}: {value}{how} is already used by cells[{used[value]}]; "
+                             "each cell needs its own")
+        used[value] = i
+    return list(used)
+
+
+def check_cameras_and_cells(cameras: Sequence[CameraConfig], cells: Sequence[CellConfig]) -> None:
+    """`cameras:` and `cells:` checked against each other (ValueError naming the key path): unique names,
+    unit and node ids, every reference resolved, one role per cell zone, every camera used by a cell."""
+    _check_unique([c.name for c in cameras], "cameras")
+    _check_unique([c.name for c in cells], "cells")
+    cell_ids(cells)
+    used: set[str] = set()
+    for ci, cell in enumerate(cells):
+        for si, zone_set in enumerate(cell.zone_sets):
+            _check_unique([z.name for z in zone_set.zones], f"cells[{ci}].zone_sets[{si}].zones")
+            for zi, zone in enumerate(zone_set.zones):
+                _, sources = resolve_cell_zone(cameras, zone, si, f"cells[{ci}].zone_sets[{si}].zones[{zi}]")
+                used.update(s[0] for s in sources)
+    for i, camera in enumerate(cameras):
+        if camera.name not in used:
+            raise ValueError(f"cameras[{i}].name: camera {camera.name!r} is in no cell's zones: its faults would "
+                             "stop nothing; use it in a cell zone (cells[].zone_sets[].zones[].cameras) or remove it")
+
 
 class Profile(Section):
     """A whole deployment: source, detector, zones, safety, Modbus, CANopen, web, logging."""
@@ -395,6 +654,9 @@ class Profile(Section):
     opcua: OpcuaConfig = Field(default_factory=OpcuaConfig)
     mqtt: MqttConfig = Field(default_factory=MqttConfig)
     logging: LoggingConfig = Field(default_factory=LoggingConfig)
+    # several cameras and cells (docs/cells.md): both or neither; with them, the one-camera keys are refused
+    cameras: list[CameraConfig] = Field(default_factory=list, max_length=MAX_CAMERAS)
+    cells: list[CellConfig] = Field(default_factory=list, max_length=MAX_CELLS)
 
     @field_validator("masks")
     @classmethod
@@ -403,27 +665,53 @@ class Profile(Section):
 
     @model_validator(mode="after")
     def _unique_names(self) -> Profile:
-        if self.masks and not self.zones and self.zone_sets:
-            raise ValueError("masks: the top-level masks belong to the top-level zones (set 0), and there are "
-                             "none; give them as zone_sets[0].masks")
-        _check_unique([z.name for z in self.zones], "zones")
-        _check_unique([s.name for s in self.zone_sets], "zone_sets")
-        _check_unique([f.name for f in self.fences], "fences")
-        for i, s in enumerate(self.zone_sets):
-            _check_unique([z.name for z in s.zones], f"zone_sets[{i}].zones")
+        _check_zone_keys(self.zones, self.zone_sets, self.masks, self.fences)
+        if self.cameras or self.cells:
+            self._check_cameras_and_cells()
         return self
+
+    def _check_cameras_and_cells(self) -> None:
+        if not self.cameras:
+            raise ValueError("cameras: a profile with cells: needs cameras: too (the cameras its cell zones "
+                             "are made of)")
+        if not self.cells:
+            raise ValueError("cells: a profile with cameras: needs cells: too (which cell each camera's zones "
+                             "protect); docs/profile.md")
+        for key in ONE_CAMERA_KEYS:
+            if key in self.model_fields_set:
+                raise ValueError(f"{key}: a profile with cameras: gives each camera its own {key} "
+                                 f"(cameras[].{key}); remove the top-level {key}")
+        for key, owner in MULTI_SAFETY_KEYS.items():
+            if key in self.safety.model_fields_set:
+                raise ValueError(f"safety.{key}: in a profile with cameras: and cells: each {owner[:-1]} has "
+                                 f"its own ({owner}[].{key}); remove it from safety")
+        check_cameras_and_cells(self.cameras, self.cells)
+        for i, camera in enumerate(self.cameras):
+            try:
+                camera.safety(self.safety)
+            except ValueError as err:
+                raise ValueError(f"cameras[{i}].{err}") from None
+
+    @property
+    def multi_camera(self) -> bool:
+        """True for a profile with `cameras:` and `cells:` (docs/cells.md); False for today's one camera."""
+        return bool(self.cameras)
 
     def zone_set_list(self) -> list[ZoneSetConfig]:
         """All zone sets in index order: set 0 is the top-level `zones`, then `zone_sets`."""
-        sets = []
-        if self.zones or not self.zone_sets:
-            sets.append(ZoneSetConfig(name="default", zones=self.zones, masks=self.masks))
-        sets.extend(self.zone_sets)
-        return sets
+        return _zone_set_list(self.zones, self.zone_sets, self.masks)
 
     def resolved(self) -> dict[str, Any]:
-        """The whole configuration with defaults filled in, as plain data."""
-        return self.model_dump(mode="json")
+        """The whole configuration with defaults filled in, as plain data.
+
+        Only the keys that apply: a one-camera profile leaves out the empty `cameras` and `cells` (so its CRC
+        is the one it had before they existed); a profile with cameras leaves out the one-camera keys and the
+        `safety` keys each camera or cell has its own of."""
+        if not self.multi_camera:
+            return self.model_dump(mode="json", exclude={"cameras", "cells"})
+        exclude: dict[str, Any] = dict.fromkeys(ONE_CAMERA_KEYS, True)
+        exclude["safety"] = set(MULTI_SAFETY_KEYS)
+        return self.model_dump(mode="json", exclude=exclude)
 
     def crc32(self) -> int:
         """CRC-32 of the resolved configuration (canonical JSON), as published in registers 8-9."""
@@ -449,9 +737,13 @@ def profile_schema() -> type[Profile]:
     schema = _SCHEMAS.get(key)
     if schema is None:
         detector, source = detector_sections(), source_sections()
+        plugins: dict[str, Any] = {"detector": (detector, Field(default_factory=detector)),
+                                   "source": (source, Field(default_factory=source))}
+        camera = create_model("CameraConfig", __base__=CameraConfig, __module__=__name__,
+                              __doc__=CameraConfig.__doc__, **plugins)
         schema = create_model("Profile", __base__=Profile, __module__=__name__, __doc__=Profile.__doc__,
-                              detector=(detector, Field(default_factory=detector)),
-                              source=(source, Field(default_factory=source)))
+                              cameras=(list[camera], _like(Profile, "cameras")),
+                              **plugins)
         _SCHEMAS[key] = schema
     return schema
 
