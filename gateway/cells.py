@@ -1,14 +1,17 @@
-"""Cameras and cells (issue #15): the profile keys to come, their checks, and the zone combiner.
+"""Cameras and cells (issue #15): the layout of a profile, the one-camera profile of each camera, the safety
+config of each cell, and the zone combiner.
 
-NOT WIRED INTO THE GATEWAY YET (docs/cells.md): the runtime still runs one camera and one safety logic.
-This module is the pure groundwork: typed config models, the layout check, the mapping of a one-camera
-profile of today onto one camera and one cell, and `combine`, which turns the occupancy of several
-cameras into the occupancy of one cell, shaped as `gateway.zones.Occupancy` so `SafetyLogic` takes it
-unchanged.
+The profile keys `cameras:` and `cells:` are declared in gateway.profile (CameraConfig, CellConfig, ...:
+re-exported here) and checked there when a profile loads. This module resolves them: `layout_of(profile)`
+is THE place to ask which cameras and cells a profile runs (a one-camera profile of today is one camera and
+one cell, `cells_from_profile`), `camera_profile(profile, camera)` is the one-camera Profile a camera's
+gateway.pipeline.Pipeline runs with, `cell_safety(profile, i)` the SafetyConfig of cell i's state machine.
+`combine` turns the occupancy of several cameras into the occupancy of one cell, shaped as
+`gateway.zones.Occupancy` so `SafetyLogic` takes it unchanged.
 
 A **camera** owns everything that depends on one image (source, detector, zones drawn on that image, its
-frame timeout). A **cell** owns a safety state machine (restart mode, clear time, zone sets) whose zones
-are each made of one or more camera zones of the same role:
+frame timeout, its stream health). A **cell** owns a safety state machine (restart mode, clear time, zone
+sets) whose zones are each made of one or more camera zones of the same role:
 - occupied when ANY covering camera that is healthy sees its zone occupied;
 - unknown (the cell must STOP) when ANY covering camera is faulted, unless the cell zone is `redundant`:
   then unknown only when ALL its cameras are faulted (a healthy camera's "occupied" always counts);
@@ -19,100 +22,32 @@ are each made of one or more camera zones of the same role:
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
-from copy import copy
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
-from pydantic import Field, model_validator
+from pydantic import Field, PrivateAttr, model_validator
 
-from gateway.config import MAX_ZONES, Section
-from gateway.profile import (
-    DetectorConfig,
-    FenceConfig,
-    MountingConfig,
+from gateway.config import Section
+from gateway.profile import (  # noqa: F401 (the camera and cell keys, re-exported: `from gateway.cells import ...`)
+    CANOPEN_NODE_IDS,
+    FIRST_CANOPEN_NODE_ID,
+    MAX_CAMERAS,
+    MAX_CELLS,
+    MODBUS_UNIT_IDS,
+    CameraConfig,
+    CellConfig,
+    CellZoneConfig,
+    CellZoneSetConfig,
     Profile,
     SafetyConfig,
-    SourceConfig,
-    ZoneSetConfig,
+    ZoneRefConfig,
+    cell_ids,
+    check_cameras_and_cells,
+    resolve_cell_zone,
 )
-from gateway.zones import FenceCount, Occupancy, ZoneOccupancy, ZoneSpec, zone_specs
-
-MAX_CAMERAS = 16
-MAX_CELLS = 16
-MODBUS_UNIT_IDS = (1, 247)  # Modbus unit ids a cell may answer on (0 and 255 are broadcast / "any")
-CANOPEN_NODE_IDS = (1, 127)
-FIRST_CANOPEN_NODE_ID = 0x20  # today's canopen.node_id default: cell i defaults to 0x20 + i
-
-
-def _like(model: type[Section], name: str) -> Any:
-    """The field `name` declared exactly as `model` declares it (its default and bounds stay in one place)."""
-    return copy(model.model_fields[name])
-
-
-# --- profile keys ---------------------------------------------------------------------------------
-
-class CameraConfig(Section):
-    """One camera: its source, detector, the zones drawn on its image and its own frame timeout."""
-
-    name: str = Field(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_.-]+$")
-    source: SourceConfig = Field(default_factory=SourceConfig)
-    detector: DetectorConfig = Field(default_factory=DetectorConfig)
-    mounting: MountingConfig | None = None
-    # zones on this camera's image, per zone set, as today's profile gives them (gateway.profile.ZoneSetConfig)
-    zone_sets: list[ZoneSetConfig] = Field(min_length=1, max_length=16)
-    fences: list[FenceConfig] = Field(default_factory=list, max_length=16)
-    frame_timeout_s: float = _like(SafetyConfig, "frame_timeout_s")
-
-    def zone_names(self, set_index: int) -> tuple[str, ...]:
-        """The zone names of one of its sets in index order (a preset's zones included)."""
-        return tuple(s.name for s in zone_specs(self.zone_sets[set_index]))
-
-    def zone_roles(self, set_index: int) -> dict[str, str]:
-        return {s.name: s.role for s in zone_specs(self.zone_sets[set_index])}
-
-    def set_index(self, name: str) -> int | None:
-        return next((i for i, s in enumerate(self.zone_sets) if s.name == name), None)
-
-
-class ZoneRefConfig(Section):
-    """One camera zone a cell zone is made of: which camera, which of its zones (and of which of its sets)."""
-
-    camera: str = Field(min_length=1, max_length=32)
-    zone: str = Field(min_length=1, max_length=32)
-    zone_set: str | None = None  # the camera's zone set by name; None = the set at the cell set's index
-
-
-class CellZoneConfig(Section):
-    """A zone of a cell: the camera zones it is made of (all of one role, which becomes its role)."""
-
-    name: str = Field(min_length=1, max_length=32)
-    cameras: list[ZoneRefConfig] = Field(min_length=1, max_length=MAX_CAMERAS)
-    # true: the cameras watch the same floor, so the zone is unknown only when ALL of them are faulted
-    redundant: bool = False
-
-
-class CellZoneSetConfig(Section):
-    """A named layout of cell zones, selected at run time like today's zone sets."""
-
-    name: str = Field(min_length=1, max_length=32)
-    zones: list[CellZoneConfig] = Field(min_length=1, max_length=MAX_ZONES)
-
-
-class CellConfig(Section):
-    """One cell: a safety state machine with its zone sets and its fieldbus addresses."""
-
-    name: str = Field(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_.-]+$")
-    restart: Literal["auto", "manual"] = _like(SafetyConfig, "restart")
-    clear_time_s: float = _like(SafetyConfig, "clear_time_s")
-    zone_sets: list[CellZoneSetConfig] = Field(min_length=1, max_length=16)
-    modbus_unit_id: int | None = None  # None = 1, 2, ... in profile order; checked by CellsLayout
-    canopen_node_id: int | None = None  # None = 0x20, 0x21, ... in profile order; checked by CellsLayout
-
-    def safety(self, base: SafetyConfig) -> SafetyConfig:
-        """The SafetyConfig of this cell's state machine: `base` with the cell's restart and clear time."""
-        return base.model_copy(update={"restart": self.restart, "clear_time_s": self.clear_time_s})
-
+from gateway.zones import FenceCount, Occupancy, ZoneOccupancy, ZoneSpec
 
 # --- the checked layout -----------------------------------------------------------------------------
 
@@ -160,23 +95,16 @@ class CellPlan:
 
 
 class CellsLayout(Section):
-    """`cameras:` and `cells:` together, checked against each other."""
+    """`cameras:` and `cells:` together, checked against each other (gateway.profile.check_cameras_and_cells:
+    the same checks a profile gets when it loads)."""
 
     cameras: list[CameraConfig] = Field(min_length=1, max_length=MAX_CAMERAS)
     cells: list[CellConfig] = Field(min_length=1, max_length=MAX_CELLS)
+    _plans: tuple[CellPlan, ...] | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")
     def _consistent(self) -> CellsLayout:
-        _unique([c.name for c in self.cameras], "cameras")
-        _unique([c.name for c in self.cells], "cells")
-        _unique_ids([c.modbus_unit_id for c in self.cells], "modbus_unit_id", MODBUS_UNIT_IDS, 1)
-        _unique_ids([c.canopen_node_id for c in self.cells], "canopen_node_id", CANOPEN_NODE_IDS,
-                    FIRST_CANOPEN_NODE_ID)
-        for ci, cell in enumerate(self.cells):
-            for si, zone_set in enumerate(cell.zone_sets):
-                _unique([z.name for z in zone_set.zones], f"cells[{ci}].zone_sets[{si}].zones")
-                for zi, zone in enumerate(zone_set.zones):
-                    self._resolve_zone(zone, si, f"cells[{ci}].zone_sets[{si}].zones[{zi}]")
+        check_cameras_and_cells(self.cameras, self.cells)
         return self
 
     def camera(self, name: str) -> CameraConfig:
@@ -185,80 +113,27 @@ class CellsLayout(Section):
                 return c
         raise KeyError(f"no camera {name!r}; cameras: {', '.join(c.name for c in self.cameras)}")
 
-    def _resolve_zone(self, zone: CellZoneConfig, cell_set: int, where: str) -> CellZone:
-        names = [c.name for c in self.cameras]
-        sources: list[ZoneSource] = []
-        roles: dict[str, str] = {}
-        for ri, ref in enumerate(zone.cameras):
-            at = f"{where}.cameras[{ri}]"
-            if ref.camera not in names:
-                raise ValueError(f"{at}.camera: no camera {ref.camera!r}; cameras: {', '.join(names)}")
-            cam = self.camera(ref.camera)
-            if ref.zone_set is None:
-                set_index: int | None = cell_set
-                if cell_set >= len(cam.zone_sets):
-                    raise ValueError(f"{at}.zone_set: camera {cam.name!r} has no zone set {cell_set} "
-                                     f"(it has {len(cam.zone_sets)}); name one")
-            else:
-                set_index = cam.set_index(ref.zone_set)
-                if set_index is None:
-                    raise ValueError(f"{at}.zone_set: camera {cam.name!r} has no zone set {ref.zone_set!r}; "
-                                     f"its sets: {', '.join(s.name for s in cam.zone_sets)}")
-            assert set_index is not None  # for the type checker: both branches set it or raised
-            cam_roles = cam.zone_roles(set_index)
-            if ref.zone not in cam_roles:
-                raise ValueError(f"{at}.zone: camera {cam.name!r}, zone set "
-                                 f"{cam.zone_sets[set_index].name!r} has no zone {ref.zone!r}; "
-                                 f"its zones: {', '.join(cam_roles) or '(none)'}")
-            source = ZoneSource(cam.name, set_index, ref.zone)
-            if source in sources:
-                raise ValueError(f"{at}: camera {cam.name!r} zone {ref.zone!r} is listed twice")
-            sources.append(source)
-            roles[f"{cam.name}/{ref.zone}"] = cam_roles[ref.zone]
-        if len(set(roles.values())) > 1:
-            listed = ", ".join(f"{k} is {v}" for k, v in roles.items())
-            raise ValueError(f"{where}.cameras: a cell zone is made of zones of one role; here {listed}")
-        return CellZone(zone.name, next(iter(roles.values())), tuple(sources), zone.redundant)
-
     def plans(self) -> tuple[CellPlan, ...]:
         """Every cell resolved, in profile order, with its unit id and node id (defaults filled in)."""
-        out = []
-        for ci, cell in enumerate(self.cells):
-            sets = tuple(tuple(self._resolve_zone(z, si, f"cells[{ci}].zone_sets[{si}].zones[{zi}]")
-                               for zi, z in enumerate(zs.zones))
-                         for si, zs in enumerate(cell.zone_sets))
-            out.append(CellPlan(
-                name=cell.name, set_names=tuple(s.name for s in cell.zone_sets), sets=sets,
-                modbus_unit_id=cell.modbus_unit_id if cell.modbus_unit_id is not None else ci + 1,
-                canopen_node_id=(cell.canopen_node_id if cell.canopen_node_id is not None
-                                 else FIRST_CANOPEN_NODE_ID + ci)))
-        return tuple(out)
+        if self._plans is None:
+            out = []
+            for ci, (cell, (unit, node)) in enumerate(zip(self.cells, cell_ids(self.cells), strict=True)):
+                sets = []
+                for si, zs in enumerate(cell.zone_sets):
+                    zones = []
+                    for zi, z in enumerate(zs.zones):
+                        role, sources = resolve_cell_zone(self.cameras, z, si,
+                                                          f"cells[{ci}].zone_sets[{si}].zones[{zi}]")
+                        zones.append(CellZone(z.name, role, tuple(ZoneSource(*s) for s in sources), z.redundant))
+                    sets.append(tuple(zones))
+                out.append(CellPlan(name=cell.name, set_names=tuple(s.name for s in cell.zone_sets),
+                                    sets=tuple(sets), modbus_unit_id=unit, canopen_node_id=node))
+            self._plans = tuple(out)
+        return self._plans
 
     def cells_of_camera(self, camera: str) -> tuple[str, ...]:
         """The cells a camera covers: a fault of that camera concerns exactly these."""
         return tuple(p.name for p in self.plans() if camera in p.cameras)
-
-
-def _unique(names: Sequence[str], where: str) -> None:
-    seen: set[str] = set()
-    for i, n in enumerate(names):
-        if n in seen:
-            raise ValueError(f"{where}[{i}].name: {n!r} is used twice; names must be unique")
-        seen.add(n)
-
-
-def _unique_ids(ids: Sequence[int | None], key: str, bounds: tuple[int, int], first: int) -> None:
-    lo, hi = bounds
-    used: dict[int, int] = {}
-    for i, given in enumerate(ids):
-        value = given if given is not None else first + i
-        how = "" if given is not None else " (the default for this position)"
-        if not lo <= value <= hi:
-            raise ValueError(f"cells[{i}].{key}: {value}{how} is outside {lo}..{hi}")
-        if value in used:
-            raise ValueError(f"cells[{i}].{key}: {value}{how} is already used by cells[{used[value]}]; "
-                             "each cell needs its own")
-        used[value] = i
 
 
 def cells_from_profile(profile: Profile) -> CellsLayout:
@@ -269,27 +144,117 @@ def cells_from_profile(profile: Profile) -> CellsLayout:
     same name, its restart mode and clear time, `modbus.unit_id` (1 when it is 0: a cell needs its own id,
     and 0 and 255 keep answering in a one-cell profile) and `canopen.node_id`.
     """
-    camera = CameraConfig(name="camera", source=profile.source, detector=profile.detector,
-                          mounting=profile.mounting, zone_sets=profile.zone_set_list(),
-                          fences=list(profile.fences), frame_timeout_s=profile.safety.frame_timeout_s)
+    # built from the profile's validated sections as they are (their classes may be a profile_schema()'s)
+    camera = CameraConfig.model_construct(name="camera", source=profile.source, detector=profile.detector,
+                                          mounting=profile.mounting, zone_sets=profile.zone_set_list(),
+                                          fences=list(profile.fences),
+                                          frame_timeout_s=profile.safety.frame_timeout_s)
     zone_sets = []
     for si, zone_set in enumerate(camera.zone_sets):
         zones = [CellZoneConfig(name=name, cameras=[ZoneRefConfig(camera=camera.name, zone=name)])
                  for name in camera.zone_names(si)]
-        zone_sets.append(CellZoneSetConfig(name=zone_set.name, zones=zones))
+        # a zone set of today may have no zone (the pipeline reports that as before); the cell mirrors it
+        # as it is (CellZoneSetConfig's "at least one zone" is for the cells a profile declares)
+        zone_sets.append(CellZoneSetConfig(name=zone_set.name, zones=zones) if zones
+                         else CellZoneSetConfig.model_construct(name=zone_set.name, zones=[]))
     unit = profile.modbus.unit_id
     cell = CellConfig(name="cell", restart=profile.safety.restart, clear_time_s=profile.safety.clear_time_s,
                       zone_sets=zone_sets,
                       modbus_unit_id=unit if MODBUS_UNIT_IDS[0] <= unit <= MODBUS_UNIT_IDS[1] else 1,
                       canopen_node_id=profile.canopen.node_id)
+    if not any(zs.zones for zs in zone_sets):  # a profile of today without zones (e.g. the built-in defaults)
+        return CellsLayout.model_construct(cameras=[camera], cells=[cell])  # its camera is in no cell zone
     return CellsLayout(cameras=[camera], cells=[cell])
+
+
+# Caches of what a profile resolves to. Keyed by the profile's identity and a cheap fingerprint of what may be
+# reassigned on it (every section object, the safety values, the two addresses a one-camera layout reads),
+# holding the profile so its id is not reused while cached. A profile's lists are not edited in place once it
+# is loaded (a new profile is loaded and applied instead).
+_CACHE_SIZE = 64
+_LAYOUTS: OrderedDict[tuple[Any, ...], tuple[Profile, CellsLayout]] = OrderedDict()
+_CAMERA_PROFILES: OrderedDict[tuple[Any, ...], tuple[Profile, Profile]] = OrderedDict()
+
+
+def _fingerprint(profile: Profile) -> tuple[Any, ...]:
+    return (id(profile), tuple(map(id, profile.__dict__.values())), tuple(profile.safety.__dict__.values()),
+            profile.modbus.unit_id, profile.canopen.node_id)
+
+
+def _cached(cache: OrderedDict[tuple[Any, ...], tuple[Profile, Any]], key: tuple[Any, ...]) -> Any:
+    hit = cache.get(key)
+    if hit is None:
+        return None
+    cache.move_to_end(key)
+    return hit[1]
+
+
+def _store(cache: OrderedDict[tuple[Any, ...], tuple[Profile, Any]], key: tuple[Any, ...], profile: Profile,
+           value: Any) -> None:
+    cache[key] = (profile, value)
+    while len(cache) > _CACHE_SIZE:
+        cache.popitem(last=False)
 
 
 def layout_of(profile: Profile) -> CellsLayout:
     """The cameras and cells a profile runs: its `cameras:` / `cells:` sections, or today's one-camera
     profile as one camera and one cell (`cells_from_profile`). The one place publishers and the runtime
-    ask "which cells are there, with which unit ids and node ids"."""
-    return cells_from_profile(profile)
+    ask "which cells are there, with which unit ids and node ids"; cheap on repeated calls (cached)."""
+    key = _fingerprint(profile)
+    layout = _cached(_LAYOUTS, key)
+    if layout is None:
+        if profile.cameras:
+            layout = CellsLayout(cameras=profile.cameras, cells=profile.cells)
+        else:
+            layout = cells_from_profile(profile)
+        _store(_LAYOUTS, key, profile, layout)
+    return layout
+
+
+def camera_profile(profile: Profile, camera: str) -> Profile:
+    """The one-camera Profile camera `camera`'s gateway.pipeline.Pipeline runs with.
+
+    Its source, detector, mounting, zones / zone_sets / masks and fences; the profile's `safety:` with the
+    camera's frame timeout and stream-health overrides; named `<profile>.<camera>` (its taught model is
+    stored under that name), the same data_dir and logging, every publisher section (modbus, canopen, web,
+    opcua, mqtt) disabled: a camera publishes nothing itself, its cells do. `allow_no_protective` is true:
+    a camera may watch only a warning zone of a cell, and the protective-zone rule is checked per cell
+    (gateway.layout.check_cells_layout). For a one-camera profile (no `cameras:`): the profile itself.
+    KeyError for a camera the profile does not have.
+    """
+    if not profile.cameras:
+        if camera != layout_of(profile).cameras[0].name:
+            raise KeyError(f"no camera {camera!r}; cameras: {layout_of(profile).cameras[0].name}")
+        return profile
+    key = (*_fingerprint(profile), camera)
+    cached = _cached(_CAMERA_PROFILES, key)
+    if cached is not None:
+        return cached
+    cam = next((c for c in profile.cameras if c.name == camera), None)
+    if cam is None:
+        raise KeyError(f"no camera {camera!r}; cameras: {', '.join(c.name for c in profile.cameras)}")
+    off = {"enabled": False}
+    one = type(profile)(
+        name=f"{profile.name}.{cam.name}", description=profile.description, data_dir=profile.data_dir,
+        mounting=cam.mounting, source=cam.source, detector=cam.detector, zones=cam.zones,
+        zone_sets=cam.zone_sets, masks=cam.masks, allow_no_protective=True, fences=cam.fences,
+        safety=cam.safety(profile.safety), modbus=profile.modbus.model_copy(update=off),
+        canopen=profile.canopen.model_copy(update=off), web=profile.web.model_copy(update=off),
+        opcua=profile.opcua.model_copy(update=off), mqtt=profile.mqtt.model_copy(update=off),
+        logging=profile.logging)
+    _store(_CAMERA_PROFILES, key, profile, one)
+    return one
+
+
+def cell_safety(profile: Profile, cell: int) -> SafetyConfig:
+    """The SafetyConfig of cell `cell`'s state machine: the profile's `safety:` with the cell's restart, clear
+    time and the timings it overrides (fault_clear_s, switch_time_s, plc_watchdog_s). For a one-camera
+    profile: `profile.safety` itself. IndexError for a cell the profile does not have."""
+    if not profile.cells:
+        if cell != 0:
+            raise IndexError(f"cell {cell}: a one-camera profile has one cell (0)")
+        return profile.safety
+    return profile.cells[cell].safety(profile.safety)
 
 
 # --- the combiner -----------------------------------------------------------------------------------
