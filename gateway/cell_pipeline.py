@@ -145,6 +145,10 @@ class CellPipeline:
         active = self.logics[cell].active_set
         return tuple((z.name, z.role) for z in plan.sets[active]) if active < len(plan.sets) else ()
 
+    def identity(self, cell: int) -> int:
+        """The cell's configuration identity (registers 8-9): the profile CRC with its cameras' taught models."""
+        return self.logics[cell].identity
+
     def reset_refusal(self, cell: int) -> str:
         """Why a reset of the cell would be refused now ('' = it would be accepted)."""
         if self.single:
@@ -336,7 +340,7 @@ class CellPipeline:
         self.last_combined[i] = combined
         faulted = {name for z in combined.unknown if z.role != "monitor" for name in z.faulted}
         conditions = 0
-        messages: dict[int, str] = {}
+        texts: dict[int, list[str]] = {}  # bit -> what each faulted camera says about it
         flags = 0
         hold = []
         age_ms = 0.0
@@ -348,17 +352,17 @@ class CellPipeline:
                 flags |= int(c.flags) & CAMERA_FLAGS
                 if name in faulted and c.fault_conditions:
                     conditions |= int(c.fault_conditions)
-                    for bit, text in c.fault_messages.items():
-                        messages.setdefault(int(bit), f"camera {name}: {text}")
                     for n in range(16):
                         if c.fault_conditions & (1 << n):
-                            messages.setdefault(1 << n, f"camera {name}")
+                            text = c.fault_messages.get(1 << n, "")
+                            texts.setdefault(1 << n, []).append(f"camera {name}: {text}" if text else f"camera {name}")
             if cam.teaching is not None:
                 flags |= int(Flag.TEACHING)
                 hold.append(name)
             if cam.last_frame is not None:
                 age_ms = max(age_ms, (now - cam.last_frame.t) * 1000.0)
             fences += cam.zone_map.fence_counts()
+        messages = {bit: "; ".join(parts) for bit, parts in texts.items()}
         if shutdown:
             conditions |= int(Fault.SHUTDOWN)
             messages[int(Fault.SHUTDOWN)] = "the gateway is stopping"

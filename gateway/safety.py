@@ -151,6 +151,11 @@ class SafetyLogic:
         return self._counter
 
     @property
+    def identity(self) -> int:
+        """The configuration identity every telegram carries (Telegram.profile_crc, registers 8-9)."""
+        return self._profile_crc
+
+    @property
     def active_set(self) -> int:
         return self._active_set
 

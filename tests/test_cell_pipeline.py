@@ -11,11 +11,13 @@ import pytest
 
 from gateway.cell_pipeline import CellPipeline
 from gateway.commands import Commands
+from gateway.detection.presence import PresenceDetector
 from gateway.events import EventLog
 from gateway.faults import Fault
 from gateway.frame import Frame
+from gateway.layout import blanking_mask
 from gateway.pipeline import Pipeline
-from gateway.profile import Profile, load_profile, profile_from_dict
+from gateway.profile import Profile, ProfileError, load_profile, profile_from_dict
 from gateway.sources import make_source
 from gateway.sources.multiview import (
     HIDDEN_S,
@@ -26,7 +28,7 @@ from gateway.sources.multiview import (
     MultiViewScene,
     two_camera_walk,
 )
-from gateway.telegram import SafetyState, Telegram
+from gateway.telegram import Flag, SafetyState, Telegram, config_identity
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles"
 STOP, SLOW, RUN = SafetyState.STOP, SafetyState.SLOW, SafetyState.RUN
@@ -36,12 +38,15 @@ def demo_frames(n: int) -> list[Frame]:
     profile = load_profile(PROFILES / "demo.yaml", overrides=["source.synthetic.speed=0"])
     source = make_source(profile.source, zones=profile.zones)
     source.open()
+    frames = []
     try:
-        frames = [source.read(1.0) for _ in range(n)]
+        for _ in range(n):
+            frame = source.read(1.0)
+            assert frame is not None
+            frames.append(frame)
     finally:
         source.close()
-    assert all(f is not None for f in frames)
-    return frames  # type: ignore[return-value]
+    return frames
 
 
 @pytest.fixture(scope="module")
@@ -259,3 +264,191 @@ def test_a_corrupt_frame_or_a_lost_camera_stops_only_the_cells_of_that_camera(wa
     assert of(log, 1) and all(tel.state == RUN for _, tel in of(log, 1))
     (h_left, h_right) = cp.camera_health(walk[45].t)
     assert h_left.fault_bits & Fault.CAMERA_LOST and h_right.fault_bits == 0 and h_right.fps > 5
+
+
+def test_a_redundant_zone_is_unknown_only_when_all_its_cameras_are_faulted(walk):
+    events = EventLog()
+    cp = CellPipeline(two_camera_profile(redundant=True), events)
+    warmed(cp, walk)
+    log = run(cp, walk[30:40], left=lambda s: None)  # 1.1 s without the left camera (timeout 0.5 s)
+    assert cp.camera_health(walk[39].t)[0].fault_bits & Fault.NO_FRAME
+    assert of(log, 0) and all(tel.state == RUN and tel.fault_bits == 0 for _, tel in of(log, 0))  # the right one decides
+    now = walk[39].t
+    tels = []
+    for k in range(1, 10):  # and then the right camera stops too: the zone is unknown, both faults are raised
+        tels += cp.tick([None, None], now + k * TICK)
+    a = [t for t in tels if t.cell == 0]
+    assert a[-1].state == STOP and a[-1].fault_bits & Fault.NO_FRAME
+    raised = [e for e in events.recent if e["kind"] == "fault_raised" and e["cell"] == "a"]
+    assert [e["fault"] for e in raised] == ["no_frame"] and raised[0]["message"].startswith("camera left: ")
+    assert "; camera right: " in raised[0]["message"]  # the fault of every camera of the zone
+    assert [t for t in tels if t.cell == 1][-1].fault_bits & Fault.NO_FRAME  # cell b's camera is the right one
+
+
+def step(cp: CellPipeline, s: MultiFrame, cells: tuple[Commands | None, Commands | None] = (None, None),
+         cameras: dict[str, Commands] | None = None) -> dict[int, Telegram]:
+    """One step of both cameras; the last telegram of each cell."""
+    out = {}
+    for name in ("left", "right"):
+        for t in cp.process(name, s.frames[name], list(cells), (cameras or {}).get(name), s.t):
+            out[t.cell] = t
+        cells = (None, None)
+    return out
+
+
+def test_reset_is_per_cell(walk):
+    events = EventLog()
+    cp = CellPipeline(two_camera_profile(restart="manual"), events)
+    run(cp, walk[:30])
+    assert [t.state for t in cp.last_telegrams] == [STOP, STOP]
+    assert all(t.flags & Flag.WAITING_FOR_RESET for t in cp.last_telegrams)
+    assert cp.reset_refusal(0) == cp.reset_refusal(1) == ""
+    # cell b's reset arrives with a left frame (which does not step b): it waits for b's next step
+    tels = step(cp, walk[30], cells=(None, Commands(reset=True, reset_source="test")))
+    assert tels[1].state == RUN and tels[0].state == STOP and tels[0].flags & Flag.WAITING_FOR_RESET
+    assert cp.reset_refusal(1) == "not waiting for a reset" and cp.reset_refusal(0) == ""
+    accepted = [e for e in events.recent if e["kind"] == "reset_accepted"]
+    assert [(e["cell"], e["source"]) for e in accepted] == [("b", "test")]
+    tels = step(cp, walk[31], cells=(Commands(reset=True, reset_source="plc"), None))
+    assert tels[0].state == RUN and tels[1].state == RUN
+
+
+def test_a_teach_in_of_one_camera_stops_the_cells_of_that_camera_only(walk, tmp_path):
+    events = EventLog()
+    cp = CellPipeline(two_camera_profile(tmp=tmp_path), events)
+    warmed(cp, walk)
+    assert cp.teach_refusal("left") == ""
+    tels = step(cp, walk[30], cameras={"left": Commands(teach="start", teach_source="test")})
+    assert tels[0].state == STOP and tels[0].flags & Flag.TEACHING and "teach-in running (camera left)" in tels[0].reason
+    assert tels[1].state == RUN and not tels[1].flags & Flag.TEACHING
+    assert cp.teach_refusal("left") == "a teach-in is already running" and cp.teach_refusal("right") == ""
+    assert cp.reset_refusal(0) == "a teach-in is running"
+    tels = step(cp, walk[31])
+    assert tels[0].state == STOP and tels[1].state == RUN
+    # a teach-in command to a cell goes to every camera of that cell
+    step(cp, walk[32], cells=(Commands(teach="cancel", teach_source="web"), None))
+    teach = [(e["kind"], e["camera"]) for e in events.recent if e["kind"].startswith("teach")]
+    assert teach == [("teach_started", "left"), ("teach_cancelled", "left"), ("teach_refused", "right")]
+    assert cp.cameras["left"].teaching is None
+    # the right camera covers both cells: its teach-in stops both
+    tels = step(cp, walk[33], cameras={"right": Commands(teach="start", teach_source="test")})
+    assert tels[0].state == STOP and tels[1].state == STOP and tels[1].flags & Flag.TEACHING
+
+
+class Spy(PresenceDetector):
+    """The presence detector, recording what it is told to blank and guard."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.zones: list[tuple[np.ndarray | None, np.ndarray | None]] = []
+
+    def configure_zones(self, blanking: np.ndarray | None, guarded: np.ndarray | None) -> None:
+        self.zones.append((blanking, guarded))
+        super().configure_zones(blanking, guarded)
+
+
+def square(x: int, y: int, size: int = 20) -> list[list[int]]:
+    return [[x, y], [x + size, y], [x + size, y + size], [x, y + size]]
+
+
+def zone_set_profile() -> Profile:
+    """The left camera has two zone sets with different masks; cells a and b both use it (and a the right one)."""
+    robot_l = floor_zone(LEFT, "robot", ROBOT_M)
+    return profile_from_dict({
+        "name": "sets",
+        "cameras": [
+            {"name": "left", "zones": [robot_l], "masks": [square(0, 0)],
+             "zone_sets": [{"name": "night", "zones": [robot_l], "masks": [square(0, 100)]}]},
+            {"name": "right", "zones": [floor_zone(RIGHT, "robot", ROBOT_M)]}],
+        "cells": [
+            {"name": "a", "restart": "auto", "clear_time_s": 0.5, "zone_sets": [
+                {"name": "day", "zones": [{"name": "robot", "cameras": [
+                    {"camera": "left", "zone": "robot"}, {"camera": "right", "zone": "robot"}]}]},
+                {"name": "night", "zones": [{"name": "robot", "cameras": [
+                    {"camera": "left", "zone": "robot", "zone_set": "night"},
+                    {"camera": "right", "zone": "robot", "zone_set": "default"}]}]}]},
+            {"name": "b", "restart": "auto", "clear_time_s": 0.5, "zone_sets": [
+                {"name": "day", "zones": [{"name": "left-robot", "cameras": [{"camera": "left", "zone": "robot"}]}]},
+                {"name": "night", "zones": [{"name": "left-robot", "cameras": [
+                    {"camera": "left", "zone": "robot", "zone_set": "night"}]}]}]}],
+        "safety": {"fault_clear_s": 0.3, "switch_time_s": 0.5},
+    })
+
+
+def test_zone_sets_are_per_cell_and_a_shared_camera_blanks_what_every_set_in_use_blanks(walk):
+    spy = Spy()
+    cp = CellPipeline(zone_set_profile(), detectors={"left": spy})
+    left = cp.cameras["left"]
+    shape = walk[0].frames["left"].shape
+    night_a = Commands(zone_set=1, zone_set_source="test")
+    mask_day, mask_night = blanking_mask(left.profile, 0, shape), blanking_mask(left.profile, 1, shape)
+    assert mask_day.any() and mask_night.any() and not (mask_day & mask_night).any()
+    run(cp, walk[:25])
+    assert cp.camera_sets("left") == (0,) and np.array_equal(spy.zones[-1][0], mask_day)
+    assert [t.state for t in cp.last_telegrams] == [RUN, RUN]
+    tels = step(cp, walk[25], cells=(night_a, None))  # cell a switches to its night set, b stays on day
+    assert (tels[0].active_zone_set, tels[1].active_zone_set) == (1, 0)
+    assert cp.camera_sets("left") == (0, 1) and cp.camera_sets("right") == (0,)
+    blanking, guarded = spy.zones[-1]
+    assert not blanking.any()  # only what both sets blank: nothing
+    assert guarded is not None and guarded.sum() >= max(z.pixels for z in left.zone_sets[0].zones)
+    run(cp, walk[26:32])  # a's switch time is over; b still on day: the camera still serves both sets
+    assert cp.camera_sets("left") == (0, 1) and not cp.logics[0].switching
+    step(cp, walk[32], cells=(None, Commands(zone_set=1, zone_set_source="test")))
+    run(cp, walk[33:40])  # b switched too and its switch time is over: the night set alone
+    assert cp.camera_sets("left") == (1,) and np.array_equal(spy.zones[-1][0], mask_night)
+    assert [(t.state, t.active_zone_set) for t in cp.last_telegrams] == [(RUN, 1), (RUN, 1)]
+    assert cp.cell_zones(1) == (("left-robot", "protective"),)
+
+
+def edited(profile: Profile, change: Callable[[dict], None]) -> Profile:
+    data = profile.model_dump(mode="json", exclude_unset=True)
+    change(data)
+    return profile_from_dict(data)
+
+
+def test_apply_profile_protective_edits_stop_the_cells_they_concern_warning_edits_do_not(walk):
+    events = EventLog()
+    base = two_camera_profile(restart="manual")
+    cp = CellPipeline(base, events)
+    run(cp, walk[:25])
+    step(cp, walk[25], cells=(Commands(reset=True), Commands(reset=True)))
+    assert [t.state for t in cp.last_telegrams] == [RUN, RUN]
+
+    def bad(d: dict) -> None:
+        d["cameras"][0]["zones"][0]["rect"] = [500, 500, 600, 600]  # outside the left camera's frame
+
+    with pytest.raises(ProfileError, match="zones"):
+        cp.apply_profile(edited(base, bad), walk[26].t)
+    assert cp.profile is base and cp.cameras["left"].profile.zones[0].rect == base.cameras[0].zones[0].rect
+
+    def grow_bench_add_approach(d: dict) -> None:  # warning and monitor edits of the right camera and cell b
+        d["cameras"][1]["zones"].append(floor_zone(RIGHT, "approach", (3.6, 0.0, 4.6, 0.6), "warning"))
+        d["cells"][1]["zone_sets"][0]["zones"].append(
+            {"name": "approach", "cameras": [{"camera": "right", "zone": "approach"}]})
+
+    warning = edited(base, grow_bench_add_approach)
+    cp.apply_profile(warning, walk[26].t)
+    tels = step(cp, walk[26])
+    assert tels[1].state == SLOW and "approach" in tels[1].reason  # the new zone is unknown until seen clear
+    assert tels[0].state == RUN  # cell a's zones did not change
+    run(cp, walk[27:33])
+    assert [t.state for t in cp.last_telegrams] == [RUN, RUN]  # no reset needed: no interlock was armed
+    loaded = {e["cell"]: e for e in events.recent if e["kind"] == "profile_loaded" and "cell" in e}
+    assert not loaded["a"]["protective_changed"] and not loaded["b"]["protective_changed"]
+    assert loaded["b"]["zones_changed"] and not loaded["a"]["zones_changed"]
+
+    def shrink_left_robot(d: dict) -> None:
+        x0, y0, x1, y1 = d["cameras"][0]["zones"][0]["rect"]
+        d["cameras"][0]["zones"][0]["rect"] = [x0 + 10, y0, x1, y1]
+
+    cp.apply_profile(edited(warning, shrink_left_robot), walk[33].t)
+    run(cp, walk[33:43])
+    a, b = cp.last_telegrams
+    assert a.state == STOP and a.flags & Flag.WAITING_FOR_RESET  # cell a: the interlock is armed
+    assert b.state == RUN  # cell b does not use the left camera
+    changed = [e for e in events.recent if e["kind"] == "profile_loaded" and e.get("protective_changed")]
+    assert {e.get("cell") or e.get("camera") for e in changed} == {"a", "left"}
+    assert cp.identity(0) == cp.identity(1) != config_identity(base.crc32(), None)
+    step(cp, walk[43], cells=(Commands(reset=True), None))
+    assert cp.last_telegrams[0].state == RUN
