@@ -26,7 +26,16 @@ from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
-from gateway.cells import CameraState, CellOccupancy, CellPlan, CellsLayout, combine, layout_of
+from gateway.cells import (
+    CameraState,
+    CellOccupancy,
+    CellPlan,
+    CellsLayout,
+    camera_profile,
+    cell_safety,
+    combine,
+    layout_of,
+)
 from gateway.commands import Commands
 from gateway.events import EventKind, EventSink, LabelledEvents
 from gateway.faults import Fault
@@ -41,15 +50,6 @@ from gateway.view import CameraHealth
 if TYPE_CHECKING:
     from gateway.detection import Detector
     from gateway.frame import Frame
-
-try:  # H1 (issue 15) adds these to gateway.cells; until then: a profile of today (one camera, one cell)
-    from gateway.cells import camera_profile, cell_safety
-except ImportError:  # pragma: no cover - transition only
-    def camera_profile(profile: Profile, camera: str) -> Profile:
-        return profile
-
-    def cell_safety(profile: Profile, cell: int) -> SafetyConfig:
-        return profile.safety
 
 # The faults of a camera's image path (what CameraHealth.fault_bits shows; a camera with one is faulted).
 CAMERA_FAULTS = int(OCCUPANCY_FAULTS)
