@@ -1,5 +1,8 @@
 """Recording folders: `frames.npy` (N×H×W), `labels.csv` (frame,human_present,count,...), `meta.json`.
 
+A recording set (several cameras recorded together) is a folder with one recording folder per camera,
+named as the cameras (`camera_folders`); their labels' `t_s` share one origin.
+
 What `eval`, `run --replay` and `record` read and write. Also reads 16-bit PNG/TIFF sequences and raw
 `.y16` files (little-endian uint16 frames, TLinear centikelvin unless told otherwise).
 """
@@ -8,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -173,10 +177,31 @@ def _load_y16(p: Path, units: str, kpc: float, fps: float | None, width: int, he
                      fps=fps or 8.7, units=units, meta={"units": units})
 
 
+def camera_folders(path: str | Path, cameras: Sequence[str]) -> dict[str, Path]:
+    """The recordings of a recording set (several cameras recorded together): `path/<camera>/` per camera
+    name, in the order given. RecordingError names what is missing and what is there."""
+    p = Path(path)
+    if not p.is_dir():
+        raise RecordingError(f"{p}: no such recording set (a folder with one recording folder per camera, "
+                             f"named as the cameras: {', '.join(cameras)})")
+    missing = [c for c in cameras if not (p / c).is_dir()]
+    if missing:
+        there = sorted(d.name for d in p.iterdir() if d.is_dir())
+        raise RecordingError(f"{p}: no recording of camera {', '.join(missing)}; a recording set has one folder "
+                             f"per camera, named as the cameras ({', '.join(cameras)}); found: "
+                             f"{', '.join(there) or 'no folder'}")
+    return {c: p / c for c in cameras}
+
+
 def write_recording(path: str | Path, frames_c: np.ndarray, truths: list[Truth | None], fps: float,
-                    meta: dict | None = None) -> Path:
-    """Write a recording folder in °C (units `celsius`), with labels and people positions when known."""
+                    meta: dict | None = None, times: Sequence[float] | None = None) -> Path:
+    """Write a recording folder in °C (units `celsius`), with labels and people positions when known.
+
+    `times`: each frame's time stamp in seconds from the recording's origin (labels.csv `t_s`; the cameras of
+    one recording set share the origin); default index / fps."""
     out = Path(path)
+    if times is not None and len(times) != len(truths):
+        raise ValueError(f"write_recording: {len(times)} time stamps for {len(truths)} frames")
     out.mkdir(parents=True, exist_ok=True)
     frames_c = np.asarray(frames_c, dtype=np.float32)
     np.save(out / "frames.npy", frames_c)
@@ -184,7 +209,7 @@ def write_recording(path: str | Path, frames_c: np.ndarray, truths: list[Truth |
         w = csv.writer(fh)
         w.writerow(["frame", "human_present", "count", "t_s", "people"])
         for i, truth in enumerate(truths):
-            t_s = f"{i / fps:.4f}"
+            t_s = f"{times[i]:.6f}" if times is not None else f"{i / fps:.4f}"
             if truth is None:
                 w.writerow([i, 0, 0, t_s, "[]"])
                 continue

@@ -189,3 +189,38 @@ def test_run_replay_of_a_broken_recording_is_one_line_and_exit_2_before_any_port
         assert "Traceback" not in done.stderr
         with socket.socket() as s:
             s.bind(("127.0.0.1", port))  # the port was never taken
+
+
+def test_replay_is_due_at_the_recorded_time_stamps_from_a_shared_epoch(tmp_path: Path) -> None:
+    """Two cameras of one recording set: frames at their t_s (one origin), so replays of both come in step."""
+    frames = np.zeros((3, 6, 8), np.float32)
+    a = write_recording(tmp_path / "a", frames, [None] * 3, fps=10, times=[0.0, 0.1, 0.2])
+    b = write_recording(tmp_path / "b", frames, [None] * 3, fps=10, times=[0.05, 0.15, 0.25])
+    assert load_recording(b).times.tolist() == [0.05, 0.15, 0.25]
+    sources = [ReplaySource(ReplayConfig(path=str(p), speed=0), epoch=500.0) for p in (a, b)]
+    for s in sources:
+        s.open()
+    stamped = sorted((s.read(1.0).t, name) for s, name in zip(sources, "ab", strict=True) for _ in range(3))
+    assert [name for _, name in stamped] == ["a", "b", "a", "b", "a", "b"]
+    assert [t for t, _ in stamped] == pytest.approx([500.0, 500.05, 500.1, 500.15, 500.2, 500.25])
+
+
+def test_replay_without_usable_time_stamps_is_due_at_index_over_fps(tmp_path: Path) -> None:
+    frames = np.zeros((3, 6, 8), np.float32)
+    rec = write_recording(tmp_path / "r", frames, [None] * 3, fps=10, times=[0.0, 0.5, 0.2])  # runs backwards
+    src = ReplaySource(ReplayConfig(path=str(rec), speed=0, loop=True), epoch=0.0)
+    src.open()
+    assert [round(src.read(1.0).t, 6) for _ in range(5)] == [0.0, 0.1, 0.2, 0.3, 0.4]  # a loop follows on
+    with pytest.raises(ValueError, match="2 time stamps for 3 frames"):
+        write_recording(tmp_path / "x", frames, [None] * 3, fps=10, times=[0.0, 0.1])
+
+
+def test_a_recording_set_names_the_camera_folders_it_lacks(tmp_path: Path) -> None:
+    from gateway.recording import camera_folders
+
+    write_recording(tmp_path / "set" / "left", np.zeros((2, 6, 8), np.float32), [None] * 2, fps=10)
+    assert camera_folders(tmp_path / "set", ["left"]) == {"left": tmp_path / "set" / "left"}
+    with pytest.raises(RecordingError, match=r"no recording of camera right; .*\(left, right\); found: left"):
+        camera_folders(tmp_path / "set", ["left", "right"])
+    with pytest.raises(RecordingError, match="no such recording set"):
+        camera_folders(tmp_path / "nowhere", ["left"])

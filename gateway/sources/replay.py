@@ -39,22 +39,31 @@ class ReplayConfig(PluginConfig):
 class ReplaySource:
     """Frames of a recording, paced at `speed` × real time (0 = as fast as possible), optionally looped.
 
-    Frame times: paced replays stamp frames with time.monotonic() at hand-over; at speed 0 the time is
-    virtual (start + index / fps), so timings in the safety logic mean the same as in real time.
+    When a frame is due: at its recorded time stamp (labels.csv `t_s`, seconds since the recording's
+    origin) when every frame has one and they do not run backwards, else at index / fps. Frame times:
+    paced replays stamp frames with time.monotonic() at hand-over; at speed 0 the time is virtual
+    (start + the frame's due offset), so timings in the safety logic mean the same as in real time.
+
+    `epoch`: the start (time.monotonic() scale) shared by the replays of several cameras recorded together
+    (one folder per camera, time stamps from one origin): their frames then come in step, in the order they
+    were captured. None = the moment open() is called.
     """
 
     kind = "replay"
     config_model: ClassVar[type[PluginConfig] | None] = ReplayConfig  # as FrameSource declares it
 
-    def __init__(self, config: ReplayConfig, recording: Recording | None = None) -> None:
+    def __init__(self, config: ReplayConfig, recording: Recording | None = None, *,
+                 epoch: float | None = None) -> None:
         self.config = config
         self.recording = recording
         self.fps = config.fps or 8.7
         self.realtime = config.speed > 0
+        self.epoch = epoch
         self._index = 0
         self._seq = 0
         self._t0 = 0.0
-        self._next_due = 0.0
+        self._offsets = np.zeros(0)
+        self._loop_base = 0.0  # seconds of the passes before this one (looped replays)
 
     @classmethod
     def from_config(cls, config: ReplayConfig, *, zones: Sequence[ZoneOutline] = (),
@@ -73,10 +82,11 @@ class ReplaySource:
             self.recording = load_recording(c.path, units=c.units, kelvin_per_count=c.kelvin_per_count,
                                             fps=c.fps, width=c.width, height=c.height)
         self.fps = self.recording.fps
-        self._t0 = time.monotonic()
-        self._next_due = self._t0
+        self._offsets = due_offsets(self.recording)
+        self._t0 = self.epoch if self.epoch is not None else time.monotonic()
         self._index = 0
         self._seq = 0
+        self._loop_base = 0.0
 
     def read(self, timeout: float) -> Frame | None:
         rec = self.recording
@@ -84,22 +94,23 @@ class ReplaySource:
         if self._index >= len(rec):
             if not self.config.loop or len(rec) == 0:
                 raise EndOfStream(rec.path)
+            self._loop_base += float(self._offsets[-1]) + 1.0 / self.fps
             self._index = 0
-        period = 1.0 / self.fps
+        i = self._index
+        offset = self._loop_base + float(self._offsets[i])
         if self.realtime:
-            wait = self._next_due - time.monotonic()
-            if wait > timeout:
+            due = self._t0 + offset / self.config.speed
+            now = time.monotonic()
+            if due - now > timeout:
                 time.sleep(max(0.0, timeout))
                 return None
-            if wait > 0:
-                time.sleep(wait)
-            self._next_due += period / self.config.speed
-            if self._next_due < time.monotonic() - 1.0:  # fell far behind (debugger, suspend): resync
-                self._next_due = time.monotonic()
+            if due > now:
+                time.sleep(due - now)
+            elif now - due > 1.0:  # fell far behind (debugger, suspend): resync
+                self._t0 += now - due
             t = time.monotonic()
         else:
-            t = self._t0 + self._seq * period
-        i = self._index
+            t = self._t0 + offset
         self._index += 1
         self._seq += 1
         return Frame(pixels=rec.frames[i], seq=self._seq, t=t, truth=rec.truths[i], meta={"index": i})
@@ -110,6 +121,16 @@ class ReplaySource:
     def request_ffc(self) -> bool:
         """A recording has no shutter: the request is logged (ffc_requested, forwarded false), nothing else."""
         return False
+
+
+def due_offsets(rec: Recording) -> np.ndarray:
+    """When each frame of `rec` is due, in seconds from the recording's origin: its time stamp when every
+    frame has a finite one and they never run backwards, else index / fps."""
+    n = len(rec)
+    times = rec.times
+    if times is not None and len(times) == n and n and np.isfinite(times).all() and (np.diff(times) >= 0).all():
+        return np.asarray(times, dtype=np.float64)
+    return np.arange(n, dtype=np.float64) / rec.fps
 
 
 def npy_frame_shape(path: Path) -> tuple[int, int] | None:
