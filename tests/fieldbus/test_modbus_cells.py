@@ -26,7 +26,7 @@ from gateway.telegram import SafetyState, Telegram, decode
 from gateway.view import CameraHealth, GatewayCommands, GatewaySnapshot
 from tests.conftest import free_port
 from tests.fieldbus.test_modbus import client, raw_exchange, run, serving
-from tests.fieldbus.test_modbus_mbpoll import mbpoll, values_of
+from tests.fieldbus.test_modbus_mbpoll import mbpoll, values_per_unit
 
 ZONES = [{"name": "robot", "role": "protective", "rect": [0, 0, 80, 120]},
          {"name": "aisle", "role": "warning", "rect": [80, 0, 160, 120]}]
@@ -322,13 +322,13 @@ def test_mbpoll_polls_every_unit_id_and_writes_one_cell():
     async def scenario():
         async with serving_cells() as s:
             a, b = publish_both(s.pub)
-            for unit, t in (("1", a), ("7", b)):
-                status, out, err = await mbpoll(s.pub.port, "-a", unit, "-t", "3", "-r", "0", "-c", "28")
-                assert status == 0, err
-                block = [values_of(out)[i] & 0xFFFF for i in range(28)]
+            status, out, err = await mbpoll(s.pub.port, "-a", "1,3,7", "-t", "3", "-r", "0", "-c", "28")
+            assert status != 0 and "Target device failed to respond" in err  # unit 3: 0B
+            units = values_per_unit(out)
+            assert sorted(units) == [1, 3, 7] and units[3] == {}
+            for unit, t in ((1, a), (7, b)):
+                block = [units[unit][i] & 0xFFFF for i in range(28)]
                 assert block == t.registers() and decode(block).counter == t.counter  # the CRC checks
-            status, out, err = await mbpoll(s.pub.port, "-a", "3", "-t", "3", "-r", "0", "-c", "28")
-            assert status != 0 and "Target device failed to respond" in err
             status, out, err = await mbpoll(s.pub.port, "-a", "7", "-t", "0", "-r", "0", values=("1",))
             assert status == 0, err
             assert s.inboxes[1].take().reset and not s.inboxes[0].take().reset

@@ -27,6 +27,16 @@ def values_of(stdout: str) -> dict[int, int]:
     return {int(a): int(v) for a, v in VALUE_LINE.findall(stdout)}
 
 
+SLAVE_LINE = re.compile(r"^-- Polling slave (\d+)\.\.\.$", re.MULTILINE)
+
+
+def values_per_unit(stdout: str) -> dict[int, dict[int, int]]:
+    """{unit id: {address: value}} from one mbpoll run over several slaves (`-a 1,2`); a unit that answered
+    an exception has no values."""
+    parts = SLAVE_LINE.split(stdout)
+    return {int(unit): values_of(text) for unit, text in zip(parts[1::2], parts[2::2], strict=True)}
+
+
 async def read_block(port: int) -> list[int]:
     status, out, err = await mbpoll(port, "-t", "3", "-r", "0", "-c", "28")
     assert status == 0, err
