@@ -1,0 +1,419 @@
+"""Several cells on one bus: one local CANopen node per cell, against a real `canopen` master.
+
+The publisher runs on its own asyncio loop in a thread (as in the runtime), with a profile of two cameras and
+two cells, one `GatewayCommands` per cell (own inbox, own refusals) and a small GatewayView whose only
+answer is the cameras' stream health. The master (canopen's Network, one RemoteNode per node-ID, built from
+the shipped EDS) is on a second connection to the same bus: a python-can `virtual` bus in this process, and
+a python-can-remote server on 127.0.0.1. The telegrams are made by hand, one per cell (`Telegram.cell`).
+At the end, the whole gateway (`python -m gateway run --profile profiles/demo-two-cameras.yaml`) on a
+python-can-remote bus serves both cells' nodes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import can
+import canopen
+import pytest
+from canopen.lss import LssError
+from canopen.sdo import SdoAbortedError, SdoCommunicationError
+
+from gateway.commands import CommandInbox
+from gateway.events import EventLog
+from gateway.faults import Fault
+from gateway.fieldbus import emcy, lss, pdo, stored_params
+from gateway.fieldbus.canopen import CanopenPublisher, node_serial
+from gateway.fieldbus.canopen_cell import gateway_cells
+from gateway.fieldbus.canopen_telegram import decode_tpdo
+from gateway.fieldbus.eds import eds_path, load_object_dictionary
+from gateway.fieldbus.od import PRODUCT_CODE, REVISION, VENDOR_ID
+from gateway.profile import Profile, load_profile, profile_from_dict
+from gateway.publisher import PublisherContext
+from gateway.telegram import SafetyState, Telegram
+from gateway.view import CameraHealth, GatewayCommands
+from tests.canbus import Recorder as CanRecorder
+from tests.conftest import ROOT, can_remote_server
+
+TIMEOUT = 3.0
+SERIAL = 0x00C0FFEE
+A, B = 0x20, 0x2A  # the two cells' node-IDs (B not next to A: the node-ID is the profile's, not 0x20 + i)
+PROFILE = {
+    "name": "two-cells",
+    "cameras": [
+        {"name": "left", "zones": [{"name": "robot", "role": "protective", "rect": [0, 0, 80, 120]},
+                                   {"name": "station", "role": "protective", "rect": [80, 0, 160, 120]}]},
+        {"name": "right", "zones": [{"name": "robot", "role": "protective", "rect": [0, 0, 80, 120]},
+                                    {"name": "aisle", "role": "warning", "rect": [80, 0, 160, 120]}]},
+    ],
+    "cells": [
+        {"name": "robot-cell", "canopen_node_id": A, "zone_sets": [{"name": "main", "zones": [
+            {"name": "robot", "cameras": [{"camera": "left", "zone": "robot"}, {"camera": "right", "zone": "robot"}]},
+            {"name": "aisle", "cameras": [{"camera": "right", "zone": "aisle"}]}]}]},
+        {"name": "loading", "canopen_node_id": B, "modbus_unit_id": 7, "restart": "auto", "fault_clear_s": 2.0,
+         "zone_sets": [{"name": "main", "zones": [{"name": "station", "cameras": [{"camera": "left",
+                                                                                  "zone": "station"}]}]}]},
+    ],
+    "canopen": {"enabled": True, "store_parameters": False, "serial_number": SERIAL},
+}
+HEALTH = (CameraHealth(index=0, name="left", fps=8.74, frame_age_ms=40.2, frames=1234, dropped=2, ready=True),
+          CameraHealth(index=1, name="right", fps=0.0, frame_age_ms=70000.0, frames=99, dropped=0,
+                       fault_bits=int(Fault.NO_FRAME)))
+
+
+class HealthView:
+    """A GatewayView with the cameras' stream health (a node never reads the snapshot)."""
+
+    def snapshot(self):  # pragma: no cover - not called by the node
+        raise AssertionError("the CANopen node reads camera_health() only")
+
+    def camera_health(self) -> tuple[CameraHealth, ...]:
+        return HEALTH
+
+
+@pytest.fixture(scope="module")
+def remote_server():
+    with can_remote_server("cells") as url:
+        yield url
+
+
+@pytest.fixture(params=["virtual", "remote"])
+def bus_config(request) -> dict:
+    if request.param == "virtual":
+        return {"interface": "virtual", "channel": f"cells-{uuid.uuid4().hex}"}
+    return {"interface": "remote", "channel": request.getfixturevalue("remote_server")}
+
+
+@pytest.fixture
+def virtual_bus() -> dict:
+    return {"interface": "virtual", "channel": f"cells-{uuid.uuid4().hex}"}
+
+
+class Cells:
+    """The publisher (two nodes) on its loop thread; a master with a RemoteNode per node-ID; a frame recorder."""
+
+    def __init__(self, bus_config: dict, profile: dict | None = None) -> None:
+        data = {**(profile or PROFILE)}
+        data["canopen"] = {**data["canopen"], "interface": bus_config["interface"], "channel": bus_config["channel"]}
+        self.profile: Profile = profile_from_dict(data)
+        self.inboxes = [CommandInbox(), CommandInbox()]
+        self.refusal = ["", ""]
+        cells = [GatewayCommands(inbox, reset_refusal=lambda i=i: self.refusal[i])
+                 for i, inbox in enumerate(self.inboxes)]
+        self.commands = GatewayCommands(CommandInbox(), cells=cells)
+        self.events = EventLog()
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
+        self.thread.start()
+        self.network = canopen.Network(can.Bus(**bus_config))
+        self.network.NOTIFIER_CYCLE = 0.1
+        self.recorder = CanRecorder(timeout=TIMEOUT)
+        self.network.listeners.append(self.recorder)
+        self.network.connect()
+        self.nodes = {}
+        for node_id in (A, B):
+            self.nodes[node_id] = self.network.add_node(node_id, str(eds_path()))
+            self.nodes[node_id].sdo.RESPONSE_TIMEOUT = 1.0
+        self.publisher = CanopenPublisher.from_context(
+            PublisherContext(self.profile, self.commands, self.events, HealthView()))
+        self.run(self.publisher.start())
+        self.counters = [0, 0]
+
+    def run(self, coro):
+        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(10)
+
+    def publish(self, cell: int, **fields) -> Telegram:
+        self.counters[cell] += 1
+        telegram = Telegram(**{"counter": self.counters[cell], "cell": cell, **fields})
+
+        async def call() -> None:
+            self.publisher.publish(telegram)
+        self.run(call())
+        return telegram
+
+    def wait_state(self, node_id: int, value: int, since: float = 0.0) -> None:
+        self.recorder.wait(0x700 + node_id, lambda m: m.data[0] == value, since=since)
+
+    def nmt(self, command: str, node_id: int) -> float:
+        """An NMT command to one node-ID (0: to all)."""
+        since = time.time()
+        code = {"OPERATIONAL": 0x01, "STOPPED": 0x02, "PRE-OPERATIONAL": 0x80, "RESET": 0x81}[command]
+        self.network.send_message(0, bytes([code, node_id]))
+        return since
+
+    def close(self) -> None:
+        try:
+            self.run(self.publisher.stop())
+        finally:
+            self.network.disconnect()
+            self.loop.call_soon_threadsafe(self.loop.stop)
+            self.thread.join(5)
+
+
+@pytest.fixture
+def gw(bus_config):
+    h = Cells(bus_config)
+    yield h
+    h.close()
+
+
+@pytest.fixture
+def gw1(virtual_bus):
+    h = Cells(virtual_bus)
+    yield h
+    h.close()
+
+
+def tpdo1_of(node_id: int) -> pdo.PdoMap:
+    return pdo.read_map(load_object_dictionary(node_id), "TPDO1", 0x1800, 0x1A00)
+
+
+def counter_is(n: int):
+    return lambda m: int.from_bytes(m.data[5:7], "little") == n
+
+
+# --- every node on the bus ---------------------------------------------------------------------------------
+
+def test_every_cell_is_a_node_with_its_boot_up_heartbeat_and_identity(gw):
+    for node_id in (A, B):
+        boot = gw.recorder.wait(0x700 + node_id)
+        assert bytes(boot.data) == b"\x00"  # each node's first frame is its own boot-up message
+        gw.wait_state(node_id, 0x7F)
+    identities = {}
+    for node_id, node in gw.nodes.items():
+        identity = node.sdo[0x1018]
+        identities[node_id] = tuple(identity[n].raw for n in (1, 2, 3, 4))
+        assert node.sdo[0x1014].raw == 0x80 + node_id
+        assert node.sdo[0x1008].raw == "thermal-gateway"
+    # same vendor, product and revision; the serial number tells the cells apart (device serial + cell index)
+    assert identities[A] == (VENDOR_ID, PRODUCT_CODE, REVISION, node_serial(SERIAL, 0)) == (0, 0x3501, REVISION, SERIAL)
+    assert identities[B] == (VENDOR_ID, PRODUCT_CODE, REVISION, SERIAL + 1)
+    stats = gw.publisher.stats()
+    assert [(n.cell, n.cell_name, n.node_id, n.nmt_state) for n in stats.nodes] == [
+        (0, "robot-cell", A, "PRE_OPERATIONAL"), (1, "loading", B, "PRE_OPERATIONAL")]
+    assert stats.node_id == A and stats.serial_number == SERIAL  # the top level is cell 0's node
+
+
+def test_each_node_serves_its_cell_and_every_camera(gw):
+    a, b = gw.nodes[A], gw.nodes[B]
+    gw.wait_state(B, 0x7F)
+    assert [a.sdo[0x2050][n].raw for n in (1, 2, 3, 4, 5, 6)] == [0, "robot-cell", 2, 2, 0b11, 1]
+    assert [b.sdo[0x2050][n].raw for n in (1, 2, 3, 4, 5, 6)] == [1, "loading", 2, 2, 0b01, 0]
+    assert [b.sdo[0x2050][n].raw for n in (7, 8, 9, 10, 11)] == [1000, 2000, 1000, 0, 7]  # the cell's timings
+    assert [a.sdo[0x2022][n].raw for n in (1, 2, 3)] == ["robot", "aisle", ""]
+    assert [a.sdo[0x2023][n].raw for n in (1, 2, 3)] == [1, 2, 0]  # protective, warning, none
+    assert [b.sdo[0x2022][n].raw for n in (1, 2)] == ["station", ""]
+    assert b.sdo[0x2040][1].raw == 1000 and b.sdo[0x2040][2].raw == 500  # as the cell applies them
+    with pytest.raises(SdoAbortedError) as err:
+        b.sdo[0x2040][1].raw = 2000  # the profile sets them per cell and camera
+    assert err.value.code == 0x08000020
+    for node in (a, b):  # every camera's stream health on every node
+        assert [node.sdo[0x2100][n].raw for n in range(1, 8)] == ["left", 874, 40, 0, 1234, 2, 1]
+        assert [node.sdo[0x2101][n].raw for n in (1, 2, 3, 4, 7)] == ["right", 0, 65535, int(Fault.NO_FRAME), 0]
+        assert node.sdo[0x2102][1].raw == "" and node.sdo[0x2102][5].raw == 0  # no third camera
+
+
+def test_tpdo1_of_each_node_carries_its_cells_telegram(gw):
+    since = gw.nmt("OPERATIONAL", 0)  # node-ID 0: every local node
+    gw.wait_state(A, 0x05, since)
+    gw.wait_state(B, 0x05, since)
+    ta = gw.publish(0, state=SafetyState.RUN, zone_clear_bits=0b11)
+    tb = gw.publish(1, state=SafetyState.STOP, zone_clear_bits=0, fault_bits=int(Fault.NO_FRAME))
+    fa = gw.recorder.wait(0x180 + A, counter_is(ta.counter), since=since)
+    fb = gw.recorder.wait(0x180 + B, counter_is(tb.counter), since=since)
+    assert decode_tpdo(tpdo1_of(A), fa.data, A) == {"state": SafetyState.RUN, "zone_clear_bits": 0b11,
+                                                    "fault_bits": 0, "counter": ta.counter}
+    assert decode_tpdo(tpdo1_of(B), fb.data, B) == {"state": SafetyState.STOP, "zone_clear_bits": 0,
+                                                    "fault_bits": int(Fault.NO_FRAME), "counter": tb.counter}
+    with pytest.raises(ValueError, match="check value"):
+        decode_tpdo(tpdo1_of(A), fb.data, A)  # a frame of the other node does not pass as this node's
+    # the fault is the cell's own: EMCY from node B only
+    gw.recorder.wait(0x80 + B, lambda m: emcy.decode_payload(m.data).code == 0x8100, since=since)
+    assert gw.recorder.of(0x80 + A, since) == []
+    assert gw.nodes[A].sdo[0x1001].raw == 0 and gw.nodes[B].sdo[0x1001].raw != 0
+
+
+def test_nmt_stop_of_one_node_stops_only_its_tpdos(gw):
+    since = gw.nmt("OPERATIONAL", 0)
+    gw.wait_state(A, 0x05, since)
+    gw.wait_state(B, 0x05, since)
+    since = gw.nmt("STOPPED", B)
+    gw.wait_state(B, 0x04, since)
+    stopped = time.time()
+    last = [gw.publish(cell, state=SafetyState.RUN) for cell in (0, 1)]
+    gw.recorder.wait(0x180 + A, counter_is(last[0].counter), since=stopped)  # A goes on
+    gw.wait_state(A, 0x05, stopped)
+    gw.wait_state(B, 0x04, stopped)  # B's heartbeat goes on, as STOPPED
+    assert gw.recorder.of(0x180 + B, stopped) == []
+    gw.nodes[B].sdo.RESPONSE_TIMEOUT = 0.3
+    with pytest.raises(SdoCommunicationError):
+        gw.nodes[B].sdo.upload(0x1008, 0)  # STOPPED: no SDO answer at all
+    assert gw.nodes[A].sdo[0x1008].raw == "thermal-gateway"
+    assert [n.nmt_state for n in gw.publisher.stats().nodes] == ["OPERATIONAL", "STOPPED"]
+
+
+def test_a_reset_by_rpdo_or_sdo_to_one_node_resets_only_its_cell(gw):
+    since = gw.nmt("OPERATIONAL", 0)
+    gw.wait_state(B, 0x05, since)
+    gw.wait_state(A, 0x05, since)
+    for inbox in gw.inboxes:
+        inbox.take()
+    gw.network.send_message(0x200 + B, bytes([1, 0, 0]))  # RPDO1 of node B: reset request
+    deadline = time.monotonic() + TIMEOUT
+    while not (taken := gw.inboxes[1].take()).reset:
+        assert time.monotonic() < deadline, "the reset did not reach cell 1"
+        time.sleep(0.02)
+    assert taken.reset_source == "canopen rpdo"
+    assert not gw.inboxes[0].take().reset  # cell 0 was not asked
+
+    gw.nodes[A].sdo[0x2010].raw = 1  # SDO to node A: only cell 0
+    assert gw.inboxes[0].take().reset and not gw.inboxes[1].take().reset
+    gw.refusal[1] = "zone 'station' occupied"  # cell 1 would refuse it now: node B's SDO answer says so
+    with pytest.raises(SdoAbortedError) as err:
+        gw.nodes[B].sdo[0x2010].raw = 1
+    assert err.value.code == 0x08000022
+    gw.nodes[A].sdo[0x2010].raw = 0
+    gw.nodes[A].sdo[0x2010].raw = 1  # cell 0 has no refusal
+    assert gw.inboxes[0].take().reset and not gw.inboxes[1].take().reset
+    refused = [e for e in gw.events.recent if e["kind"] == "command" and e.get("refused")]
+    assert [(e["cell"], e["canopen_node_id"]) for e in refused] == [("loading", B)]
+
+
+def test_nmt_reset_of_one_node_boots_only_that_node(gw1):
+    gw1.wait_state(A, 0x7F)
+    gw1.wait_state(B, 0x7F)
+    gw1.nodes[A].sdo[0x1017].raw = 250  # a parameter of node A
+    since = gw1.nmt("RESET", B)
+    boot = gw1.recorder.wait(0x700 + B, lambda m: m.data[0] == 0x00, since=since)
+    gw1.wait_state(B, 0x7F, boot.timestamp)
+    gw1.wait_state(A, 0x7F, boot.timestamp)
+    assert all(m.data[0] == 0x7F for m in gw1.recorder.of(0x700 + A, since))  # no boot-up of node A
+    assert gw1.nodes[A].sdo[0x1017].raw == 250  # node A was not reset
+    assert [n.boot_ups for n in gw1.publisher.stats().nodes] == [1, 2]
+    since = gw1.nmt("RESET", 0)  # to all
+    for node_id in (A, B):
+        gw1.recorder.wait(0x700 + node_id, lambda m: m.data[0] == 0x00, since=since)
+    assert gw1.nodes[A].sdo[0x1017].raw == 100
+
+
+def test_each_nodes_heartbeat_period_is_its_own_and_survives_the_others_sdo_traffic(gw1):
+    gw1.wait_state(B, 0x7F)
+    gw1.nodes[A].sdo[0x1017].raw = 50
+    assert [n.heartbeat_ms for n in gw1.publisher.stats().nodes] == [50, 100]
+    since = time.time()
+    for _ in range(30):  # node A busy answering SDO: node B keeps beating
+        with gw1.nodes[A].sdo.open(0x1009, 0, "rb", block_transfer=True) as f:
+            assert f.read()
+    gw1.wait_state(B, 0x7F, since)
+    gw1.wait_state(A, 0x7F, since)
+    gw1.nodes[B].sdo[0x1017].raw = 0  # node B's producer off; node A's on
+    off = time.time()
+    gw1.wait_state(A, 0x7F, off + 0.1)
+    time.sleep(0.15)
+    assert gw1.recorder.of(0x700 + B, off + 0.05) == []
+
+
+def test_lss_is_not_served_with_several_nodes(gw1):
+    gw1.wait_state(A, 0x7F)
+    gw1.network.lss.RESPONSE_TIMEOUT = 0.3
+    gw1.network.lss.send_switch_state_global(gw1.network.lss.CONFIGURATION_STATE)
+    with pytest.raises(LssError):  # no LSS slave answers: the node-IDs are the profile's
+        gw1.network.lss.inquire_node_id()
+    assert gw1.recorder.of(lss.SLAVE_COB_ID) == []
+    assert [n.lss_requests for n in gw1.publisher.stats().nodes] == [0, 0]
+
+
+def test_stop_sends_each_nodes_final_stop_and_shutdown(gw1):
+    since = gw1.nmt("OPERATIONAL", 0)
+    gw1.wait_state(A, 0x05, since)
+    gw1.wait_state(B, 0x05, since)
+    gw1.publish(0, state=SafetyState.RUN)
+    gw1.publish(1, state=SafetyState.RUN)
+    since = time.time()
+    gw1.run(gw1.publisher.stop())
+    for node_id in (A, B):
+        gw1.recorder.wait(0x80 + node_id, lambda m: emcy.decode_payload(m.data).code == 0xFF0F, since=since)
+        last = gw1.recorder.wait(0x180 + node_id, lambda m: m.data[0] == 0, since=since)
+        assert int.from_bytes(last.data[3:5], "little") & Fault.SHUTDOWN
+        gw1.wait_state(node_id, 0x04, since)
+    gw1.run(gw1.publisher.stop())  # (close() stops again: harmless)
+
+
+def test_stored_parameters_are_kept_per_cell(tmp_path, virtual_bus):
+    data = {**PROFILE, "data_dir": str(tmp_path), "canopen": {**PROFILE["canopen"], "store_parameters": True}}
+    gw = Cells(virtual_bus, data)
+    try:
+        gw.wait_state(B, 0x7F)
+        gw.nodes[B].sdo[0x1017].raw = 300
+        gw.nodes[B].sdo[0x1010][1].raw = stored_params.SAVE_SIGNATURE
+        assert (tmp_path / stored_params.file_name("loading")).exists()
+        assert not (tmp_path / stored_params.FILE_NAME).exists()
+        since = gw.nmt("RESET", 0)
+        for node_id in (A, B):
+            gw.recorder.wait(0x700 + node_id, lambda m: m.data[0] == 0x00, since=since)
+        assert gw.nodes[B].sdo[0x1017].raw == 300 and gw.nodes[A].sdo[0x1017].raw == 100
+    finally:
+        gw.close()
+
+
+def test_a_one_cell_profile_is_one_node_with_the_profiles_node_id():
+    profile = profile_from_dict({"canopen": {"enabled": True, "node_id": 0x33, "store_parameters": False}})
+    [cell] = gateway_cells(profile)
+    assert (cell.node_id, cell.cell_count, cell.zone_set_count) == (0x33, 1, 1)
+    pub = CanopenPublisher(profile, GatewayCommands(CommandInbox()))
+    assert [n.node_id for n in pub.nodes] == [0x33] and pub.node.lss_served and not pub.node.several
+    assert node_serial(0xFFFFFFFF, 1) == 0  # the serial wraps
+    pub.publish(Telegram(cell=1, counter=1))  # a cell this gateway does not have: not this bus's
+    assert pub.stats().counter == 0
+
+
+# --- the whole gateway ---------------------------------------------------------------------------------------
+
+def test_a_gateway_process_with_two_cells_serves_both_nodes(remote_server):
+    """`python -m gateway run --profile profiles/demo-two-cameras.yaml` with canopen on a python-can-remote bus."""
+    profile = load_profile(ROOT / "profiles" / "demo-two-cameras.yaml")
+    ids = [c.node_id for c in gateway_cells(profile)]
+    network = canopen.Network(can.Bus(interface="remote", channel=remote_server))
+    network.NOTIFIER_CYCLE = 0.1
+    recorder = CanRecorder(timeout=TIMEOUT)
+    network.listeners.append(recorder)
+    network.connect()
+    nodes = [network.add_node(node_id, str(eds_path())) for node_id in ids]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gateway", "run", "--profile", str(Path("profiles") / "demo-two-cameras.yaml"),
+         "--seconds", "30", "--set", "canopen.interface=remote", "--set", f"canopen.channel={remote_server}",
+         "--set", "canopen.store_parameters=false", "--set", "modbus.enabled=false", "--set", "web.enabled=false",
+         "--set", "logging.event_log="],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        for node_id in ids:
+            recorder.wait(0x700 + node_id, lambda m: m.data[0] == 0x7F, timeout=30)
+        for i, node in enumerate(nodes):
+            node.sdo.RESPONSE_TIMEOUT = 1.0
+            assert node.sdo[0x2050][1].raw == i and node.sdo[0x2050][2].raw == profile.cells[i].name
+            assert node.sdo[0x2100][1].raw == "left" and node.sdo[0x2101][1].raw == "right"
+        serials = {node.sdo[0x1018][4].raw for node in nodes}
+        assert len(serials) == len(ids)
+        since = time.time()
+        network.send_message(0, b"\x01\x00")  # start all
+        for node_id in ids:
+            frame = recorder.wait(0x180 + node_id, lambda m: int.from_bytes(m.data[5:7], "little") > 0,
+                                  since=since, timeout=10)
+            assert pdo.check_ok(tpdo1_of(node_id), frame.data, node_id)
+        since = time.time()
+        proc.terminate()
+        assert proc.wait(20) == 0, proc.stderr.read()
+        for node_id in ids:
+            recorder.wait(0x80 + node_id, lambda m: emcy.decode_payload(m.data).code == 0xFF0F, since=since)
+            recorder.wait(0x700 + node_id, lambda m: m.data[0] == 0x04, since=since)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+        network.disconnect()
