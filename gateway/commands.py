@@ -1,6 +1,7 @@
 """Commands from the PLC or the controller (Modbus, CANopen, web), collected between two frames.
 
-Publishers write into one `CommandInbox`; the runtime takes a `Commands` snapshot before each safety step.
+Publishers write into a `CommandInbox` (one per cell, one per camera when there are several; docs/cells.md);
+the runtime takes a `Commands` snapshot before each safety step.
 Everything runs on the runtime's asyncio loop; a lock keeps it safe for the capture thread and tests too.
 """
 
