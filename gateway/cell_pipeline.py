@@ -195,6 +195,7 @@ class CellPipeline:
             cam.camera_command(camera_commands, now)
         cam.use_zone_sets(self._sets_in_use(camera))
         cam.process(frame, None, now)
+        self._watch_partners(camera, now)
         out = []
         for i in range(len(self.plans)):
             if i in self._cells_of[camera]:
@@ -232,6 +233,7 @@ class CellPipeline:
             self.last_telegrams[0] = telegram
             return [telegram]
         cam.source_fault(bits, active, now, message)
+        self._watch_partners(camera, now)
         return [self._step_cell(i, self._take(i, None, now), now, None) for i in self._cells_of[camera]]
 
     def shutdown(self, now: float) -> list[Telegram]:
@@ -250,6 +252,13 @@ class CellPipeline:
     def _note_frame(self, camera: str, frame: Frame) -> None:
         self._frames[camera] += 1
         self._recent[camera].append(float(frame.t))
+
+    def _watch_partners(self, camera: str, now: float) -> None:
+        """The other cameras of the cells about to step: one whose last frame is older than its timeout is
+        faulted (NO_FRAME) now, not at the next tick (a cell never decides on a stale camera's occupancy)."""
+        for name in dict.fromkeys(n for i in self._cells_of[camera] for n in self.plans[i].cameras):
+            if name != camera:
+                self.cameras[name].tick(None, now)
 
     def _take(self, i: int, commands: Commands | None, now: float) -> Commands:
         """Cell i's commands: merged with what waited; a zone set is selected at once (the cameras' blanking

@@ -289,7 +289,7 @@ class CellOccupancy:
 
     occupancy: Occupancy  # every cell zone; an unknown zone is reported occupied (never clear)
     states: tuple[tuple[CellZoneState, ...], ...]
-    ready: bool = True  # every camera of the cell is there and warmed up: Conditions.ready
+    ready: bool = True  # every camera of the cell has stepped and its healthy ones warmed up: Conditions.ready
 
 
     @property
@@ -357,7 +357,12 @@ def combine(plan: CellPlan, cameras: Mapping[str, CameraState]) -> CellOccupancy
     occupancy = Occupancy(sets=tuple(sets), set_people=tuple(set_people),
                           people=max((o.people for o in known), default=0), fences=tuple(fences),
                           crossings=crossings)
-    ready = all(s is not None and s.ready for s in used)
+    # every camera has stepped, and every healthy one has warmed up; a faulted camera's zones are unknown (or
+    # decided by a redundant partner) anyway, so its warm-up does not hold the cell (when none is healthy,
+    # every camera's counts: a cell that never saw a frame is warming up)
+    present = [s for s in used if s is not None]
+    healthy = [s for s in present if s.healthy]
+    ready = len(present) == len(used) and all(s.ready for s in (healthy or present))
     return CellOccupancy(occupancy=occupancy, states=tuple(states), ready=ready)
 
 

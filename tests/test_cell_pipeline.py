@@ -452,3 +452,16 @@ def test_apply_profile_protective_edits_stop_the_cells_they_concern_warning_edit
     assert cp.identity(0) == cp.identity(1) != config_identity(base.crc32(), None)
     step(cp, walk[43], cells=(Commands(reset=True), None))
     assert cp.last_telegrams[0].state == RUN
+
+
+def test_a_redundant_zone_runs_on_its_healthy_camera_when_the_other_never_delivered_a_frame(walk):
+    cp = CellPipeline(two_camera_profile(redundant=True))
+    log = run(cp, walk[:30], left=lambda s: None)
+    a = of(log, 0)
+    assert a[0][1].state == STOP and a[0][1].flags & Flag.WARMING_UP  # start-up: nothing seen yet
+    assert a[-1][1].state == RUN and a[-1][1].fault_bits == 0 and not a[-1][1].flags & Flag.WARMING_UP
+    assert cp.camera_health(walk[29].t)[0].fault_bits & Fault.NO_FRAME and not cp.camera_health(walk[29].t)[0].ready
+    plain = CellPipeline(two_camera_profile(redundant=False))
+    log = run(plain, walk[:30], left=lambda s: None)
+    assert of(log, 0)[-1][1].state == STOP and of(log, 0)[-1][1].fault_bits & Fault.NO_FRAME
+    assert of(log, 1)[-1][1].state == RUN
