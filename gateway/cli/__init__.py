@@ -115,6 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eds", help="print the CANopen EDS file")
     p.add_argument("--node-id", type=int, default=None)
+    _add_profile_args(p)
+    p.add_argument("--cell", help="the DCF-like file of this cell's node (node-ID, serial number) of the profile")
 
     p = sub.add_parser("events", help="print the event log")
     _add_profile_args(p)

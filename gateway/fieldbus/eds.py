@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import re
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 
@@ -100,6 +101,22 @@ def eds_text(node_id: int | None = None) -> str:
         return text
     text = _NODEID_EXPR.sub(lambda m: f"0x{int(m.group(1), 0) + node_id:X}", text)
     return re.sub(r"(?m)^NodeID=.*$", f"NodeID=0x{node_id:02X}", text)
+
+
+def dcf_text(node_id: int, node_name: str, values: Mapping[tuple[int, int], int | str]) -> str:
+    """The EDS resolved for `node_id`, as a DCF-like file of one commissioned node (CiA 306): `NodeName` in
+    [DeviceComissioning] and a `ParameterValue` for each of `values` (index, sub-index) -> value, e.g. the
+    node's serial number 0x1018 sub 4 and its cell record 0x2050."""
+    text = eds_text(node_id)
+    text = re.sub(r"(?m)^(NodeID=.*)$", lambda m: f"{m.group(1)}\nNodeName={node_name}", text, count=1)
+    for (index, sub), value in values.items():
+        section = f"{index:04X}sub{sub:X}" if sub or f"[{index:04X}sub0]" in text else f"{index:04X}"
+        shown = value if isinstance(value, str) else f"0x{value:X}"
+        text, found = re.subn(rf"(?m)^(\[{section}\]\n(?:(?!\[).*\n)*?DefaultValue=.*)$",
+                              lambda m, v=shown: f"{m.group(1)}\nParameterValue={v}", text, count=1)
+        if not found:
+            raise KeyError(f"0x{index:04X} sub {sub} is not in the EDS")
+    return text
 
 
 _OD_CACHE: dict[int | None, objectdictionary.ObjectDictionary] = {}

@@ -82,6 +82,25 @@ def test_eds_command_refuses_a_node_id_out_of_range(capsys):
     assert "1..127" in capsys.readouterr().err
 
 
+def test_eds_command_writes_the_dcf_of_a_cells_node(capsys):
+    profile = str(ROOT / "profiles" / "demo-two-cameras.yaml")
+    serial = 0x7FFFFFFF
+    assert cli_main(["eds", "--profile", profile, "--set", f"canopen.serial_number={serial}",
+                     "--cell", "loading"]) == 0
+    f = io.StringIO(capsys.readouterr().out)
+    f.name = "loading.dcf"
+    d = canopen.import_od(f)
+    assert d.node_id == 33 and d[0x1800][1].default == 0x180 + 33
+    assert d[0x1018][4].value == serial + 1  # cell 1: the device serial + 1
+    assert (d[0x2050][1].value, d[0x2050][2].value) == (1, "loading")
+    assert cli_main(["eds", "--profile", profile, "--cell", "nope"]) == 2
+    assert "robot-cell, loading" in capsys.readouterr().err
+    assert cli_main(["eds", "--cell", "cell", "--node-id", "3"]) == 2
+    assert cli_main(["eds", "--profile", str(ROOT / "profiles" / "demo.yaml"), "--cell", "cell"]) == 0
+    one = capsys.readouterr().out
+    assert "NodeID=0x20\nNodeName=demo.cell" in one  # a one-camera profile: its one cell, canopen.node_id
+
+
 def test_eds_is_shipped_as_package_data():
     out = subprocess.run([sys.executable, "-m", "gateway", "eds"], capture_output=True, text=True, cwd="/",
                          check=True).stdout
