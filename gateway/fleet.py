@@ -118,5 +118,6 @@ def render(fleet: Fleet, now: float) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(len(HEADER))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
     offline = sum(1 for g in fleet.gateways.values() if g.status != "online")
-    lines.append(f"{len(fleet.gateways)} gateways, {offline} offline")
+    count = len(fleet.gateways)
+    lines.append(f"{count} gateway{'' if count == 1 else 's'}, {offline} offline")
     return "\n".join(lines)

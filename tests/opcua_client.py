@@ -187,6 +187,47 @@ async def scenario_reset(url: str, user: str | None, password: str | None) -> di
         return {"before": before, "reset": reset, "after": after, "again": again}
 
 
+async def scenario_cells(url: str, user: str | None, password: str | None) -> dict:
+    """A two-cell, two-camera gateway: every cell and camera object, their values, and methods per cell and
+    per camera."""
+    client = Client(url, timeout=10)
+    client.set_user(user or "")
+    client.set_password(password or "")
+    result: dict = {"cells": {}, "cameras": {}, "calls": {}}
+    async with client:
+        idx = await client.get_namespace_index(NS)
+        root = await client.nodes.objects.get_child(f"{idx}:ThermalGateway")
+        cells = await root.get_child(f"{idx}:Cells")
+        cameras = await root.get_child(f"{idx}:Cameras")
+        deadline = time.monotonic() + 10  # the camera values come with the first health sample
+        while time.monotonic() < deadline:
+            cam = await cameras.get_child([f"{idx}:south", f"{idx}:Serial"])
+            if await cam.read_value():
+                break
+            await asyncio.sleep(0.1)
+        for node in await cells.get_children():
+            name = (await node.read_browse_name()).Name
+            result["cells"][name] = {v: await (await node.get_child(f"{idx}:{v}")).read_value()
+                                     for v in ("StateName", "Counter", "FaultNames")}
+            result["cells"][name]["zone0"] = await (await node.get_child(
+                [f"{idx}:Zones", f"{idx}:Zone00", f"{idx}:Name"])).read_value()
+        for node in await cameras.get_children():
+            name = (await node.read_browse_name()).Name
+            result["cameras"][name] = {v: await (await node.get_child(f"{idx}:{v}")).read_value()
+                                       for v in ("Health", "FrameRate", "Frames", "Serial", "Faults", "Cells")}
+        press, weld = (await cells.get_child(f"{idx}:press")), (await cells.get_child(f"{idx}:weld"))
+        south = await cameras.get_child(f"{idx}:south")
+        result["calls"] = {
+            "weld.Reset": await call(weld, idx, "Reset"),
+            "press.Reset": await call(press, idx, "Reset"),
+            "weld.SelectZoneSet1": await call(weld, idx, "SelectZoneSet", ua.Variant(1, ua.VariantType.UInt16)),
+            "press.RequestFfc": await call(press, idx, "RequestFfc"),
+            "south.StartTeachIn": await call(south, idx, "StartTeachIn", ua.Variant(True, ua.VariantType.Boolean)),
+            "south.RequestFfc": await call(south, idx, "RequestFfc"),
+        }
+    return result
+
+
 async def scenario_endpoints(url: str) -> dict:
     client = Client(url, timeout=10)
     eps = await client.connect_and_get_server_endpoints()
@@ -203,6 +244,8 @@ def main() -> None:
         out = asyncio.run(scenario_secure(url, user, password, sys.argv[5], sys.argv[6]))
     elif scenario == "reset":
         out = asyncio.run(scenario_reset(url, user, password))
+    elif scenario == "cells":
+        out = asyncio.run(scenario_cells(url, user, password))
     elif scenario == "login":
         out = asyncio.run(scenario_login(url, user, password))
     else:

@@ -87,3 +87,32 @@ def test_fleet_view_is_pure() -> None:
     text = render(f, 100.0)
     assert text.splitlines()[1].startswith("y") and "5 s ago" in text.splitlines()[2]
     assert text.endswith("2 gateways, 1 offline")
+
+
+def test_fleet_shows_every_cell_of_a_two_cell_gateway(broker: Broker, tmp_path: Path) -> None:
+    """A gateway with two cells (issue 15) is two rows, the cell in fault first."""
+    from gateway.faults import Fault
+    from tests.fieldbus.plant_view import TwoCellView, two_cells_profile
+
+    (tmp_path / "pw").write_text(PASSWORD)
+    profile = two_cells_profile(data_dir=str(tmp_path), mqtt={
+        "enabled": True, "port": broker.port, "gateway_id": "gw-line", "username": USER,
+        "password_file": str(tmp_path / "pw")})
+    pub = MqttPublisher(profile, None, EventLog(None), TwoCellView())
+    asyncio.run(pub.start())
+    try:
+        pub.publish(Telegram(cell=0, state=SafetyState.RUN, counter=5, profile_crc=1))
+        pub.publish(Telegram(cell=1, state=SafetyState.STOP, fault_bits=int(Fault.CAMERA_LOST), counter=6,
+                             profile_crc=1))
+        deadline = time.monotonic() + 10
+        while pub.stats().state_messages < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        done = subprocess.run([sys.executable, "-m", "gateway", "fleet", "--once", "--port", str(broker.port),
+                               "--username", USER, "--password-file", str(tmp_path / "pw")],
+                              capture_output=True, text=True, timeout=60, cwd=ROOT)
+        assert done.returncode == 0, done.stderr
+        rows = [ln.split() for ln in done.stdout.strip().splitlines()[1:-1]]
+        assert [(r[0], r[1], r[3]) for r in rows] == [("gw-line", "weld", "STOP"), ("gw-line", "press", "RUN")]
+        assert rows[0][4] == "camera_lost" and done.stdout.strip().endswith("1 gateway, 0 offline")
+    finally:
+        asyncio.run(pub.stop())

@@ -1131,14 +1131,22 @@
   </UAObject>
   <UAObject NodeId="ns=1;s=ThermalGateway.Cameras.camera1" BrowseName="1:camera1" ParentNodeId="ns=1;s=ThermalGateway.Cameras">
     <DisplayName>camera1</DisplayName>
-    <Description>one camera</Description>
+    <Description>one camera: its stream health</Description>
     <References>
       <Reference ReferenceType="Organizes" IsForward="false">ns=1;s=ThermalGateway.Cameras</Reference>
       <Reference ReferenceType="HasTypeDefinition">i=58</Reference>
       <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.Health</Reference>
       <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.FrameAgeMs</Reference>
       <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.FrameRate</Reference>
+      <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.Frames</Reference>
+      <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.Dropped</Reference>
+      <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.Ready</Reference>
+      <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.Serial</Reference>
       <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.Faults</Reference>
+      <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.Cells</Reference>
+      <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.RequestFfc</Reference>
+      <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.StartTeachIn</Reference>
+      <Reference ReferenceType="HasComponent">ns=1;s=ThermalGateway.Cameras.camera1.CancelTeachIn</Reference>
     </References>
   </UAObject>
   <UAVariable NodeId="ns=1;s=ThermalGateway.Cameras.camera1.Health" BrowseName="1:Health" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1" DataType="String">
@@ -1151,7 +1159,7 @@
   </UAVariable>
   <UAVariable NodeId="ns=1;s=ThermalGateway.Cameras.camera1.FrameAgeMs" BrowseName="1:FrameAgeMs" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1" DataType="UInt16">
     <DisplayName>FrameAgeMs</DisplayName>
-    <Description>age of the newest frame, ms</Description>
+    <Description>age of the newest frame, ms (sampled once a second)</Description>
     <References>
       <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
       <Reference ReferenceType="HasTypeDefinition">i=63</Reference>
@@ -1159,7 +1167,39 @@
   </UAVariable>
   <UAVariable NodeId="ns=1;s=ThermalGateway.Cameras.camera1.FrameRate" BrowseName="1:FrameRate" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1" DataType="Double">
     <DisplayName>FrameRate</DisplayName>
-    <Description>telegrams per second seen from this camera (recent window)</Description>
+    <Description>frames per second processed from this camera</Description>
+    <References>
+      <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
+      <Reference ReferenceType="HasTypeDefinition">i=63</Reference>
+    </References>
+  </UAVariable>
+  <UAVariable NodeId="ns=1;s=ThermalGateway.Cameras.camera1.Frames" BrowseName="1:Frames" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1" DataType="UInt32">
+    <DisplayName>Frames</DisplayName>
+    <Description>frames processed since start</Description>
+    <References>
+      <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
+      <Reference ReferenceType="HasTypeDefinition">i=63</Reference>
+    </References>
+  </UAVariable>
+  <UAVariable NodeId="ns=1;s=ThermalGateway.Cameras.camera1.Dropped" BrowseName="1:Dropped" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1" DataType="UInt32">
+    <DisplayName>Dropped</DisplayName>
+    <Description>frames the frame loop never took (the newest won)</Description>
+    <References>
+      <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
+      <Reference ReferenceType="HasTypeDefinition">i=63</Reference>
+    </References>
+  </UAVariable>
+  <UAVariable NodeId="ns=1;s=ThermalGateway.Cameras.camera1.Ready" BrowseName="1:Ready" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1" DataType="Boolean">
+    <DisplayName>Ready</DisplayName>
+    <Description>its detector has warmed up</Description>
+    <References>
+      <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
+      <Reference ReferenceType="HasTypeDefinition">i=63</Reference>
+    </References>
+  </UAVariable>
+  <UAVariable NodeId="ns=1;s=ThermalGateway.Cameras.camera1.Serial" BrowseName="1:Serial" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1" DataType="String">
+    <DisplayName>Serial</DisplayName>
+    <Description>the board's serial number ('' = unknown)</Description>
     <References>
       <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
       <Reference ReferenceType="HasTypeDefinition">i=63</Reference>
@@ -1167,7 +1207,15 @@
   </UAVariable>
   <UAVariable NodeId="ns=1;s=ThermalGateway.Cameras.camera1.Faults" BrowseName="1:Faults" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1" ValueRank="1" ArrayDimensions="0" DataType="String">
     <DisplayName>Faults</DisplayName>
-    <Description>active camera faults</Description>
+    <Description>active camera faults (a fault STOPs the cells it covers)</Description>
+    <References>
+      <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
+      <Reference ReferenceType="HasTypeDefinition">i=63</Reference>
+    </References>
+  </UAVariable>
+  <UAVariable NodeId="ns=1;s=ThermalGateway.Cameras.camera1.Cells" BrowseName="1:Cells" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1" ValueRank="1" ArrayDimensions="0" DataType="String">
+    <DisplayName>Cells</DisplayName>
+    <Description>the cells this camera covers</Description>
     <References>
       <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
       <Reference ReferenceType="HasTypeDefinition">i=63</Reference>
@@ -1278,37 +1326,98 @@
       <Reference ReferenceType="HasModellingRule">i=78</Reference>
     </References>
   </UAVariable>
-  <UAObjectType NodeId="ns=1;i=8" BrowseName="1:ThermalGatewayEventType">
+  <UAMethod NodeId="ns=1;s=ThermalGateway.Cameras.camera1.RequestFfc" BrowseName="1:RequestFfc" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1">
+    <DisplayName>RequestFfc</DisplayName>
+    <Description>RequestFfc</Description>
+    <References>
+      <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
+      <Reference ReferenceType="HasProperty">ns=1;i=8</Reference>
+    </References>
+  </UAMethod>
+  <UAVariable NodeId="ns=1;i=8" BrowseName="0:OutputArguments" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1.RequestFfc" ValueRank="0" DataType="Argument">
+    <DisplayName>OutputArguments</DisplayName>
+    <Description>OutputArguments</Description>
+    <References>
+      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1.RequestFfc</Reference>
+      <Reference ReferenceType="HasTypeDefinition">i=68</Reference>
+      <Reference ReferenceType="HasModellingRule">i=78</Reference>
+    </References>
+  </UAVariable>
+  <UAMethod NodeId="ns=1;s=ThermalGateway.Cameras.camera1.StartTeachIn" BrowseName="1:StartTeachIn" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1">
+    <DisplayName>StartTeachIn</DisplayName>
+    <Description>StartTeachIn</Description>
+    <References>
+      <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
+      <Reference ReferenceType="HasProperty">ns=1;i=9</Reference>
+      <Reference ReferenceType="HasProperty">ns=1;i=10</Reference>
+    </References>
+  </UAMethod>
+  <UAVariable NodeId="ns=1;i=9" BrowseName="0:InputArguments" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1.StartTeachIn" ValueRank="0" DataType="Argument">
+    <DisplayName>InputArguments</DisplayName>
+    <Description>InputArguments</Description>
+    <References>
+      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1.StartTeachIn</Reference>
+      <Reference ReferenceType="HasTypeDefinition">i=68</Reference>
+      <Reference ReferenceType="HasModellingRule">i=78</Reference>
+    </References>
+  </UAVariable>
+  <UAVariable NodeId="ns=1;i=10" BrowseName="0:OutputArguments" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1.StartTeachIn" ValueRank="0" DataType="Argument">
+    <DisplayName>OutputArguments</DisplayName>
+    <Description>OutputArguments</Description>
+    <References>
+      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1.StartTeachIn</Reference>
+      <Reference ReferenceType="HasTypeDefinition">i=68</Reference>
+      <Reference ReferenceType="HasModellingRule">i=78</Reference>
+    </References>
+  </UAVariable>
+  <UAMethod NodeId="ns=1;s=ThermalGateway.Cameras.camera1.CancelTeachIn" BrowseName="1:CancelTeachIn" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1">
+    <DisplayName>CancelTeachIn</DisplayName>
+    <Description>CancelTeachIn</Description>
+    <References>
+      <Reference ReferenceType="HasComponent" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1</Reference>
+      <Reference ReferenceType="HasProperty">ns=1;i=11</Reference>
+    </References>
+  </UAMethod>
+  <UAVariable NodeId="ns=1;i=11" BrowseName="0:OutputArguments" ParentNodeId="ns=1;s=ThermalGateway.Cameras.camera1.CancelTeachIn" ValueRank="0" DataType="Argument">
+    <DisplayName>OutputArguments</DisplayName>
+    <Description>OutputArguments</Description>
+    <References>
+      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;s=ThermalGateway.Cameras.camera1.CancelTeachIn</Reference>
+      <Reference ReferenceType="HasTypeDefinition">i=68</Reference>
+      <Reference ReferenceType="HasModellingRule">i=78</Reference>
+    </References>
+  </UAVariable>
+  <UAObjectType NodeId="ns=1;i=12" BrowseName="1:ThermalGatewayEventType">
     <DisplayName>ThermalGatewayEventType</DisplayName>
     <Description>ThermalGatewayEventType</Description>
     <References>
       <Reference ReferenceType="HasSubtype" IsForward="false">i=2041</Reference>
-      <Reference ReferenceType="HasProperty">ns=1;i=9</Reference>
-      <Reference ReferenceType="HasProperty">ns=1;i=10</Reference>
-      <Reference ReferenceType="HasProperty">ns=1;i=11</Reference>
+      <Reference ReferenceType="HasProperty">ns=1;i=13</Reference>
+      <Reference ReferenceType="HasProperty">ns=1;i=14</Reference>
+      <Reference ReferenceType="HasProperty">ns=1;i=15</Reference>
     </References>
   </UAObjectType>
-  <UAVariable NodeId="ns=1;i=9" BrowseName="1:Kind" ParentNodeId="ns=1;i=8" DataType="String">
+  <UAVariable NodeId="ns=1;i=13" BrowseName="1:Kind" ParentNodeId="ns=1;i=12" DataType="String">
     <DisplayName>Kind</DisplayName>
     <Description>Kind</Description>
     <References>
-      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;i=8</Reference>
+      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;i=12</Reference>
       <Reference ReferenceType="HasTypeDefinition">i=68</Reference>
     </References>
   </UAVariable>
-  <UAVariable NodeId="ns=1;i=10" BrowseName="1:Cell" ParentNodeId="ns=1;i=8" DataType="String">
+  <UAVariable NodeId="ns=1;i=14" BrowseName="1:Cell" ParentNodeId="ns=1;i=12" DataType="String">
     <DisplayName>Cell</DisplayName>
     <Description>Cell</Description>
     <References>
-      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;i=8</Reference>
+      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;i=12</Reference>
       <Reference ReferenceType="HasTypeDefinition">i=68</Reference>
     </References>
   </UAVariable>
-  <UAVariable NodeId="ns=1;i=11" BrowseName="1:Data" ParentNodeId="ns=1;i=8" DataType="String">
+  <UAVariable NodeId="ns=1;i=15" BrowseName="1:Data" ParentNodeId="ns=1;i=12" DataType="String">
     <DisplayName>Data</DisplayName>
     <Description>Data</Description>
     <References>
-      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;i=8</Reference>
+      <Reference ReferenceType="HasProperty" IsForward="false">ns=1;i=12</Reference>
       <Reference ReferenceType="HasTypeDefinition">i=68</Reference>
     </References>
   </UAVariable>

@@ -1,8 +1,9 @@
 """MQTT fleet reporting (paho-mqtt): retained cell state, events (QoS 1, kept on disk), metrics, birth/will.
 
 Information for the plant, never the protective path: `publish()` runs on the frame loop and only stores
-the telegram (O(1)); only a changed state (not the counter) wakes the worker thread, after the loop
-iteration's publishing. Everything that touches a socket or a file runs in that thread, which sleeps in
+the telegram in its cell's slot (O(1)); only a changed state (not the counter) wakes the worker thread,
+after the loop iteration's publishing. Every cell (Telegram.cell) has its own state topic; every camera its
+health topic, from `GatewayView.camera_health()` sampled on the frame loop once a second. Everything that touches a socket or a file runs in that thread, which sleeps in
 select() on the broker's socket (paho's external-loop API) instead of polling, so it wants the GIL only
 when there is something to do. A dead or slow broker therefore changes no frame timing
 (benchmarks/bench_plant.py measures it).
@@ -12,7 +13,7 @@ Topics (docs/plant.md), `<p>` = mqtt.topic_prefix, `<gw>` = the gateway id:
     <p>/<gw>/cells/<cell>/state          state JSON (gateway.fieldbus.plant.cell_state), retained, QoS 1
     <p>/<gw>/cameras/<camera>/health     stream health JSON, retained, QoS 1
     <p>/<gw>/events                      every event-log entry with seq and severity, QoS 1, in order
-    <p>/<gw>/metrics                     metrics summary JSON, retained, every mqtt.metrics_interval_s
+    <p>/<gw>/metrics                     metrics summary JSON (with every camera's health), retained
 
 Each connection attempt uses a new paho client: nothing of a broken session is carried over, the outbox
 alone decides what is (re)sent. Events are at least once: after a reconnect the first unacknowledged
@@ -46,7 +47,7 @@ from gateway.fieldbus.mqtt_outbox import Outbox
 from gateway.profile import Profile, ProfileError
 from gateway.publisher import PublisherContext
 from gateway.telegram import Telegram
-from gateway.view import GatewayCommands, PublisherStats
+from gateway.view import GatewayCommands, GatewayView, PublisherStats
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +57,7 @@ BACKOFF_MIN_S = 0.5
 CONNECT_TIMEOUT_S = 5.0
 SYNC_INTERVAL_S = 0.2  # the outbox's file and acknowledged position reach the disk this often
 IDLE_WAKE_S = 1.0  # with nothing to do the worker still wakes this often (paho's keep-alive, loop_misc)
+HEALTH_INTERVAL_S = 1.0  # the cameras' stream health is sampled this often (on the frame loop)
 STOP_FLUSH_S = 1.5  # at stop: wait this long at most for the final state, events and `offline` to be acked
 
 
@@ -121,23 +123,26 @@ class MqttPublisher:
     name = "mqtt"
 
     def __init__(self, profile: Profile, commands: GatewayCommands | None = None,
-                 events: EventLog | None = None) -> None:
+                 events: EventLog | None = None, view: GatewayView | None = None) -> None:
         self.profile = profile
         self.config = profile.mqtt
         self.commands = commands  # MQTT carries no commands into the gateway
         self.events = events
+        self.view = view  # camera_health() only, once a second on the frame loop (never the snapshot)
         self.ident = plant.identity(profile)
-        self.cell = plant.cell_names(profile)[0]
-        self.camera = plant.camera_names(profile)[0]
+        self.layout = plant.layout(profile)
         self.topics = topics(self.config.topic_prefix, self.ident.gateway_id)
         self.client_id = f"thermal-gateway-{self.ident.gateway_id}"[:64]
         self.password = read_password(profile)  # ProfileError before any port opens
         self.ssl = tls_context(profile) if self.config.tls.enabled else None
         self.outbox: Outbox | None = None
         self._incoming: deque[dict[str, Any]] = deque()  # events from any thread (deque.append is atomic)
-        self._latest: Telegram | None = None
-        self._signature: tuple[object, ...] | None = None
-        self._state_dirty = False
+        # per cell (Telegram.cell): the newest telegram, the state signature it had, whether it must go out
+        self._latest: dict[int, Telegram] = {}
+        self._signature: dict[int, tuple[object, ...]] = {}
+        self._dirty: set[int] = set()  # cells whose state changed (set.add and set.pop are atomic)
+        self._cameras: tuple[plant.CameraStatus, ...] = ()  # the newest stream health (frame loop timer)
+        self._health_timer: asyncio.TimerHandle | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         # the worker sleeps in select() on the broker's socket and this pair: it wakes for traffic, a changed
         # state, an event or a due timer only (no polling: every wake-up wants the GIL of the frame loop)
@@ -145,6 +150,7 @@ class MqttPublisher:
         self._wake_w: socket.socket | None = None
         self._poked = False
         self._poke_scheduled = False
+        self._sent_health: dict[str, tuple[object, ...]] = {}  # (worker) camera -> signature last sent
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
         self._client: paho.Client | None = None
@@ -159,7 +165,7 @@ class MqttPublisher:
 
     @classmethod
     def from_context(cls, context: PublisherContext) -> MqttPublisher:
-        return cls(context.profile, context.commands, context.events)
+        return cls(context.profile, context.commands, context.events, context.view)
 
     # --- the publisher interface --------------------------------------------------------------------------
     async def start(self) -> None:
@@ -177,19 +183,24 @@ class MqttPublisher:
             end.setblocking(False)
         self._thread = threading.Thread(target=self._run, name="mqtt", daemon=True)
         self._thread.start()
+        if self.view is not None:
+            self._sample_health()
         log.info("mqtt: reporting to %s:%d as %s (topics %s/%s/...)", self.config.host, self.config.port,
                  self.client_id, self.config.topic_prefix, self.ident.gateway_id)
 
     def publish(self, telegram: Telegram) -> None:
-        """Keep the newest telegram for the worker: O(1), never waits for the broker. Only a changed state
-        wakes the worker, after this loop iteration's publishing (the counter alone is no change)."""
-        self._latest = telegram
+        """Keep the newest telegram of its cell for the worker: O(1), never waits for the broker. Only a
+        changed state wakes the worker, after this loop iteration's publishing (the counter alone is no
+        change)."""
+        cell = telegram.cell
+        self._latest[cell] = telegram
         self._counts["telegrams"] += 1
-        self._telegram_times.append(time.monotonic())
+        if cell == 0:
+            self._telegram_times.append(time.monotonic())
         sig = plant.state_signature(telegram)
-        if sig != self._signature:
-            self._signature = sig
-            self._state_dirty = True
+        if sig != self._signature.get(cell):
+            self._signature[cell] = sig
+            self._dirty.add(cell)
             loop = self._loop
             if loop is None or loop.is_closed():  # driven without a loop (tests, tools)
                 self._poke()
@@ -199,7 +210,8 @@ class MqttPublisher:
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile
-        self._state_dirty = True  # zone names may have changed
+        self.layout = plant.layout(profile)
+        self._dirty.update(self._latest)  # zone names may have changed
         self._poke()
 
     def linger_s(self) -> float:
@@ -208,6 +220,9 @@ class MqttPublisher:
     async def stop(self) -> None:
         if self.events is not None:
             self.events.remove_listener(self._on_event)
+        if self._health_timer is not None:
+            self._health_timer.cancel()
+            self._health_timer = None
         if self._thread is None:
             return
         self._stopping.set()
@@ -242,6 +257,22 @@ class MqttPublisher:
     def _poke_from_loop(self) -> None:
         self._poke_scheduled = False
         self._poke()
+
+    def _sample_health(self) -> None:
+        """Every camera's stream health (frame-loop timer, once a second); a changed one wakes the worker."""
+        self._take_health()
+        loop = self._loop
+        if loop is not None and not loop.is_closed() and self._thread is not None:
+            self._health_timer = loop.call_later(HEALTH_INTERVAL_S, self._sample_health)
+
+    def _take_health(self) -> None:
+        view = self.view
+        if view is None:
+            return
+        old = self._cameras
+        self._cameras = plant.camera_statuses(self.layout, view.camera_health())
+        if [c.signature() for c in old] != [c.signature() for c in self._cameras]:
+            self._poke()
 
     def _on_event(self, event: dict[str, Any]) -> None:
         self._incoming.append(event)
@@ -289,7 +320,6 @@ class MqttPublisher:
     def _run(self) -> None:
         next_attempt = 0.0
         next_state = next_metrics = next_sync = 0.0
-        last_health = None
         while True:
             stopping = self._stopping.is_set()
             self._take_events()
@@ -302,16 +332,11 @@ class MqttPublisher:
             if client is not None:
                 self._handle_acks()
                 if self._connected:
-                    t = self._latest
-                    if t is not None and (self._state_dirty or now >= next_state):
-                        self._state_dirty = False
+                    every = now >= next_state  # all cells and cameras again, changed or not
+                    if every:
                         next_state = now + self.config.state_interval_s
-                        self._send_state(t)
-                        health = self._health(t)
-                        if health != last_health or now >= next_state:
-                            last_health = health
-                            self._send(self.topics["health"].format(camera=self.camera),
-                                       {**health, "ts": round(time.time(), 3)}, retain=True)
+                    self._send_states(every)
+                    self._send_health(every)
                     if now >= next_metrics:
                         next_metrics = now + self.config.metrics_interval_s
                         self._send(self.topics["metrics"], self._metrics(), retain=True)
@@ -329,7 +354,7 @@ class MqttPublisher:
                 due.append(next_attempt)
             elif self._connected:
                 due += [next_state, next_metrics]
-                if self._latest is not None and self._state_dirty:
+                if self._dirty or self._health_due():
                     due.append(now)
             if box is not None and box.unsynced():
                 due.append(next_sync)
@@ -349,8 +374,8 @@ class MqttPublisher:
             box.append(lambda seq, e=event: self._event_payload(seq, e))
 
     def _event_payload(self, seq: int, event: dict) -> bytes:
-        body = {"seq": seq, "gateway": self.ident.gateway_id, "cell": self.cell,
-                "severity": plant.event_severity(event), **event}
+        body = {"seq": seq, "gateway": self.ident.gateway_id, "severity": plant.event_severity(event), **event,
+                "cell": self.layout.cell_name(event.get("cell"))}
         return json.dumps(body, default=str, ensure_ascii=False).encode("utf-8")
 
     def _new_client(self) -> paho.Client:
@@ -393,7 +418,8 @@ class MqttPublisher:
         self._backoff = BACKOFF_MIN_S
         self._inflight.clear()
         self._sent_upto = 0  # everything not acknowledged is sent again, in order
-        self._state_dirty = True
+        self._dirty.update(self._latest)
+        self._sent_health.clear()
         client.publish(self.topics["status"], b"online", qos=1, retain=True)
         log.info("mqtt: connected to %s:%d", self.config.host, self.config.port)
 
@@ -429,9 +455,52 @@ class MqttPublisher:
         return info.mid if info.rc == paho.MQTT_ERR_SUCCESS else None
 
     def _send_state(self, t: Telegram) -> None:
-        body = plant.cell_state(t, self.profile, gateway_id=self.ident.gateway_id, cell=self.cell, ts=time.time())
-        if self._send(self.topics["state"].format(cell=self.cell), body, retain=True) is not None:
+        cell = self.layout.cell(t.cell)
+        if cell is None:  # a cell the profile does not have (a telegram of a replaced profile)
+            return
+        body = plant.cell_state(t, cell, gateway_id=self.ident.gateway_id, ts=time.time())
+        if self._send(self.topics["state"].format(cell=cell.name), body, retain=True) is not None:
             self._counts["state_messages"] += 1
+
+    def _send_states(self, every: bool) -> None:
+        """The state of every cell whose state changed (every cell when `every`)."""
+        cells = set(self._latest) if every else set()
+        while self._dirty:
+            cells.add(self._dirty.pop())
+        for index in sorted(cells):
+            t = self._latest.get(index)
+            if t is not None:
+                self._send_state(t)
+
+    def _camera_states(self) -> tuple[plant.CameraStatus, ...]:
+        """Every camera's stream health: from the view (sampled on the frame loop; here when there is no
+        running loop), or without a view from the telegram of each camera's first cell."""
+        if self.view is not None:
+            loop = self._loop
+            if loop is None or loop.is_closed():
+                self._take_health()
+            return self._cameras
+        out = []
+        for cam in self.layout.cameras:
+            cell = next((c for c in self.layout.cells if cam.name in c.cameras), None)
+            t = self._latest.get(cell.index) if cell is not None else None
+            if t is not None:
+                out.append(plant.CameraStatus(cam.name, plant.camera_health(t), round(self._rate(), 1),
+                                              t.frame_age_ms, self._counts["telegrams"], 0,
+                                              tuple(fault_names(t.fault_bits & plant.CAMERA_FAULTS)), True, "",
+                                              cam.cells))
+        return tuple(out)
+
+    def _health_due(self) -> bool:
+        return any(self._sent_health.get(c.camera) != c.signature() for c in self._cameras)
+
+    def _send_health(self, every: bool) -> None:
+        for status in self._camera_states():
+            sig = status.signature()
+            if every or self._sent_health.get(status.camera) != sig:
+                if self._send(self.topics["health"].format(camera=status.camera),
+                              {**status.as_dict(), "ts": round(time.time(), 3)}, retain=True) is not None:
+                    self._sent_health[status.camera] = sig
 
     def _send_events(self) -> None:
         box = self.outbox
@@ -449,27 +518,26 @@ class MqttPublisher:
             self._sent_upto += 1
             self._counts["events_sent"] += 1
 
-    def _health(self, t: Telegram) -> dict:
-        return {"camera": self.camera, "health": plant.camera_health(t), "frame_age_ms": t.frame_age_ms,
-                "faults": fault_names(t.fault_bits & plant.CAMERA_FAULTS)}
+    def _rate(self) -> float:
+        times = self._telegram_times
+        return (len(times) - 1) / (times[-1] - times[0]) if len(times) >= 2 and times[-1] > times[0] else 0.0
 
     def _metrics(self) -> dict:
-        times = self._telegram_times
-        rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) >= 2 and times[-1] > times[0] else 0.0
+        rate = self._rate()
         box = self.outbox
         return {"gateway": self.ident.gateway_id, "serial": self.ident.serial, "version": self.ident.software_revision,
                 "telegram_rate": round(rate, 2), "telegrams": self._counts["telegrams"],
                 "events_sent": self._counts["events_sent"], "events_pending": len(box) if box else 0,
                 "events_dropped": box.dropped if box else 0, "reconnects": max(0, self._counts["connects"] - 1),
-                "ts": round(time.time(), 3)}
+                "cells": [c.name for c in self.layout.cells],
+                "cameras": [c.as_dict() for c in self._camera_states()], "ts": round(time.time(), 3)}
 
     def _finish(self) -> None:
         """At stop: the final state, pending events and `offline`, each acknowledged, then disconnect."""
         client = self._client
         box = self.outbox
         if client is not None and self._connected:
-            t = self._latest
-            if t is not None:
+            for t in list(self._latest.values()):
                 self._send_state(t)
             deadline = time.monotonic() + STOP_FLUSH_S
             self._take_events()

@@ -62,7 +62,7 @@ from gateway.fieldbus import plant
 from gateway.profile import OpcuaConfig, Profile, is_loopback
 from gateway.publisher import PublisherContext
 from gateway.telegram import SafetyState, Telegram
-from gateway.view import GatewayCommands, PublisherStats
+from gateway.view import GatewayCommands, GatewayView, PublisherStats
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +80,7 @@ SERVER_NICE = 10  # the server process yields the CPU to the frame loop (and to 
 # (about 1 ms of CPU) would compete with that on a small CPU (benchmarks/bench_plant.py). Well within a
 # frame (115 ms at 8.7 Hz, 10 ms at 100 Hz), so a subscription still gets every change within one frame.
 FLUSH_DELAY_S = 0.003
+HEALTH_INTERVAL_S = 1.0  # the cameras' stream health reaches the server process this often (frame loop timer)
 LINE_LIMIT = 4 * 1024 * 1024  # one message on the pipe (a profile is the largest)
 SCRYPT_N, SCRYPT_R, SCRYPT_P = 2**14, 8, 1
 
@@ -337,19 +338,22 @@ class OpcuaPublisher:
     name = "opcua"
 
     def __init__(self, profile: Profile, commands: GatewayCommands | None = None,
-                 events: EventLog | None = None) -> None:
+                 events: EventLog | None = None, view: GatewayView | None = None) -> None:
         self.profile = profile
         self.config = profile.opcua
         self.commands = commands if commands is not None else GatewayCommands()
         self.events = events
+        self.view = view  # camera_health() only, once a second (never the snapshot)
+        self.layout = plant.layout(profile)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._loop_thread = 0
         self._proc: subprocess.Popen[bytes] | None = None
         self._writer: asyncio.StreamWriter | None = None  # to the server process, written on the loop only
         self._reader_writer: asyncio.StreamWriter | None = None
         self._reader_task: asyncio.Task[None] | None = None
-        self._latest: Telegram | None = None
+        self._latest: dict[int, Telegram] = {}  # per cell (Telegram.cell): the newest not yet written
         self._flush_scheduled = False
+        self._health_timer: asyncio.TimerHandle | None = None
         self._running = False
         self._child_stats: dict[str, int] = {}
         self._counts = dict.fromkeys(("telegrams", "telegrams_skipped", "events", "method_calls",
@@ -358,7 +362,7 @@ class OpcuaPublisher:
 
     @classmethod
     def from_context(cls, context: PublisherContext) -> OpcuaPublisher:
-        return cls(context.profile, context.commands, context.events)
+        return cls(context.profile, context.commands, context.events, context.view)
 
     # -- the publisher interface --
     async def start(self) -> None:
@@ -377,7 +381,7 @@ class OpcuaPublisher:
             child_out.close()
         _, self._writer = await asyncio.open_unix_connection(sock=to_child)
         reader, self._reader_writer = await asyncio.open_unix_connection(sock=from_child, limit=LINE_LIMIT)
-        self._send({"profile": self.profile.model_dump(mode="json")})
+        self._send({"profile": _profile_data(self.profile)})
         try:
             line = await asyncio.wait_for(reader.readline(), START_TIMEOUT_S)
             first = json.loads(line) if line else {"error": "the OPC UA server process exited"}
@@ -391,25 +395,29 @@ class OpcuaPublisher:
         self._reader_task = asyncio.create_task(self._read(reader))
         if self.events is not None:
             self.events.add_listener(self._on_event)
+        if self.view is not None:
+            self._send_health()
         log.info("opcua: listening on opc.tcp://%s:%d/thermal-gateway/ (policies %s; server process %d)",
                  self.config.host, self.port, ", ".join(policies(self.config)), self._proc.pid)
 
     def publish(self, telegram: Telegram) -> None:
-        """Keep the newest telegram; it is encoded and written FLUSH_DELAY_S later (the newest of that span
-        only). O(1) here."""
+        """Keep the newest telegram of its cell; it is encoded and written FLUSH_DELAY_S later (the newest of
+        each cell in that span only). O(1) here."""
         if not self._running:
             return
         self._counts["telegrams"] += 1
-        if self._latest is not None:
+        latest = self._latest
+        if telegram.cell in latest:
             self._counts["telegrams_skipped"] += 1  # two within FLUSH_DELAY_S (a watchdog STOP and a frame)
-        self._latest = telegram
+        latest[telegram.cell] = telegram
         if not self._flush_scheduled and self._loop is not None:
             self._flush_scheduled = True
             self._loop.call_later(FLUSH_DELAY_S, self._flush)
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile  # zone names of the active set follow with the next telegram
-        self._send({"profile": profile.model_dump(mode="json")})
+        self.layout = plant.layout(profile)
+        self._send({"profile": _profile_data(profile)})
 
     def linger_s(self) -> float:
         return LINGER_S if self._running else 0.0
@@ -418,6 +426,9 @@ class OpcuaPublisher:
         if self.events is not None:
             self.events.remove_listener(self._on_event)
         self._running = False
+        if self._health_timer is not None:
+            self._health_timer.cancel()
+            self._health_timer = None
         self._flush()  # the final STOP
         self._send({"stop": True})
         writer = self._writer
@@ -448,20 +459,30 @@ class OpcuaPublisher:
 
     # -- the socket to the server process (frame loop only) --
     def _flush(self) -> None:
-        """Write the newest telegram (one per FLUSH_DELAY_S at most); a server process that does not read
-        keeps only the newest (counted as skipped), never a growing backlog."""
+        """Write the newest telegram of each cell (one per cell and FLUSH_DELAY_S at most); a server process
+        that does not read keeps only the newest (counted as skipped), never a growing backlog."""
         self._flush_scheduled = False
-        t = self._latest
-        if t is None:
+        if not self._latest:
             return
         writer = self._writer
         if writer is None or writer.transport.is_closing():
-            self._latest = None
+            self._latest.clear()
             return
         if writer.transport.get_write_buffer_size() > MAX_BUFFERED:
             return  # kept: the next publish (or stop) tries again
-        self._latest = None
-        writer.write(_line({"t": _telegram_json(t)}))
+        lines = b"".join(_telegram_line(t) for t in self._latest.values())
+        self._latest.clear()
+        writer.write(lines)
+
+    def _send_health(self) -> None:
+        """Every camera's stream health to the server process (a frame-loop timer, once a second: the
+        cameras' objects; nothing per telegram)."""
+        view = self.view
+        if view is None or not self._running or self._loop is None:
+            return
+        statuses = plant.camera_statuses(self.layout, view.camera_health())
+        self._send({"h": [c.as_dict() for c in statuses]})
+        self._health_timer = self._loop.call_later(HEALTH_INTERVAL_S, self._send_health)
 
     def _send(self, message: dict[str, Any]) -> None:
         """Queue a message for the server process (frame loop only)."""
@@ -498,7 +519,8 @@ class OpcuaPublisher:
             if "m" in msg:
                 self._counts["method_calls"] += 1
                 try:
-                    status, reason = self.answer_method(str(msg.get("name")), list(msg.get("values") or []))
+                    status, reason = self.answer_method(str(msg.get("name")), list(msg.get("values") or []),
+                                                        str(msg.get("path") or ""))
                 except Exception as err:  # a bug in a command must answer, not hang the client
                     log.exception("opcua: method %s failed", msg.get("name"))
                     status, reason = ua.StatusCodes.BadInternalError, f"{type(err).__name__}"
@@ -512,37 +534,49 @@ class OpcuaPublisher:
             log.error("opcua: the server process ended (exit %s); OPC UA is unavailable",
                       self._proc.poll() if self._proc else "?")
 
-    def answer_method(self, name: str, values: list[Any]) -> tuple[int, str]:
+    def answer_method(self, name: str, values: list[Any], path: str = "") -> tuple[int, str]:
         """One method call, on the frame loop: the same preconditions and refusal reasons as Modbus and the
-        web page (GatewayCommands.reset_refusal / teach_refusal); returns (status code, reason)."""
+        web page (GatewayCommands.reset_refusal / teach_refusal of that cell or camera); returns (status
+        code, reason). `path` is the method's node id ("ThermalGateway.Cells.<cell>.Reset"); '' = cell 0."""
         source = "opcua"
-        if name == "Reset":
-            refusal = self.commands.reset_refusal()
+        kind, obj = model.method_target(path) if path else ("cell", self.layout.cells[0].name)
+        sets = 0
+        try:
+            if kind == "cell":
+                cell = next(c for c in self.layout.cells if c.name == obj)
+                commands = self.commands.cell(cell.index)
+                sets = len(cell.zone_names)
+            else:
+                camera = next(c for c in self.layout.cameras if c.name == obj)
+                commands = self.commands.camera(camera.key)
+        except (StopIteration, IndexError, KeyError):
+            return ua.StatusCodes.BadNodeIdUnknown, f"no {kind} {obj!r} in this gateway"
+        if kind == "cell" and name == "Reset":
+            refusal = commands.reset_refusal()
             if refusal:
                 return ua.StatusCodes.BadInvalidState, refusal
-            self.commands.request_reset(source)
+            commands.request_reset(source)
             return ua.StatusCodes.Good, ""
-        if name == "SelectZoneSet":
+        if kind == "cell" and name == "SelectZoneSet":
             index = int(values[0])
-            count = len(self.profile.zone_set_list())
-            self.commands.select_zone_set(index, source)  # an unknown set is forwarded too: CONFIG_ERROR (STOP)
-            if not 0 <= index < count:
-                return ua.StatusCodes.BadOutOfRange, f"zone set {index} does not exist (0..{count - 1})"
+            commands.select_zone_set(index, source)  # an unknown set is forwarded too: CONFIG_ERROR (STOP)
+            if not 0 <= index < sets:
+                return ua.StatusCodes.BadOutOfRange, f"zone set {index} does not exist (0..{sets - 1})"
             return ua.StatusCodes.Good, ""
         if name == "RequestFfc":
-            self.commands.request_ffc(source)
+            commands.request_ffc(source)
             return ua.StatusCodes.Good, ""
         if name == "StartTeachIn":
             if values[0] is not True:
                 return ua.StatusCodes.BadInvalidArgument, ("ConfirmEmpty: a teach-in needs the confirmation that "
                                                            "the cell is empty and the machinery runs its normal cycle")
-            refusal = self.commands.teach_refusal()
+            refusal = commands.teach_refusal()
             if refusal:
                 return ua.StatusCodes.BadInvalidState, refusal
-            self.commands.request_teach("start", source)
+            commands.request_teach("start", source)
             return ua.StatusCodes.Good, ""
         if name == "CancelTeachIn":
-            self.commands.request_teach("cancel", source)
+            commands.request_teach("cancel", source)
             return ua.StatusCodes.Good, ""
         return ua.StatusCodes.BadMethodInvalid, f"unknown method {name}"
 
@@ -550,24 +584,36 @@ class OpcuaPublisher:
 _CHILD_STATS = ("value_writes", "events_sent", "methods_bad_arguments", "user_refusals", "certificates_refused")
 
 
+def _profile_data(profile: Profile) -> dict[str, Any]:
+    """The profile for the server process: what was given (defaults fill in again there), so that a
+    profile with `cameras:` does not come back with the top-level camera keys it must not have."""
+    return profile.model_dump(mode="json", exclude_unset=True)
+
+
 def _line(message: dict[str, Any]) -> bytes:
     return json.dumps(message, default=str, separators=(",", ":")).encode("utf-8") + b"\n"
 
 
-def _telegram_json(t: Telegram) -> dict:
-    return {"state": int(t.state), "zone_clear_bits": t.zone_clear_bits, "fault_bits": t.fault_bits,
-            "counter": t.counter, "people": t.people, "flags": t.flags, "frame_age_ms": t.frame_age_ms,
-            "processing_us": t.processing_us, "profile_crc": t.profile_crc, "zone_people": list(t.zone_people),
-            "reason": t.reason, "t": t.t, "teach_crc": t.teach_crc, "active_zone_set": t.active_zone_set}
+# A telegram on the socket: one text line ("t", 12 integers, the time, the zone people, the reason escaped
+# to ASCII), no JSON: it is encoded on the frame loop, once per telegram
+_TELEGRAM_LINE = "t %d %d %d %d %d %d %d %d %d %d %d %d %r %s %s\n"
 
 
-def _telegram_from(d: dict) -> Telegram:
-    return Telegram(state=SafetyState(int(d.get("state", 0))), zone_clear_bits=int(d["zone_clear_bits"]),
-                    fault_bits=int(d["fault_bits"]), counter=int(d["counter"]), people=int(d["people"]),
-                    flags=int(d["flags"]), frame_age_ms=int(d["frame_age_ms"]),
-                    processing_us=int(d["processing_us"]), profile_crc=int(d["profile_crc"]),
-                    zone_people=tuple(int(z) for z in d["zone_people"]), reason=str(d["reason"]), t=float(d["t"]),
-                    teach_crc=int(d["teach_crc"]), active_zone_set=int(d["active_zone_set"]))
+def _telegram_line(t: Telegram) -> bytes:
+    return (_TELEGRAM_LINE % (t.cell, t.state, t.zone_clear_bits, t.fault_bits, t.counter, t.people, t.flags,
+                              t.frame_age_ms, t.processing_us, t.profile_crc, t.teach_crc, t.active_zone_set, t.t,
+                              ",".join(map(str, t.zone_people)) or "-",
+                              t.reason.encode("unicode_escape").decode("ascii"))).encode("ascii")
+
+
+def _telegram_from(line: bytes) -> Telegram:
+    f = line.rstrip(b"\n").split(b" ", 15)
+    i = [int(v) for v in f[1:13]]
+    people = tuple(int(z) for z in f[14].split(b",")) if f[14] != b"-" else ()
+    return Telegram(cell=i[0], state=SafetyState(i[1]), zone_clear_bits=i[2], fault_bits=i[3], counter=i[4],
+                    people=i[5], flags=i[6], frame_age_ms=i[7], processing_us=i[8], profile_crc=i[9],
+                    teach_crc=i[10], active_zone_set=i[11], t=float(f[13]), zone_people=people,
+                    reason=f[15].decode("unicode_escape") if len(f) > 15 else "")
 
 
 class ServerProcess:
@@ -578,11 +624,10 @@ class ServerProcess:
         self.profile = profile
         self.config = profile.opcua
         self.ident = plant.identity(profile)
-        self.cell = plant.cell_names(profile)[0]
-        self.camera = plant.camera_names(profile)[0]
-        self.latest: Telegram | None = None
+        self.layout = plant.layout(profile)  # the address space has an object per cell and camera of this
+        self.latest: dict[int, Telegram] = {}  # per cell, not yet written
+        self.cameras: tuple[plant.CameraStatus, ...] | None = None  # stream health, not yet written
         self.events: deque[dict] = deque(maxlen=10_000)
-        self.times: deque[float] = deque(maxlen=32)
         self.kick = asyncio.Event()
         self.stopping = False
         self.pending: dict[int, asyncio.Future] = {}
@@ -623,9 +668,8 @@ class ServerProcess:
                 self.stats["value_writes"] += 1
 
         await write(model.identification_values(self.ident))
-        next_stats = next_rate = 0.0
-        rate = 0.0
-        shown: tuple[object, ...] | None = None  # what the last full write showed, but for counter and age
+        next_stats = 0.0
+        shown: dict[int, tuple[object, ...]] = {}  # per cell: what the last full write showed, but counter/age
         try:
             while not self.stopping:
                 try:
@@ -633,17 +677,20 @@ class ServerProcess:
                 except TimeoutError:
                     pass
                 self.kick.clear()
-                t, self.latest = self.latest, None
-                now = time.monotonic()
-                if now >= next_rate:  # stream health's frame rate: once a second is plenty
-                    next_rate, rate = now + 1.0, self._rate()
-                if t is not None:
-                    key = (plant.state_signature(t), t.reason, id(self.profile), rate)
-                    if key == shown:  # most telegrams: only the counter and the frame age move (CPU: the
-                        await write(model.moving_values(t, self.cell, self.camera))  # PLC's cores are ours)
+                latest, self.latest = self.latest, {}
+                for index, t in latest.items():
+                    cell = self.layout.cell(index)
+                    if cell is None:  # a cell this address space does not have
+                        continue
+                    key = (plant.state_signature(t), t.reason, id(self.layout))
+                    if shown.get(index) == key:  # most telegrams: only the counter and the frame age move
+                        await write(model.moving_values(t, cell))  # (CPU: the PLC's cores are ours)
                     else:
-                        shown = key
-                        await write(model.telegram_values(t, self.profile, self.cell, self.camera, rate))
+                        shown[index] = key
+                        await write(model.telegram_values(t, cell))
+                cameras, self.cameras = self.cameras, None
+                for status in cameras or ():
+                    await write(model.camera_values(status))
                 while self.events:
                     await self._emit(generator, self.events.popleft())
                 if time.monotonic() >= next_stats:
@@ -664,10 +711,16 @@ class ServerProcess:
                 self.stopping = True
                 self.kick.set()
                 return
+            if line.startswith(b"t "):
+                t = _telegram_from(line)
+                self.latest[t.cell] = t
+                self.kick.set()
+                continue
             msg = json.loads(line)
-            if "t" in msg:
-                self.latest = _telegram_from(msg["t"])
-                self.times.append(time.monotonic())
+            if "h" in msg:
+                names = {c.name for c in self.layout.cameras}
+                self.cameras = tuple(c for c in (plant.CameraStatus.from_dict(d) for d in msg["h"])
+                                     if c.camera in names)
             elif "e" in msg:
                 self.events.append(msg["e"])
             elif "r" in msg:
@@ -677,15 +730,13 @@ class ServerProcess:
                 continue
             elif "profile" in msg:
                 self.profile = Profile.model_validate(msg["profile"])
+                fresh = plant.layout(self.profile)
+                if [c.name for c in fresh.cells] == [c.name for c in self.layout.cells] and \
+                        [c.name for c in fresh.cameras] == [c.name for c in self.layout.cameras]:
+                    self.layout = fresh  # zone names and roles follow; new cells/cameras need a restart
             elif "stop" in msg:
                 self.stopping = True
             self.kick.set()
-
-    def _rate(self) -> float:
-        times = self.times
-        if len(times) < 2 or times[-1] <= times[0]:
-            return 0.0
-        return (len(times) - 1) / (times[-1] - times[0])
 
     async def _build(self):
         cfg = self.config
@@ -715,7 +766,7 @@ class ServerProcess:
         idx = await server.register_namespace(model.NAMESPACE_URI)
         nodes, methods, root = await build(server, self.profile, idx)
         for mpath, (node, m) in methods.items():
-            await node.add_method(node_id(mpath, idx), ua.QualifiedName(m.name, idx), self._method_handler(m),
+            await node.add_method(node_id(mpath, idx), ua.QualifiedName(m.name, idx), self._method_handler(mpath, m),
                                   [_argument(a) for a in m.inputs], [_argument(a) for a in model.RESULT_ARGS])
         etype = await server.create_custom_event_type(
             idx, model.EVENT_TYPE, ua.ObjectIds.BaseEventType,
@@ -732,7 +783,7 @@ class ServerProcess:
         ev = generator.event
         ev.Severity = plant.event_severity(event)
         ev.Kind = kind
-        ev.Cell = self.cell
+        ev.Cell = self.layout.cell_name(event.get("cell"))
         ev.Data = json.dumps(event, default=str, ensure_ascii=False)
         detail = event.get("reason") or event.get("fault") or event.get("to") or event.get("source") or ""
         try:
@@ -741,7 +792,7 @@ class ServerProcess:
         except Exception:
             log.exception("opcua: cannot send event %s", kind)
 
-    def _method_handler(self, m: model.MethodDef):
+    def _method_handler(self, path: str, m: model.MethodDef):
         async def handler(parent, *args):
             if len(args) != len(m.inputs):
                 self.stats["methods_bad_arguments"] += 1
@@ -755,12 +806,12 @@ class ServerProcess:
                 self.stats["methods_bad_arguments"] += 1
                 return ua.CallMethodResult(StatusCode=ua.StatusCode(ua.StatusCodes.BadInvalidArgument),
                                            InputArgumentResults=results)
-            status, reason = await self._ask(m.name, [a.Value for a in args])
+            status, reason = await self._ask(m.name, [a.Value for a in args], path)
             return [ua.Variant(ua.StatusCode(status), ua.VariantType.StatusCode),
                     ua.Variant(reason, ua.VariantType.String)]
         return handler
 
-    async def _ask(self, name: str, values: list) -> tuple[int, str]:
+    async def _ask(self, name: str, values: list, path: str) -> tuple[int, str]:
         """The gateway process checks and queues the command on its frame loop; wait for its answer."""
         if self.stopping:
             return ua.StatusCodes.BadServerHalted, "the gateway is stopping"
@@ -768,7 +819,7 @@ class ServerProcess:
         self.next_id += 1
         fut = asyncio.get_running_loop().create_future()
         self.pending[call_id] = fut
-        self.send({"m": call_id, "name": name, "values": values})
+        self.send({"m": call_id, "name": name, "path": path, "values": values})
         try:
             return await asyncio.wait_for(fut, 5.0)
         except TimeoutError:

@@ -8,9 +8,11 @@ tests read it. Pure code.
                        ActiveZoneSet ZoneClearBits FaultBits FaultNames
                        Faults/<FAULT_NAME> (Boolean, one per fault bit)   Zones/Zone00..Zone15/ Name Clear People Role
                        Reset() SelectZoneSet(ZoneSet) RequestFfc() StartTeachIn(ConfirmEmpty) CancelTeachIn()
-      Cameras/<camera>/ Health FrameAgeMs FrameRate Faults
+      Cameras/<camera>/ Health FrameAgeMs FrameRate Frames Dropped Ready Serial Faults Cells
+                       RequestFfc() StartTeachIn(ConfirmEmpty) CancelTeachIn()   (that camera alone)
 
-Node ids are strings in our namespace, the browse path joined by dots ("ThermalGateway.Cells.cell1.State"),
+One object per cell and per camera (`gateway.fieldbus.plant.layout`: a one-camera profile of today is
+`cell1` and `camera1`). Node ids are strings in our namespace, the browse path joined by dots ("ThermalGateway.Cells.cell1.State"),
 so a PLC program can name them without browsing. Browse names of Identification follow OPC UA for Devices
 (OPC 10000-100, DeviceType); the DI nodeset itself is not loaded (docs/plant.md).
 """
@@ -111,9 +113,14 @@ ZONE_VARIABLES = (
 
 CAMERA_VARIABLES = (
     VarDef("Health", "String", "ok, ffc (flat-field correction) or fault"),
-    VarDef("FrameAgeMs", "UInt16", "age of the newest frame, ms"),
-    VarDef("FrameRate", "Double", "telegrams per second seen from this camera (recent window)"),
-    VarDef("Faults", "String", "active camera faults", array=True),
+    VarDef("FrameAgeMs", "UInt16", "age of the newest frame, ms (sampled once a second)"),
+    VarDef("FrameRate", "Double", "frames per second processed from this camera"),
+    VarDef("Frames", "UInt32", "frames processed since start"),
+    VarDef("Dropped", "UInt32", "frames the frame loop never took (the newest won)"),
+    VarDef("Ready", "Boolean", "its detector has warmed up"),
+    VarDef("Serial", "String", "the board's serial number ('' = unknown)"),
+    VarDef("Faults", "String", "active camera faults (a fault STOPs the cells it covers)", array=True),
+    VarDef("Cells", "String", "the cells this camera covers", array=True),
 )
 
 CELL_METHODS = (
@@ -127,6 +134,13 @@ CELL_METHODS = (
     MethodDef("CancelTeachIn", "cancel a running teach-in (Modbus coil 3)"),
 )
 
+CAMERA_METHODS = (
+    MethodDef("RequestFfc", "request a flat-field correction of this camera"),
+    MethodDef("StartTeachIn", "start a teach-in of this camera; the cells it covers STOP while it runs",
+              (ArgDef("ConfirmEmpty", "Boolean", "true: its view is empty and the machinery runs its normal cycle"),)),
+    MethodDef("CancelTeachIn", "cancel a running teach-in of this camera"),
+)
+
 
 def fault_variables() -> tuple[VarDef, ...]:
     return tuple(VarDef(name, "Boolean", f"bit {bit}: {title}") for bit, name, title in plant.fault_table())
@@ -136,20 +150,31 @@ def zone_slot(i: int) -> str:
     return f"Zone{i:02d}"
 
 
-def model(profile: Profile) -> ObjDef:
-    """The whole tree of one gateway (cells and cameras by name)."""
+def model(source: Profile | plant.PlantLayout) -> ObjDef:
+    """The whole tree of one gateway: an object per cell and per camera (gateway.fieldbus.plant.layout)."""
+    lay = source if isinstance(source, plant.PlantLayout) else plant.layout(source)
     cells = tuple(ObjDef(
-        name, "one supervised cell", CELL_VARIABLES,
+        cell.name, "one supervised cell", CELL_VARIABLES,
         (ObjDef("Faults", "one Boolean per fault bit", fault_variables()),
          ObjDef("Zones", "zone slots of the active set, in the order of the zone-clear bits", (),
                 tuple(ObjDef(zone_slot(i), f"zone {i}", ZONE_VARIABLES) for i in range(MAX_ZONES)))),
-        CELL_METHODS) for name in plant.cell_names(profile))
-    cameras = tuple(ObjDef(name, "one camera", CAMERA_VARIABLES) for name in plant.camera_names(profile))
+        CELL_METHODS) for cell in lay.cells)
+    cameras = tuple(ObjDef(cam.name, "one camera: its stream health", CAMERA_VARIABLES, (), CAMERA_METHODS)
+                    for cam in lay.cameras)
     return ObjDef(ROOT, "thermal presence gateway (supplementary, non-certified sensor)", (), (
         ObjDef("Identification", "device identification (OPC 10000-100 names)", IDENTIFICATION),
         ObjDef("Cells", "the cells this gateway supervises", (), cells, folder=True),
         ObjDef("Cameras", "the cameras this gateway reads", (), cameras, folder=True),
     ), notifier=True)
+
+
+def method_target(path: str) -> tuple[str, str]:
+    """("cell" | "camera", name) of the object a method node id belongs to
+    ("ThermalGateway.Cells.cell1.Reset" -> ("cell", "cell1"))."""
+    parts = path.split(".")
+    if len(parts) == 4 and parts[0] == ROOT and parts[1] in ("Cells", "Cameras"):
+        return ("cell" if parts[1] == "Cells" else "camera"), parts[2]
+    raise KeyError(f"not a cell or camera method: {path}")
 
 
 @dataclass
@@ -185,11 +210,10 @@ def identification_values(ident: plant.Identity) -> dict[str, object]:
             f"{base}.GatewayId": ident.gateway_id}
 
 
-def telegram_values(t: Telegram, profile: Profile, cell: str, camera: str, frame_rate: float) -> dict[str, object]:
-    """The value of every cell and camera variable for one telegram, by node id string."""
-    c = f"{ROOT}.Cells.{cell}"
-    names = plant.zone_names(profile, t.active_zone_set)
-    roles = plant.zone_roles(profile, t.active_zone_set)
+def telegram_values(t: Telegram, cell: plant.PlantCell) -> dict[str, object]:
+    """The value of every variable of a cell for one of its telegrams, by node id string."""
+    c = f"{ROOT}.Cells.{cell.name}"
+    names, roles = cell.zones(t.active_zone_set)
     values: dict[str, object] = {
         f"{c}.State": int(t.state), f"{c}.StateName": SafetyState(t.state).name, f"{c}.Reason": t.reason,
         f"{c}.Counter": t.counter, f"{c}.People": min(t.people, 0xFFFF), f"{c}.Flags": t.flags,
@@ -207,18 +231,20 @@ def telegram_values(t: Telegram, profile: Profile, cell: str, camera: str, frame
         values[f"{z}.Role"] = roles[i] if used else ""
         values[f"{z}.Clear"] = bool(used and t.zone_clear_bits >> i & 1)
         values[f"{z}.People"] = min(int(t.zone_people[i]), 0xFFFF) if used and i < len(t.zone_people) else 0
-    k = f"{ROOT}.Cameras.{camera}"
-    values[f"{k}.Health"] = plant.camera_health(t)
-    values[f"{k}.FrameAgeMs"] = min(t.frame_age_ms, 0xFFFF)
-    values[f"{k}.FrameRate"] = round(float(frame_rate), 1)  # 0.1 fps: no write per telegram
-    values[f"{k}.Faults"] = fault_names(t.fault_bits & plant.CAMERA_FAULTS)
     return values
 
 
-def moving_values(t: Telegram, cell: str, camera: str) -> dict[str, object]:
+def moving_values(t: Telegram, cell: plant.PlantCell) -> dict[str, object]:
     """The values of `telegram_values` that change between telegrams of an unchanged state (same
-    `plant.state_signature`, reason, profile and frame rate): the counter and the frame age."""
-    age = min(t.frame_age_ms, 0xFFFF)
-    return {f"{ROOT}.Cells.{cell}.Counter": t.counter, f"{ROOT}.Cells.{cell}.FrameAgeMs": age,
-            f"{ROOT}.Cameras.{camera}.FrameAgeMs": age}
+    `plant.state_signature`, reason and profile): the counter and the frame age."""
+    return {f"{ROOT}.Cells.{cell.name}.Counter": t.counter,
+            f"{ROOT}.Cells.{cell.name}.FrameAgeMs": min(t.frame_age_ms, 0xFFFF)}
 
+
+def camera_values(c: plant.CameraStatus) -> dict[str, object]:
+    """The values of a camera object from its stream health, by node id string."""
+    k = f"{ROOT}.Cameras.{c.camera}"
+    return {f"{k}.Health": c.health, f"{k}.FrameAgeMs": c.frame_age_ms, f"{k}.FrameRate": c.fps,
+            f"{k}.Frames": min(c.frames, 0xFFFFFFFF), f"{k}.Dropped": min(c.dropped, 0xFFFFFFFF),
+            f"{k}.Ready": c.ready, f"{k}.Serial": c.serial, f"{k}.Faults": list(c.faults),
+            f"{k}.Cells": list(c.cells)}

@@ -238,7 +238,10 @@ def test_outbox_bounded_persistent_and_ordered(tmp_path: Path) -> None:
 
 class _NoView:
     def snapshot(self):
-        raise AssertionError("the MQTT publisher reads nothing of the gateway but the telegrams")
+        raise AssertionError("the MQTT publisher reads nothing of the gateway but telegrams and camera health")
+
+    def camera_health(self):
+        return ()
 
 
 def test_publisher_protocol_and_an_idle_worker_that_does_not_poll(broker: Broker, tmp_path: Path) -> None:
@@ -280,3 +283,75 @@ def test_publisher_protocol_and_an_idle_worker_that_does_not_poll(broker: Broker
         assert pub.stats().state_messages == 1 and pub.stats().telegrams == 201
     finally:
         asyncio.run(pub.stop())
+
+
+def test_two_cells_and_two_cameras_each_their_own_topic(broker: Broker, tmp_path: Path) -> None:
+    """Every cell's telegrams go to its own retained state topic (routed by Telegram.cell), every camera's
+    stream health (GatewayView.camera_health(), sampled on the frame loop) to its own health topic and into
+    the metrics summary; an event of cell 1 names that cell."""
+    from dataclasses import replace
+
+    from gateway.faults import Fault
+    from tests.fieldbus.plant_view import TwoCellView, two_cells_profile
+
+    (tmp_path / "mqtt.pw").write_text(PASSWORD)
+    profile = two_cells_profile(data_dir=str(tmp_path), mqtt={
+        "enabled": True, "port": broker.port, "gateway_id": "gw-two", "username": USER,
+        "password_file": str(tmp_path / "mqtt.pw"), "metrics_interval_s": 1.0})
+    view, events = TwoCellView(), EventLog(None)
+    pub = MqttPublisher(profile, None, events, view)
+    sub = Sub(broker, "thermal-gateway/gw-two/#", tls=False)
+
+    def last(topic: str) -> dict:
+        return json.loads(sub.wait(lambda m: m[0] == f"thermal-gateway/gw-two/{topic}")[-1][1])
+
+    async def run() -> None:
+        await pub.start()
+        try:
+            pub.publish(Telegram(cell=0, state=SafetyState.RUN, zone_clear_bits=0b11, counter=5, profile_crc=7))
+            pub.publish(Telegram(cell=1, state=SafetyState.STOP, fault_bits=int(Fault.CAMERA_LOST), counter=9,
+                                 profile_crc=7))
+            events.emit("reset_refused", cell=1, reason="fault active: camera_lost")
+            for _ in range(200):
+                if pub.stats().state_messages >= 2 and pub.stats().events_acked >= 1:
+                    break
+                await asyncio.sleep(0.05)
+            view.health[1] = replace(view.health[1], fault_bits=int(Fault.CAMERA_LOST))  # south unplugged
+            for _ in range(100):  # the frame-loop timer samples it within a second
+                with sub.lock:
+                    if any(m[0].endswith("/cameras/south/health") and b"camera_lost" in m[1] for m in sub.messages):
+                        break
+                await asyncio.sleep(0.05)
+        finally:
+            await pub.stop()
+
+    try:
+        asyncio.run(run())
+        press, weld = last("cells/press/state"), last("cells/weld/state")
+        assert (press["cell"], press["state"], press["faults"], press["counter"]) == ("press", "RUN", [], 5)
+        assert [z["name"] for z in press["zones"]] == ["robot", "aisle"] and press["profile_crc"] == "0x00000007"
+        assert (weld["cell"], weld["state"], weld["faults"], weld["counter"]) == ("weld", "STOP", ["camera_lost"], 9)
+        assert [z["name"] for z in weld["zones"]] == ["robot"]
+        north, south = last("cameras/north/health"), last("cameras/south/health")
+        assert north["health"] == "ok" and north["fps"] == 8.7 and north["serial"] == "P1"
+        assert north["cells"] == ["press", "weld"] and south["cells"] == ["weld"]
+        assert south["health"] == "fault" and south["faults"] == ["camera_lost"]
+        metrics = last("metrics")
+        assert metrics["cells"] == ["press", "weld"] and [c["camera"] for c in metrics["cameras"]] == ["north", "south"]
+        event = last("events")
+        assert event["kind"] == "reset_refused" and event["cell"] == "weld" and event["severity"] == 500
+        assert not any("/cells/cell1/" in m[0] for m in sub.messages)  # no topic of a one-cell gateway
+        assert view.calls >= 2  # sampled by the timer, not per telegram
+    finally:
+        sub.close()
+
+
+def test_a_one_camera_profile_keeps_its_cell1_and_camera1_names(tmp_path: Path) -> None:
+    from gateway.fieldbus import plant
+    from gateway.profile import load_profile
+
+    for name in ("demo.yaml", "purethermal.yaml"):
+        lay = plant.layout(load_profile(ROOT / "profiles" / name))
+        assert [c.name for c in lay.cells] == ["cell1"] and [c.name for c in lay.cameras] == ["camera1"]
+    lay = plant.layout(load_profile(ROOT / "profiles" / "paper-quadrants.yaml"))
+    assert lay.cells[0].zone_names[0][:4] == ("q0", "q1", "q2", "q3")  # a preset's zones, in bit order

@@ -258,7 +258,10 @@ def test_method_commands_use_the_pipeline_refusals_and_the_inbox() -> None:
 
 class _NoView:
     def snapshot(self):
-        raise AssertionError("the OPC UA publisher reads nothing of the gateway but the telegrams")
+        raise AssertionError("the OPC UA publisher reads nothing of the gateway but telegrams and camera health")
+
+    def camera_health(self):
+        return ()
 
 
 def test_publisher_protocol_and_one_write_for_telegrams_in_quick_succession(tmp_path: Path) -> None:
@@ -315,9 +318,64 @@ def test_moving_values_are_all_that_changes_while_the_state_does_not() -> None:
                  frame_age_ms=3, zone_people=(0, 1, 0), reason="warning zone occupied", t=1.0, processing_us=900)
     b = replace(a, counter=8, frame_age_ms=40, t=1.1, processing_us=1200)
     assert plant.state_signature(a) == plant.state_signature(b)
-    full_a = opcua_model.telegram_values(a, profile, "cell1", "camera1", 8.7)
-    full_b = opcua_model.telegram_values(b, profile, "cell1", "camera1", 8.7)
+    cell = plant.layout(profile).cells[0]
+    full_a = opcua_model.telegram_values(a, cell)
+    full_b = opcua_model.telegram_values(b, cell)
     changed = {k for k in full_a if full_a[k] != full_b[k]}
-    moving = opcua_model.moving_values(b, "cell1", "camera1")
+    moving = opcua_model.moving_values(b, cell)
     assert changed <= set(moving) <= set(full_b)
     assert all(full_b[k] == v for k, v in moving.items())
+
+
+def test_two_cells_and_two_cameras_each_their_own_object_and_methods(tmp_path: Path) -> None:
+    """One object per cell and per camera (routed by Telegram.cell; stream health from
+    GatewayView.camera_health()); a cell's methods act on that cell's commands, a camera's on that camera's,
+    with their own refusals. An asyncua client in another process, as a line controller would."""
+    from gateway.events import EventLog
+    from gateway.faults import Fault
+    from gateway.fieldbus.opcua import OpcuaPublisher
+    from gateway.telegram import SafetyState, Telegram
+    from tests.fieldbus.plant_view import Commands, TwoCellView, two_cells_profile
+
+    port = free_port()
+    profile = two_cells_profile(data_dir=str(tmp_path), opcua={
+        "enabled": True, "port": port, "security": ["None"],
+        "users": [{"name": USER, "password_hash": hash_password(PASSWORD)}]})
+    walk = opcua_model.walk(opcua_model.model(profile))
+    assert {"ThermalGateway.Cells.press.Reset", "ThermalGateway.Cells.weld.SelectZoneSet",
+            "ThermalGateway.Cameras.south.StartTeachIn", "ThermalGateway.Cameras.north.Health"} <= \
+        set(walk.methods) | set(walk.variables)
+    commands, view = Commands(), TwoCellView()
+    commands.refusals["reset:press"] = "restart is auto: no reset is needed"
+    commands.refusals["teach:south"] = "detector 'motion' has no teach-in"
+    pub = OpcuaPublisher(profile, commands.gateway, EventLog(None), view)
+
+    async def run() -> dict:
+        await pub.start()
+        try:
+            pub.publish(Telegram(cell=0, state=SafetyState.RUN, zone_clear_bits=0b11, counter=5))
+            pub.publish(Telegram(cell=1, state=SafetyState.STOP, fault_bits=int(Fault.CAMERA_LOST), counter=9))
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, str(CLIENT), f"opc.tcp://127.0.0.1:{port}/thermal-gateway/", "cells", USER,
+                PASSWORD, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
+            out, err = await asyncio.wait_for(proc.communicate(), 90)
+            assert proc.returncode == 0, err.decode()[-3000:]
+            return json.loads(out.decode().strip().splitlines()[-1])
+        finally:
+            await pub.stop()
+
+    r = asyncio.run(run())
+    assert r["cells"]["press"] == {"StateName": "RUN", "Counter": 5, "FaultNames": [], "zone0": "robot"}
+    assert r["cells"]["weld"]["StateName"] == "STOP" and r["cells"]["weld"]["FaultNames"] == ["camera_lost"]
+    assert r["cameras"]["north"]["Health"] == "ok" and r["cameras"]["north"]["Cells"] == ["press", "weld"]
+    assert r["cameras"]["south"]["Serial"] == "P2" and r["cameras"]["south"]["Frames"] == 99
+    calls = r["calls"]
+    assert calls["weld.Reset"]["status"] == "Good"
+    assert calls["press.Reset"] == {"call": "Good", "status": "BadInvalidState",
+                                    "reason": "restart is auto: no reset is needed"}
+    assert calls["weld.SelectZoneSet1"]["status"] == "BadOutOfRange"  # weld has one zone set
+    assert calls["south.StartTeachIn"]["reason"] == "detector 'motion' has no teach-in"
+    assert calls["press.RequestFfc"]["status"] == calls["south.RequestFfc"]["status"] == "Good"
+    weld, press = commands.cells[1].inbox.take(), commands.cells[0].inbox.take()
+    assert weld.reset and weld.zone_set == 1 and not press.reset and press.ffc_request
+    assert commands.cameras["south"].inbox.take().ffc_request and not commands.cameras["north"].inbox.take().ffc_request
