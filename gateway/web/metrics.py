@@ -1,7 +1,10 @@
 """Prometheus metrics of one gateway, on a registry of its own (several gateways can live in one process).
 
 Everything is read from a `GatewaySnapshot` at scrape time (no second bookkeeping of the same numbers),
-except the processing histogram, which the web server feeds with every processed frame's telegram.
+except the processing histogram, which the web server feeds with every processed frame's telegram. Today's
+series keep their names and labels (they are camera 0 / cell 0 of the snapshot, i.e. the gateway of a
+one-camera profile); every camera adds `thermal_gateway_camera_*{camera=...}` and every cell
+`thermal_gateway_cell_*{cell=...}` (issue #15).
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ from prometheus_client.registry import Collector
 
 from gateway.faults import FAULTS
 from gateway.telegram import SafetyState
-from gateway.view import GatewayView, PublisherStats
+from gateway.view import GatewaySnapshot, GatewayView, PublisherStats
+from gateway.web.cameras import camera_views, cell_views
 
 if TYPE_CHECKING:
     from gateway.events import EventLog
@@ -109,6 +113,78 @@ class GatewayCollector(Collector):
             for key, value in numeric_items(pub_stats):
                 yield GaugeMetricFamily(f"{PREFIX}_{_metric_name(name)}_{key}", f"{name} publisher: {key}",
                                         value=value)
+        yield from camera_metrics(snap)
+        yield from cell_metrics(snap)
+
+
+def camera_metrics(snap: GatewaySnapshot) -> Iterator[Metric]:
+    """One series per camera (label `camera`): its stream health (gateway.view.CameraHealth)."""
+    views = camera_views(snap)
+    info = GaugeMetricFamily(f"{PREFIX}_camera_info", "1 per camera: its source kind, serial and the cells it covers",
+                             labels=["camera", "source_kind", "serial", "cells"])
+    fps = GaugeMetricFamily(f"{PREFIX}_camera_fps", "Frames per second of the camera (recent window)",
+                            labels=["camera"])
+    age = GaugeMetricFamily(f"{PREFIX}_camera_frame_age_seconds", "Age of the camera's last frame",
+                            labels=["camera"])
+    frames = CounterMetricFamily(f"{PREFIX}_camera_frames", "Frames of the camera processed", labels=["camera"])
+    dropped = CounterMetricFamily(f"{PREFIX}_camera_dropped_frames", "Frames of the camera the loop never took",
+                                  labels=["camera"])
+    bits = GaugeMetricFamily(f"{PREFIX}_camera_fault_bits", "The camera's own fault bits (its image path)",
+                             labels=["camera"])
+    active = GaugeMetricFamily(f"{PREFIX}_camera_fault_active", "1 while the camera has that fault",
+                               labels=["camera", "fault"])
+    ready = GaugeMetricFamily(f"{PREFIX}_camera_ready", "1 once the camera's detector has warmed up",
+                              labels=["camera"])
+    for view in views:
+        h = view.health
+        info.add_metric([h.name, h.source_kind, h.serial, ",".join(view.cells)], 1.0)
+        fps.add_metric([h.name], h.fps)
+        age.add_metric([h.name], h.frame_age_ms / 1000.0)
+        frames.add_metric([h.name], h.frames)
+        dropped.add_metric([h.name], h.dropped)
+        bits.add_metric([h.name], h.fault_bits)
+        for f in FAULTS:
+            active.add_metric([h.name, str(f.fault.name).lower()], 1.0 if h.fault_bits & int(f.fault) else 0.0)
+        ready.add_metric([h.name], 1.0 if h.ready else 0.0)
+    yield from (info, fps, age, frames, dropped, bits, active, ready)
+
+
+def cell_metrics(snap: GatewaySnapshot) -> Iterator[Metric]:
+    """One series per cell (label `cell`): the state, faults, people and zones of its last telegram."""
+    info = GaugeMetricFamily(f"{PREFIX}_cell_info", "1 per cell: its Modbus unit id, CANopen node id and cameras",
+                             labels=["cell", "modbus_unit_id", "canopen_node_id", "cameras"])
+    state = GaugeMetricFamily(f"{PREFIX}_cell_safety_state", "Safety state of the cell: 0 = STOP, 1 = SLOW, 2 = RUN",
+                              labels=["cell"])
+    by_name = GaugeMetricFamily(f"{PREFIX}_cell_state", "1 for the cell's current safety state",
+                                labels=["cell", "state"])
+    bits = GaugeMetricFamily(f"{PREFIX}_cell_fault_bits", "Fault bits of the cell's last telegram",
+                             labels=["cell"])
+    active = GaugeMetricFamily(f"{PREFIX}_cell_fault_active", "1 while the cell has that fault",
+                               labels=["cell", "fault"])
+    people = GaugeMetricFamily(f"{PREFIX}_cell_people", "People counted in the cell's zones", labels=["cell"])
+    age = GaugeMetricFamily(f"{PREFIX}_cell_frame_age_seconds", "Age of the frame behind the cell's last telegram",
+                            labels=["cell"])
+    clear = GaugeMetricFamily(f"{PREFIX}_cell_zone_clear", "1 when the cell zone is clear (0 = occupied or unknown)",
+                              labels=["cell", "zone"])
+    zone_people = GaugeMetricFamily(f"{PREFIX}_cell_zone_people", "People counted in the cell zone",
+                                    labels=["cell", "zone"])
+    for c in cell_views(snap):
+        t = c.telegram
+        s = int(t.state) if t is not None else int(SafetyState.STOP)
+        fault_bits = t.fault_bits if t is not None else 0
+        info.add_metric([c.name, str(c.modbus_unit_id), str(c.canopen_node_id), ",".join(c.cameras)], 1.0)
+        state.add_metric([c.name], s)
+        for st in SafetyState:
+            by_name.add_metric([c.name, st.name], 1.0 if st == s else 0.0)
+        bits.add_metric([c.name], fault_bits)
+        for f in FAULTS:
+            active.add_metric([c.name, str(f.fault.name).lower()], 1.0 if fault_bits & int(f.fault) else 0.0)
+        people.add_metric([c.name], t.people if t is not None else 0)
+        age.add_metric([c.name], (t.frame_age_ms / 1000.0) if t is not None else 0.0)
+        for i, name in enumerate(c.zone_names):
+            clear.add_metric([c.name, name], float(bool(t and t.zone_clear_bits >> i & 1)))
+            zone_people.add_metric([c.name, name], float(t.zone_people[i] if t and i < len(t.zone_people) else 0))
+    yield from (info, state, by_name, bits, active, people, age, clear, zone_people)
 
 
 class ProcessingHistogram(Collector):

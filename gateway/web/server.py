@@ -24,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import csv
+import dataclasses
 import functools
 import hashlib
 import hmac
@@ -50,7 +51,7 @@ from aiohttp import WSMsgType, web
 
 from gateway import iso13855
 from gateway.events import EventLog, read_events, write_csv
-from gateway.faults import FAULTS, fault_names
+from gateway.faults import FAULTS
 from gateway.geometry import pixel_to_floor
 from gateway.profile import (
     MAX_POLYGON_POINTS,  # the schema's cap, checked here before anything is parsed
@@ -63,8 +64,20 @@ from gateway.profile import (
     read_yaml,
 )
 from gateway.publisher import PublisherContext
-from gateway.telegram import REGISTER_COUNT, STATUS_BLOCK, Flag, SafetyState, Telegram
-from gateway.view import GatewayCommands, GatewaySnapshot, GatewayView, PublisherStats, status_dict
+from gateway.telegram import REGISTER_COUNT, STATUS_BLOCK, SafetyState, Telegram
+from gateway.view import (
+    CameraView,
+    CellView,
+    GatewayCommands,
+    GatewaySnapshot,
+    GatewayView,
+    PublisherStats,
+    TeachView,
+    camera_health_dict,
+    cell_dict,
+    status_dict,
+)
+from gateway.web import cameras as cams
 from gateway.web.metrics import CONTENT_TYPE, Metrics
 from gateway.zones import zone_specs
 
@@ -142,6 +155,18 @@ def quantize(pixels: np.ndarray) -> tuple[float, float, bytes]:
     span = hi - lo if hi > lo else 1.0
     q = np.where(finite, (a - lo) * (65535.0 / span), 0.0)
     return lo, hi, np.clip(q, 0, 65535).astype("<u2").tobytes()
+
+
+def teach_dict(teach: TeachView) -> dict[str, Any]:
+    """Pipeline.teach_info() as plain data, with the progress of a running teach-in."""
+    out = {str(k): _plain(v) for k, v in teach.info.items()}
+    out["teaching"] = teach.running
+    if teach.running:
+        total = float(teach.duration_s)
+        elapsed = max(0.0, teach.elapsed_s)
+        out.update(elapsed_s=round(elapsed, 1), total_s=total,
+                   progress=round(min(1.0, elapsed / total), 3) if total > 0 else None)
+    return out
 
 
 def pack_live(header: dict, samples: bytes) -> bytes:
@@ -351,10 +376,12 @@ def apply_homography(hm: list[list[float]], x: float, y: float) -> tuple[float, 
 class _LiveClient:
     """One WebSocket of the live view: the newest message waits in a slot of one."""
 
-    def __init__(self, ws: web.WebSocketResponse, can_write: bool, transport: asyncio.Transport | None) -> None:
+    def __init__(self, ws: web.WebSocketResponse, can_write: bool, transport: asyncio.Transport | None,
+                 camera: str = "") -> None:
         self.ws = ws
         self.can_write = can_write
         self.transport = transport
+        self.camera = camera  # the camera it watches ('' = the first one)
         self.pending: bytes | None = None
         self.wake = asyncio.Event()
         self.sent = 0
@@ -414,6 +441,8 @@ class _Proposal:
     lost: list[str]
     changes: list[Any]
     protective_changed: bool
+    camera: str = ""  # the camera whose zones these are
+    section: int | None = None  # its index in the profile's `cameras:` (None: the top-level keys)
     t: float = 0.0
 
 
@@ -440,8 +469,8 @@ class WebServer:
         self._clients: set[_LiveClient] = set()
         self._runner: web.AppRunner | None = None
         self.clock: Callable[[], float] = time.monotonic  # the live-view throttle's clock (tests replace it)
-        self._last_push = -math.inf
-        self._last_pushed_state: tuple[int, int] | None = None
+        self._last_push: dict[str, float] = {}  # per camera watched: when its last live message was built
+        self._last_pushed_state: dict[int, tuple[int, int]] = {}  # per cell: (state, faults) last shown
         self._proposals: dict[str, _Proposal] = {}
         self.requests = 0
         self.rejected = 0
@@ -474,20 +503,36 @@ class WebServer:
         if not self._clients:
             return  # nothing is built, and no snapshot taken, without a live-view client
         now = self.clock()
-        changed = (telegram.state, telegram.fault_bits) != self._last_pushed_state  # a new STOP shows at once
-        if now - self._last_push < 1.0 / LIVE_MAX_HZ and not changed:
+        state = (telegram.state, telegram.fault_bits)
+        changed = state != self._last_pushed_state.get(telegram.cell)  # a new STOP shows at once, on every camera
+        names = cams.camera_names(self.profile)
+        cell_plans = cams.plans(self.profile)
+        # a telegram of a cell comes from a frame of one of its cameras: their images are the ones that moved
+        moved = set(cell_plans[telegram.cell].cameras) if 0 <= telegram.cell < len(cell_plans) else set(names)
+        due = []
+        for camera in dict.fromkeys((c.camera or names[0]) for c in self._clients):
+            if changed or (camera in moved and now - self._last_push.get(camera, -math.inf) >= 1.0 / LIVE_MAX_HZ):
+                due.append(camera)
+        if not due:
             return
-        self._last_push = now
-        self._last_pushed_state = (telegram.state, telegram.fault_bits)
-        message = self.live_message(self.view.snapshot(), telegram)
-        self.live_messages += 1
-        for client in list(self._clients):
-            if client.too_slow():  # never let a client that does not read hold memory or loop time
-                self._clients.discard(client)
-                self.slow_dropped += 1
-                client.drop()
+        self._last_pushed_state[telegram.cell] = state
+        snap = self.view.snapshot()
+        for camera in due:
+            self._last_push[camera] = now
+            try:
+                message = self.live_message(snap, telegram, camera)
+            except cams.NotFound:  # the camera went with a new profile: its clients see nothing more
                 continue
-            client.offer(message)
+            self.live_messages += 1
+            for client in list(self._clients):
+                if (client.camera or names[0]) != camera:
+                    continue
+                if client.too_slow():  # never let a client that does not read hold memory or loop time
+                    self._clients.discard(client)
+                    self.slow_dropped += 1
+                    client.drop()
+                    continue
+                client.offer(message)
 
     async def stop(self) -> None:
         for client in list(self._clients):
@@ -521,8 +566,9 @@ class WebServer:
     # --- what the page shows of a snapshot ----------------------------------------------------------
 
     @staticmethod
-    def zones(snap: GatewaySnapshot) -> list[dict[str, Any]]:
-        """Zones of the active set, in telegram bit order, as pixel polygons with their roles (fresh dicts)."""
+    def zones(snap: GatewaySnapshot | CameraView) -> list[dict[str, Any]]:
+        """Zones of the active set (of the snapshot's camera 0, or of one camera), in index order, as pixel
+        polygons with their roles (fresh dicts)."""
         return [{"name": z.name, "role": z.role, "points": [[float(x), float(y)] for x, y in z.points]}
                 for z in snap.zones]
 
@@ -536,20 +582,13 @@ class WebServer:
                 for i, zs in enumerate(profile.zone_set_list())]
 
     @staticmethod
-    def teach_info(snap: GatewaySnapshot) -> dict[str, Any]:
-        """Pipeline.teach_info() as plain data, with the progress of a running teach-in."""
-        teach = snap.teach
-        out = {str(k): _plain(v) for k, v in teach.info.items()}
-        out["teaching"] = teach.running
-        if teach.running:
-            total = float(teach.duration_s)
-            elapsed = max(0.0, teach.elapsed_s)
-            out.update(elapsed_s=round(elapsed, 1), total_s=total,
-                       progress=round(min(1.0, elapsed / total), 3) if total > 0 else None)
-        return out
+    def teach_info(snap: GatewaySnapshot | CameraView) -> dict[str, Any]:
+        """Pipeline.teach_info() (of camera 0, or of one camera) as plain data, with the progress of a running
+        teach-in."""
+        return teach_dict(snap.teach)
 
     @staticmethod
-    def blobs(snap: GatewaySnapshot) -> list[dict[str, Any]]:
+    def blobs(snap: GatewaySnapshot | CameraView) -> list[dict[str, Any]]:
         return [{"id": b.track_id, "x": round(b.x, 1), "y": round(b.y, 1), "bbox": list(b.bbox),
                  "peak_c": round(b.peak_c, 1), "people": b.people} for b in snap.blobs]
 
@@ -558,50 +597,78 @@ class WebServer:
         return snap.stats.processing_p99_us / 1e6
 
     @staticmethod
-    def frame_period_s(snap: GatewaySnapshot) -> float:
-        """The measured frame period, else the source's nominal one (nothing measured yet)."""
-        if snap.stats.fps > 0:
-            return 1.0 / snap.stats.fps
-        src = snap.profile.source
+    def frame_period_s(snap: GatewaySnapshot, camera: CameraView | None = None) -> float:
+        """The measured frame period (of camera 0, or of one camera), else the source's nominal one (nothing
+        measured yet)."""
+        fps = camera.health.fps if camera is not None else snap.stats.fps
+        if fps > 0:
+            return 1.0 / fps
+        profile = cams.camera_profile(snap.profile, camera.health.name) if camera is not None else snap.profile
+        src = profile.source
         nominal = src.synthetic.fps if src.kind == "synthetic" else (src.replay.fps or LEPTON_FPS)
         return 1.0 / nominal
 
-    def live_message(self, snap: GatewaySnapshot, telegram: Telegram | None = None) -> bytes:
-        """One live-view message: JSON header (telegram, zones, fences, blobs, teach-in) + the frame."""
-        t = telegram if telegram is not None else snap.telegram
-        zones = self.zones(snap)
-        for z, zv in zip(zones, snap.zones, strict=True):
-            z["clear"] = bool(t and t.zone_clear_bits >> zv.index & 1)
-            z["people"] = int(t.zone_people[zv.index]) if t and zv.index < len(t.zone_people) else 0
-        h, w = snap.shape
-        fences = fence_outlines(snap.profile, w, h)
-        counts = t.fence_counts if t is not None else ()
+    @staticmethod
+    def _fence_counts(snap: GatewaySnapshot, camera: CameraView, cell: CellView | None,
+                      fences: int) -> list[list[int] | None]:
+        """The in/out counts of the camera's fences from its cell's telegram. A cell of several cameras
+        counts the fences of each of them in turn (gateway.cells.combine); when the telegram lacks some (a
+        camera of the cell faulted), None: the counts are not shown rather than shown for the wrong fence."""
+        t = cell.telegram if cell is not None else None
+        if t is None or cell is None:
+            return [[0, 0]] * fences
+        counts = t.fence_counts
+        names = cams.plans(snap.profile)[cell.index].cameras if cell.index < len(cams.plans(snap.profile)) else ()
+        offset = 0
+        if len(names) > 1 and camera.health.name in names:
+            sizes = {c.name: len(c.fences) for c in cams.layout(snap.profile).cameras}
+            if len(counts) != sum(sizes.get(n, 0) for n in names):
+                return [None] * fences
+            offset = sum(sizes.get(n, 0) for n in names[:names.index(camera.health.name)])
+        return [list(counts[offset + i]) if offset + i < len(counts) else [0, 0] for i in range(fences)]
+
+    def live_message(self, snap: GatewaySnapshot, telegram: Telegram | None = None,
+                     camera: str | None = None) -> bytes:
+        """One live-view message of one camera (None = the first): JSON header (the state of the cell it
+        covers first, its zones in the state of their cells, fences, blobs, teach-in, its stream health, the
+        banner of every cell) + its frame."""
+        view = cams.find_camera(snap, camera)
+        cells = list(cams.cell_views(snap))
+        if telegram is not None and 0 <= telegram.cell < len(cells):  # the telegram being published now
+            cells[telegram.cell] = dataclasses.replace(cells[telegram.cell], telegram=telegram)
+        own = next((c for c in cells if c.name in view.cells), cells[0] if cells else None)
+        t = own.telegram if own is not None else None
+        zones = self.zones(view)
+        for z, (clear, people) in zip(zones, cams.camera_zone_states(snap.profile, view, cells), strict=True):
+            z["clear"] = clear
+            z["people"] = people
+        h, w = view.shape
+        fences = fence_outlines(cams.camera_profile(snap.profile, view.health.name), w, h)
+        counts = self._fence_counts(snap, view, own, len(fences))
+        health = view.health
         header: dict[str, Any] = {
-            "state": SafetyState(t.state).name if t else "STOP",
-            "reason": t.reason if t else "no telegram yet",
-            "faults": fault_names(t.fault_bits) if t else [],
-            "fault_bits": t.fault_bits if t else 0,
-            "flags": [str(f.name).lower() for f in Flag if f and t and t.flags & f] if t else [],
-            "people": t.people if t else 0,
-            "counter": t.counter if t else 0,
+            **cams.telegram_banner(t),
             "registers": t.registers() if t else [],
             "frame_age_ms": t.frame_age_ms if t else 0,
             "processing_us": t.processing_us if t else 0,
             "latency_ms": round((t.frame_age_ms + t.processing_us / 1000.0), 1) if t else 0,
-            "fps": round(snap.stats.fps, 2),
-            "dropped": snap.stats.dropped,
-            "frames": snap.stats.frames,
+            "fps": round(health.fps, 2),
+            "dropped": health.dropped,
+            "frames": health.frames,
             "profile_crc": f"{t.profile_crc:#010x}" if t else None,
-            "zone_set": snap.active_zone_set,
+            "zone_set": view.active_zone_set,
             "zones": zones,
-            "fences": [{**f, "counts": list(counts[i]) if i < len(counts) else [0, 0]} for i, f in enumerate(fences)],
-            "blobs": self.blobs(snap),
-            "teach": self.teach_info(snap),
+            "fences": [{**f, "counts": counts[i]} for i, f in enumerate(fences)],
+            "blobs": self.blobs(view),
+            "teach": self.teach_info(view),
             "clients": len(self._clients),
+            "camera": {**camera_health_dict(health), "cells": list(view.cells)},
+            "cell": own.name if own is not None else None,
+            "cells": [cams.cell_banner(c) for c in cells],
             "w": 0, "h": 0, "tmin": 0.0, "tmax": 0.0, "seq": None,
         }
         samples = b""
-        frame = snap.frame
+        frame = view.frame
         if frame is not None:
             fh, fw = frame.pixels.shape[:2]
             lo, hi, samples = quantize(frame.pixels)
@@ -609,9 +676,13 @@ class WebServer:
         return pack_live(header, samples)
 
     def status_body(self, snap: GatewaySnapshot) -> dict[str, Any]:
-        """/status: the current telegram, the loop's figures, the profile, every publisher's stats."""
+        """/status: the current telegram, the loop's figures, the profile, every publisher's stats, and every
+        camera (stream health, cells, active zone set, teach-in) and cell (addresses, zones, telegram)."""
         return {
             **status_dict(snap),
+            "cameras": [{**camera_health_dict(c.health), "cells": list(c.cells), "zone_set": c.active_zone_set,
+                         "shape": list(c.shape), "teach": self.teach_info(c)} for c in cams.camera_views(snap)],
+            "cells": [cell_dict(c) for c in cams.cell_views(snap)],
             "clients": len(self._clients),
             "teach": self.teach_info(snap),
             "degraded": self.degraded(),
@@ -784,27 +855,43 @@ class WebServer:
                             headers={"Content-Disposition": 'attachment; filename="events.csv"'})
 
     async def config(self, request: web.Request) -> web.Response:
+        """The page's configuration; `?camera=NAME` makes the camera keys (zone sets, zones, fences, frame
+        size, mounting, teach-in, ISO 13855 figures) those of that camera (default: the first)."""
         snap = self.view.snapshot()
         profile = snap.profile
-        h, w = snap.shape
         try:
-            zone_sets = self.zone_sets(profile, snap.shape)
+            view = cams.find_camera(snap, request.query.get("camera"))
+        except cams.NotFound as err:
+            return web.json_response({"ok": False, "error": str(err)}, status=err.status)
+        cam_profile = cams.camera_profile(profile, view.health.name)
+        h, w = view.shape
+        try:
+            zone_sets = self.zone_sets(cam_profile, view.shape)
         except (ProfileError, ValueError) as err:  # a profile that validated but cannot be drawn: said, not hidden
             log.exception("web: the zone sets of profile %s cannot be drawn", profile.name)
             return web.json_response({"ok": False, "error": f"the zone sets cannot be drawn: {err}"}, status=500)
-        t = snap.telegram
+        cells = cams.cell_views(snap)
+        own = next((c for c in cells if c.name in view.cells), None)
+        t = own.telegram if own is not None else snap.telegram
         regs = t.registers() if t else [0] * REGISTER_COUNT
         block = [{"name": f.name, "address": f.address, "words": f.words, "meaning": f.meaning,
                   "value": regs[f.address:f.address + f.words]} for f in STATUS_BLOCK]
-        mounting = profile.mounting
+        mounting = cam_profile.mounting
         body = {
             "profile": redacted(profile.resolved()),
             "crc32": f"{snap.identity.crc32:#010x}",
             "profile_path": snap.identity.path,
-            "zone_set": snap.active_zone_set,
-            "zones": self.zones(snap),
+            "camera": view.health.name,
+            "cameras": [{"index": c.health.index, "name": c.health.name, "cells": list(c.cells),
+                         "width": c.shape[1], "height": c.shape[0], "zone_set": c.active_zone_set}
+                        for c in cams.camera_views(snap)],
+            "cells": [{**cams.cell_banner(c), "zones": [{"name": n, "role": r} for n, r in
+                                                        zip(c.zone_names, c.zone_roles, strict=False)]}
+                      for c in cells],
+            "zone_set": view.active_zone_set,
+            "zones": self.zones(view),
             "zone_sets": zone_sets,
-            "fences": fence_outlines(profile, w, h),
+            "fences": fence_outlines(cam_profile, w, h),
             "width": w, "height": h,
             "can_write": self.can_write(request),
             "token_set": self.token_set,
@@ -814,11 +901,12 @@ class WebServer:
             "faults": [{"bit": int(i.fault).bit_length() - 1, "name": str(i.fault.name).lower(), "title": i.title,
                         "meaning": i.meaning, "emcy": f"{i.emcy_code:#06x}"} for i in FAULTS],
             "iso13855": {"k_mm_s": iso13855.K_MM_S, "c_min_mm": iso13855.C_MIN_MM,
-                         "frame_period_s": self.frame_period_s(snap), "processing_p99_s": self.processing_p99_s(snap)},
+                         "frame_period_s": self.frame_period_s(snap, view),
+                         "processing_p99_s": self.processing_p99_s(snap)},
             "mounting": _plain(mounting.model_dump()) if mounting is not None else None,
-            "floor_homography": floor_homography(profile, (h, w)),
+            "floor_homography": floor_homography(cam_profile, (h, w)),
             "roles": list(ROLE_ORDER),
-            "teach": self.teach_info(snap),
+            "teach": self.teach_info(view),
             "teach_confirmation": TEACH_CONFIRMATION,
             "limits": {"polygon_points": MAX_POLYGON_POINTS, "zones": MAX_ZONES, "fences": MAX_FENCES},
         }
@@ -842,9 +930,13 @@ class WebServer:
                 raise iso13855.Iso13855Error(f"{name}: {text!r} is not a number") from None
 
         try:
+            camera = cams.find_camera(snap, q.get("camera"))
+        except cams.NotFound as err:
+            return web.json_response({"error": str(err)}, status=err.status)
+        try:
             stop_ms = number("stopping_time_ms")
             inputs = iso13855.Inputs(
-                frame_period_s=self.frame_period_s(snap), processing_p99_s=self.processing_p99_s(snap),
+                frame_period_s=self.frame_period_s(snap, camera), processing_p99_s=self.processing_p99_s(snap),
                 stopping_time_s=None if stop_ms is None else stop_ms / 1000.0,
                 plc_poll_s=(number("plc_poll_ms", 0.0) or 0.0) / 1000.0,
                 plc_cycle_s=(number("plc_cycle_ms", 0.0) or 0.0) / 1000.0,
@@ -854,22 +946,22 @@ class WebServer:
             result.update(frame_period_s=inputs.frame_period_s, processing_p99_s=inputs.processing_p99_s)
             hx, hy = number("hazard_x_m"), number("hazard_y_m")
             if hx is not None and hy is not None:
-                result["zones"] = self._zone_distances(snap, (hx, hy), result["s_mm"], q.get("zone_set"))
+                result["zones"] = self._zone_distances(snap, camera, (hx, hy), result["s_mm"], q.get("zone_set"))
         except iso13855.Iso13855Error as err:
             return web.json_response({"error": str(err)}, status=400)
         result["note"] = "Supplementary, non-certified sensor: for commissioning only, not a safety calculation."
         return web.json_response(result)
 
     @staticmethod
-    def _zone_distances(snap: GatewaySnapshot, hazard: tuple[float, float], s_mm: float,
+    def _zone_distances(snap: GatewaySnapshot, camera: CameraView, hazard: tuple[float, float], s_mm: float,
                         zone_set: str | None) -> list[dict[str, Any]]:
-        profile = snap.profile
-        h, w = snap.shape
+        profile = cams.camera_profile(snap.profile, camera.health.name)
+        h, w = camera.shape
         hm = floor_homography(profile, (h, w))
         if hm is None:
             raise iso13855.Iso13855Error("mounting: the distance check needs the camera's mounting geometry "
                                          "(profile key `mounting`)")
-        index = snap.active_zone_set if not zone_set else int(zone_set) if zone_set.isdigit() else -1
+        index = camera.active_zone_set if not zone_set else int(zone_set) if zone_set.isdigit() else -1
         if not 0 <= index < len(profile.zone_set_list()):
             raise iso13855.Iso13855Error(f"zone_set: {zone_set!r} does not exist")
         out = []
@@ -895,32 +987,47 @@ class WebServer:
         return body
 
     async def reset(self, request: web.Request) -> web.Response:
-        """The reset button: the same preconditions and refusal reasons as Modbus coil 0."""
-        await self._json_body(request)
-        refusal = self.commands.reset_refusal()
+        """The reset button of one cell (`{"cell": name or index}`, optional with one cell): the same
+        preconditions and refusal reasons as Modbus coil 0 of that cell's unit id."""
+        body = await self._json_body(request)
+        try:
+            cell = cams.find_cell(self.view.snapshot(), body.get("cell"))
+            commands = self.commands.cell(cell.index)
+        except (cams.NotFound, IndexError) as err:
+            status = err.status if isinstance(err, cams.NotFound) else 404
+            return web.json_response({"ok": False, "error": str(err)}, status=status)
+        refusal = commands.reset_refusal()
         if refusal:
-            return web.json_response({"ok": False, "error": refusal}, status=409)
-        self.commands.request_reset("web")
-        return web.json_response({"ok": True, "message": "reset requested"}, status=202)
+            return web.json_response({"ok": False, "cell": cell.name, "error": refusal}, status=409)
+        commands.request_reset("web")
+        return web.json_response({"ok": True, "cell": cell.name, "message": "reset requested"}, status=202)
 
     async def teach(self, request: web.Request) -> web.Response:
-        """Teach-in start/cancel; starting requires the requester's confirmation that the cell is empty."""
+        """Teach-in start/cancel of one camera (`{"camera": name}`, optional with one camera); starting
+        requires the requester's confirmation that the cell is empty."""
         body = await self._json_body(request)
         action = body.get("action")
         if action not in ("start", "cancel"):
             return web.json_response({"ok": False, "error": "action: expected 'start' or 'cancel'"}, status=400)
+        try:
+            camera = cams.find_camera(self.view.snapshot(), body.get("camera"), "teach")
+            commands = self.commands.camera(camera.health.name)
+        except (cams.NotFound, KeyError) as err:
+            status = err.status if isinstance(err, cams.NotFound) else 404
+            return web.json_response({"ok": False, "error": str(err)}, status=status)
+        name = camera.health.name
         if action == "start":
             if body.get("confirm_empty") is not True:
                 return web.json_response({"ok": False, "error": "confirm_empty: a teach-in needs the confirmation "
                                           f"that {TEACH_CONFIRMATION} (\"confirm_empty\": true)"}, status=400)
-            refusal = self.commands.teach_refusal()
+            refusal = commands.teach_refusal()
             if refusal:
-                return web.json_response({"ok": False, "error": refusal}, status=409)
-        elif not self.view.snapshot().teach.running:
-            return web.json_response({"ok": False, "error": "no teach-in is running"}, status=409)
-        self.commands.request_teach(action, "web")
-        return web.json_response({"ok": True, "action": action, "message": f"teach-in {action} requested"},
-                                 status=202)
+                return web.json_response({"ok": False, "camera": name, "error": refusal}, status=409)
+        elif not camera.teach.running:
+            return web.json_response({"ok": False, "camera": name, "error": "no teach-in is running"}, status=409)
+        commands.request_teach(action, "web")
+        return web.json_response({"ok": True, "action": action, "camera": name,
+                                  "message": f"teach-in {action} requested"}, status=202)
 
     # --- zone editor ------------------------------------------------------------------------------
 
@@ -941,28 +1048,43 @@ class WebServer:
             out.append(zone)
         return out
 
-    def _propose(self, body: dict[str, Any], profile: Profile, zone_set: int, shape: tuple[int, int]) -> _Proposal:
-        """Build and check the proposed profile (runs in a worker thread, never on the gateway's loop)."""
+    def _propose(self, body: dict[str, Any], profile: Profile, zone_set: int, shape: tuple[int, int],
+                 camera: str = "") -> _Proposal:
+        """Build and check the proposed profile (runs in a worker thread, never on the gateway's loop): the
+        zones of one zone set of one camera (its section of `cameras:`, or the top-level keys of a
+        one-camera profile), checked like a file, then that camera's layout on its frames and what the edit
+        does to its protection."""
         from gateway.layout import check_layout  # late: the layout check needs the detectors
         from gateway.protection import protection_changes
 
+        camera = camera or cams.camera_names(profile)[0]
+        section = cams.camera_section(profile, camera)
+        old_camera = cams.camera_profile(profile, camera)
         data = profile.resolved()
-        sets = profile.zone_set_list()
+        target = data if section is None else data["cameras"][section]
+        sets = old_camera.zone_set_list()
         old = [z.model_dump(mode="json") for z in sets[zone_set].zones]
         zones = self._editor_zones(body.get("zones"), old)
-        data = set_zones(data, zone_set, zones)
+        set_zones(target, zone_set, zones)
         fences = body.get("fences")
         if fences is not None:
-            data["fences"] = fences
+            target["fences"] = fences
         masks = body.get("masks")
         if masks is not None:
-            set_masks(data, zone_set, masks)
+            set_masks(target, zone_set, masks)
         new = profile_from_dict(data, "zone editor")
-        check_layout(new, shape)
-        diff = protection_changes(profile, new, shape)
+        new_camera = cams.camera_profile(new, camera)
+        try:
+            check_layout(new_camera, shape)
+        except ProfileError as err:  # the key path within the profile, not within the camera's own
+            if section is None:
+                raise
+            raise ProfileError("; ".join(f"cameras[{section}].{e['path']}: {e['message']}" if e["path"]
+                                         else e["message"] for e in error_list(err)), err.source) from None
+        diff = protection_changes(old_camera, new_camera, shape)
         return _Proposal(new=new, zones=zones, fences=fences, masks=masks, zone_set=zone_set,
                          base_crc=profile.crc32(), lost=list(diff.lost), changes=list(diff.changes),
-                         protective_changed=bool(diff.protective_changed))
+                         protective_changed=bool(diff.protective_changed), camera=camera, section=section)
 
     async def zones_validate(self, request: web.Request) -> web.Response:
         body = await self._json_body(request)
@@ -971,8 +1093,15 @@ class WebServer:
             return web.json_response({"ok": False, "errors": problems}, status=422)
         snap = self.view.snapshot()
         profile = snap.profile
-        sets = profile.zone_set_list()
-        zone_set = body.get("zone_set", snap.active_zone_set)
+        try:
+            camera = cams.find_camera(snap, body.get("camera"), "edit")
+            name = camera.health.name
+            cams.camera_index(profile, name)  # the profile has it too
+        except cams.NotFound as err:
+            return web.json_response({"ok": False, "errors": [{"path": "camera", "message": str(err)}]},
+                                     status=err.status)
+        sets = cams.camera_profile(profile, name).zone_set_list()
+        zone_set = body.get("zone_set", camera.active_zone_set)
         if not isinstance(zone_set, int) or isinstance(zone_set, bool) or not 0 <= zone_set < len(sets):
             return web.json_response({"ok": False, "errors": [
                 {"path": "zone_set", "message": f"zone set {zone_set!r} does not exist (0..{len(sets) - 1})"}]},
@@ -983,7 +1112,7 @@ class WebServer:
                  f"{sets[zone_set].preset!r}; edit it in the profile file"}]}, status=422)
         loop = asyncio.get_running_loop()
         try:
-            entry = await loop.run_in_executor(None, self._propose, body, profile, zone_set, snap.shape)
+            entry = await loop.run_in_executor(None, self._propose, body, profile, zone_set, camera.shape, name)
         except ProfileError as err:
             return web.json_response({"ok": False, "errors": error_list(err)}, status=422)
         except (IndexError, KeyError, TypeError, ValueError) as err:
@@ -999,6 +1128,7 @@ class WebServer:
         self._proposals[proposal] = entry
         return web.json_response({"ok": True, "proposal": proposal, "crc32": f"{entry.new.crc32():#010x}",
                                   "current_crc32": f"{profile.crc32():#010x}", "zone_set": zone_set,
+                                  "camera": name,
                                   "zones": [z["name"] for z in entry.zones if isinstance(z, dict)],
                                   "lost": entry.lost, "needs_confirmation": bool(entry.lost),
                                   "protective_changed": entry.protective_changed,
@@ -1035,14 +1165,15 @@ class WebServer:
         if path:
             try:
                 await asyncio.get_running_loop().run_in_executor(
-                    None, write_zones_to_file, Path(path), zone_set, entry.zones, entry.fences, entry.masks)
+                    None, write_zones_to_file, Path(path), zone_set, entry.zones, entry.fences, entry.masks,
+                    entry.section)
                 saved = str(path)
             except (OSError, ProfileError, ValueError, IndexError, KeyError, TypeError) as err:
                 log.error("web: the applied profile was not saved to %s: %s", path, err)
                 save_error = f"applied, but not saved to {path}: {err}"
         self.profile_changes += 1
         self.events.emit("profile_changed", source="web", previous_crc32=f"{old.crc32():#010x}",
-                         crc32=f"{new.crc32():#010x}", zone_set=zone_set,
+                         crc32=f"{new.crc32():#010x}", camera=entry.camera, zone_set=zone_set,
                          zones=[z["name"] for z in entry.zones if isinstance(z, dict)], lost=entry.lost,
                          confirmed=bool(entry.lost), protective_changed=entry.protective_changed,
                          changes=entry.changes, saved_to=saved, error=save_error)
@@ -1054,8 +1185,14 @@ class WebServer:
     # --- live view --------------------------------------------------------------------------------
 
     async def live(self, request: web.Request) -> web.StreamResponse:
+        """The live view of one camera (`?camera=NAME`, default the first); each socket is one client of
+        web.live_max_clients, whichever camera it watches."""
         if not self._origin_ok(request):  # a page of another site must not watch the cell
             return self._refuse(403, f"live view from {request.headers.get('Origin')} refused")
+        try:
+            camera = cams.find_camera(self.view.snapshot(), request.query.get("camera")).health.name
+        except cams.NotFound as err:
+            return self._refuse(err.status, str(err))
         if len(self._clients) >= self.max_clients:
             self.live_refused += 1
             return self._refuse(503, f"the live view serves at most {self.max_clients} clients "
@@ -1066,11 +1203,11 @@ class WebServer:
             with contextlib.suppress(OSError):
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, LIVE_SNDBUF)
         await ws.prepare(request)
-        client = _LiveClient(ws, self.can_write(request), request.transport)
+        client = _LiveClient(ws, self.can_write(request), request.transport, camera)
         self._clients.add(client)
-        self.events.emit("web_client", action="connected", peer=request.remote)
+        self.events.emit("web_client", action="connected", peer=request.remote, camera=camera)
         sender = asyncio.create_task(self._send_loop(client))
-        client.offer(self.live_message(self.view.snapshot()))
+        client.offer(self.live_message(self.view.snapshot(), camera=camera))
         try:
             async for msg in ws:
                 if msg.type in (WSMsgType.ERROR, WSMsgType.CLOSE):
@@ -1080,7 +1217,7 @@ class WebServer:
             sender.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await sender
-            self.events.emit("web_client", action="disconnected", peer=request.remote)
+            self.events.emit("web_client", action="disconnected", peer=request.remote, camera=camera)
         return ws
 
     async def _send_loop(self, client: _LiveClient) -> None:
@@ -1186,9 +1323,10 @@ def _plain(v: Any) -> Any:
 
 
 def write_zones_to_file(path: Path, zone_set: int, zones: list[dict], fences: list | None = None,
-                        masks: list | None = None) -> None:
-    """Replace the zones of one set (and the fences / that set's masks when edited) in the profile file,
-    atomically, keeping every other key, the comments and the file's mode (ruamel.yaml round trip)."""
+                        masks: list | None = None, camera: int | None = None) -> None:
+    """Replace the zones of one set (and the fences / that set's masks when edited) in the profile file, of
+    the top-level keys or of `cameras[camera]`, atomically, keeping every other key, the comments and the
+    file's mode (ruamel.yaml round trip)."""
     from ruamel.yaml import YAML
     from ruamel.yaml.comments import CommentedMap, CommentedSeq
 
@@ -1218,6 +1356,12 @@ def write_zones_to_file(path: Path, zone_set: int, zones: list[dict], fences: li
             m[k] = flow(v) if k == "polygon" and isinstance(v, list) else v
         return m
 
+    top = raw
+    if camera is not None:
+        listed = raw.get("cameras")
+        if not isinstance(listed, list) or not 0 <= camera < len(listed) or not isinstance(listed[camera], dict):
+            raise ProfileError(f"cameras[{camera}]: not in the profile file", str(path))
+        raw = listed[camera]
     set_zones(raw, zone_set, [zone_map(z) for z in zones])
     if fences is not None:
         raw["fences"] = [CommentedMap({**{k: v for k, v in f.items() if k != "line"}, "line": flow(f["line"])})
@@ -1225,7 +1369,7 @@ def write_zones_to_file(path: Path, zone_set: int, zones: list[dict], fences: li
     if masks is not None:
         set_masks(raw, zone_set, [flow(m) if isinstance(m, list) else m for m in masks])
     buf = io.StringIO()
-    rt.dump(raw, buf)
+    rt.dump(top, buf)
     text = buf.getvalue()
     mode = stat.S_IMODE(path.stat().st_mode)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)

@@ -500,3 +500,81 @@ def test_with_mounting_zones_are_in_metres_and_the_iso_tab_checks_the_distance(b
             assert op.errors == [] and op.offsite() == []
         finally:
             op.close()
+
+
+# --- several cameras and cells (issue #15), over a StaticView: no runtime ---------------------------------
+
+def test_two_cameras_and_two_cells_each_shown_reset_teach_and_edit_per_camera(browser):
+    import numpy as np
+
+    from gateway.faults import Fault
+    from gateway.frame import Frame
+    from gateway.telegram import Flag, SafetyState, Telegram
+    from tests.web.test_cameras import two_profile
+    from tests.web.test_web import published
+    from tests.web.view import ServerThread, web_server
+
+    rng = np.random.default_rng(5)
+    with ServerThread(web_server(two_profile())) as st:
+        published(st.view, frames=20, fps=17.4)
+        for name, warm in (("left", 30.0), ("right", 25.0)):
+            pixels = (22 + rng.normal(0, 0.5, (120, 160))).astype(np.float32)
+            pixels[50:70, 110:120] = warm  # someone in the left camera's robot zone / right's bench zone
+            st.view.update_camera(name, frame=Frame(pixels=pixels, seq=1, t=1.0), fps=8.7, frames=10)
+        st.view.update_cell("cell-a", telegram=Telegram(state=SafetyState.RUN, zone_clear_bits=0b11, counter=5,
+                                                        zone_people=(0, 0), cell=0))
+        st.view.update_cell("cell-b", telegram=Telegram(
+            state=SafetyState.STOP, fault_bits=int(Fault.FROZEN_STREAM), counter=7, zone_people=(1,), people=1,
+            flags=int(Flag.WAITING_FOR_RESET), reason="camera right: frozen stream", cell=1))
+        op = OfflinePage(browser, st.url(""))
+        try:
+            page = op.page
+            page.goto(st.url("/"))
+            page.wait_for_function("() => { const s = window.gatewayPage && window.gatewayPage.streams;"
+                                   " return s && s.left && s.right && s.left.frames >= 1 && s.right.frames >= 1; }",
+                                   timeout=10000)
+            assert page.is_hidden("#banner")  # one banner per cell instead
+            banners = page.eval_on_selector_all("#cells .banner", "bs => bs.map(b => [b.dataset.cell, "
+                                                "b.querySelector('.cell-state').textContent, b.className])")
+            assert banners == [["cell-a", "RUN", "banner RUN"], ["cell-b", "STOP", "banner STOP"]]
+            details = page.text_content("#cells .banner[data-cell=cell-b] .cell-details")
+            assert "faults frozen_stream" in details and "Modbus unit 2" in details and "CANopen node 33" in details
+            assert page.is_hidden("#cells .banner[data-cell=cell-a] .cell-reset")
+            assert page.eval_on_selector_all("#cameras figure", "fs => fs.map(f => f.dataset.camera)") == [
+                "left", "right"]
+            assert "camera left" in page.text_content("#camera-title")
+            op.screenshot("web-two-cameras.png")
+            page.click("#cells .banner[data-cell=cell-b] .cell-reset")  # cell-b waits for its reset
+            page.wait_for_function("document.querySelector('#cells .banner[data-cell=cell-b] .cell-result')"
+                                   ".textContent === 'reset requested'")
+            cells = [st.on_loop(c.inbox.take) for c in st.commands.cell_commands]
+            assert [c.reset for c in cells] == [False, True]
+            page.click("#cameras figure[data-camera=right]")  # the right camera, large, for teach-in and edits
+            page.wait_for_function("window.gatewayPage.config.camera === 'right'")
+            page.wait_for_function("document.getElementById('teach-title').textContent.includes('right')")
+            rows = page.eval_on_selector_all("#zone-table tbody tr", "rs => rs.map(r => [r.dataset.zone, "
+                                             "r.children[2].textContent])")
+            assert rows == [["robot", "clear"], ["bench", "occupied"]]
+            page.check("#teach-confirm")
+            page.click("#teach-start")
+            page.wait_for_function("document.getElementById('teach-result').textContent.includes('requested')")
+            teach = {name: st.on_loop(c.inbox.take).teach for name, c in st.commands.camera_commands.items()}
+            assert teach == {"left": None, "right": "start"}
+            page.click("#edit-start")
+            assert page.evaluate("window.gatewayPage.editing.map(z => z.name)") == ["robot", "bench"]
+            to_screen = image_to_screen(page)
+            page.mouse.move(*to_screen(150, 20))  # bench's top right corner, outwards: no protection lost
+            page.mouse.down()
+            page.mouse.move(*to_screen(153, 20), steps=2)
+            page.mouse.move(*to_screen(155, 20), steps=2)
+            page.mouse.up()
+            page.click("#validate")
+            page.wait_for_function("!document.getElementById('apply').disabled", timeout=5000)
+            page.click("#apply")
+            page.wait_for_function("document.getElementById('editor-result').textContent.startsWith('Applied')")
+            (new, origin), = st.commands.applied
+            assert new.cameras[1].zones[1].polygon[1] == (155.0, 20.0) and new.cameras[0] == two_profile().cameras[0]
+            assert op.errors == [] and op.offsite() == []
+            assert sum(1 for u in op.urls if u.startswith("ws://127.0.0.1")) == 2  # one live view per camera
+        finally:
+            op.close()

@@ -29,6 +29,8 @@ const page = {
   hazard: null,      // [x_m, y_m]
   hm: null, hmInv: null,  // pixel <-> floor homography from the server (gateway.geometry), null = no mounting
   evOffset: 0,
+  camera: null,      // the camera shown large and edited (null = the first one); several cameras: one each
+  streams: {},       // camera name -> {live, samples, frames, ws}: the live view of every camera
 };
 window.gatewayPage = page;
 
@@ -107,8 +109,11 @@ async function postJSON(url, body) {
 }
 
 async function loadConfig() {
-  page.config = await getJSON("/api/config");
+  page.config = await getJSON("/api/config" + (page.camera ? `?camera=${encodeURIComponent(page.camera)}` : ""));
   const c = page.config;
+  if (!page.camera) page.camera = c.camera;
+  renderCameras();
+  renderCells(c.cells, false);
   const acc = $("access");
   acc.textContent = c.can_write ? "editing allowed" : "read-only";
   acc.className = "pill" + (c.can_write ? " write" : "");
@@ -133,32 +138,181 @@ async function loadConfig() {
   showTeach();
 }
 
-// --- live view ----------------------------------------------------------------------------------------
-function connect() {
+// --- live view: one WebSocket per camera (one camera: /ws as ever) ------------------------------------
+const several = (list) => Array.isArray(list) && list.length > 1;
+
+function connect(camera) {
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const q = page.token ? `?token=${encodeURIComponent(page.token)}` : "";
-  const ws = new WebSocket(`${proto}//${location.host}/ws${q}`);
+  const q = new URLSearchParams();
+  if (camera !== null) q.set("camera", camera);
+  if (page.token) q.set("token", page.token);
+  const qs = q.toString();
+  const ws = new WebSocket(`${proto}//${location.host}/ws${qs ? `?${qs}` : ""}`);
+  const key = camera === null ? "" : camera;
+  page.streams[key] = page.streams[key] || { live: null, samples: null, frames: 0 };
   ws.binaryType = "arraybuffer";
   ws.onopen = () => { $("conn").textContent = "live"; $("conn").className = "pill ok"; };
   ws.onclose = () => {
     $("conn").textContent = "disconnected"; $("conn").className = "pill bad";
     showState({ state: "STOP", reason: "no connection to the gateway", flags: [] });
-    setTimeout(connect, 1000);
+    if (page.config && several(page.config.cells)) {
+      renderCells(page.config.cells.map((c) => ({ ...c, state: "STOP", reason: "no connection to the gateway", flags: [] })), true);
+    }
+    setTimeout(() => connect(camera), 1000);
   };
-  ws.onmessage = (ev) => onLive(ev.data);
+  ws.onmessage = (ev) => onLive(key, ev.data);
 }
 
-function onLive(buf) {
+function connectAll() {
+  const c = page.config;
+  if (c && several(c.cameras)) for (const cam of c.cameras) connect(cam.name);
+  else connect(null);
+}
+
+function onLive(key, buf) {
   const n = new DataView(buf).getUint32(0, true);
   const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 4, n)));
   const count = header.w * header.h;
-  page.samples = count ? new Uint16Array(buf, 4 + n, count) : null;
+  const stream = page.streams[key];
+  stream.samples = count ? new Uint16Array(buf, 4 + n, count) : null;
+  stream.live = header;
+  stream.frames++;
+  if (several(header.cells)) renderCells(header.cells, true);
+  if (page.config && several(page.config.cameras)) drawThumb(key);
+  if (key !== "" && key !== page.camera) return;
+  page.samples = stream.samples;
   page.live = header;
   page.frames++;
   showState(header);
   showFigures(header);
   showTeach();
   draw();
+}
+
+// --- several cameras: a live image of each, one chosen for the large view and the editor ----------------
+function renderCameras() {
+  const c = page.config, box = $("cameras");
+  const multi = several(c.cameras);
+  box.hidden = !multi;
+  $("camera-title").hidden = !multi;
+  $("camera-title").textContent = multi ? `camera ${c.camera} (cells ${(c.cameras.find((k) => k.name === c.camera) || { cells: [] }).cells.join(", ")})` : "";
+  $("teach-title").textContent = multi ? `Teach-in (camera ${c.camera})` : "Teach-in";
+  if (!multi) { box.innerHTML = ""; return; }
+  if (box.children.length !== c.cameras.length) {
+    box.innerHTML = "";
+    for (const cam of c.cameras) {
+      const fig = document.createElement("figure");
+      fig.dataset.camera = cam.name;
+      const cv = document.createElement("canvas");
+      cv.width = 160; cv.height = 120;
+      const cap = document.createElement("figcaption");
+      fig.append(cv, cap);
+      fig.onclick = () => chooseCamera(cam.name);
+      box.append(fig);
+    }
+  }
+  for (const fig of box.children) {
+    fig.classList.toggle("selected", fig.dataset.camera === c.camera);
+    drawThumb(fig.dataset.camera);
+  }
+}
+
+async function chooseCamera(name) {
+  if (name === page.camera) return;
+  if (page.editing !== null && page.dirty && !confirm("Discard the edits of this camera's zones?")) return;
+  if (page.editing !== null) stopEditing();
+  page.camera = name;
+  const stream = page.streams[name];
+  page.live = stream ? stream.live : null;
+  page.samples = stream ? stream.samples : null;
+  page.hazard = null;
+  await loadConfig();
+  if (page.live) { showState(page.live); showFigures(page.live); }
+  showTeach();
+  draw();
+}
+
+function drawThumb(name) {
+  const fig = document.querySelector(`#cameras figure[data-camera="${CSS.escape(name)}"]`);
+  const stream = page.streams[name];
+  if (!fig) return;
+  const cv = fig.querySelector("canvas"), ctx = cv.getContext("2d");
+  const h = stream && stream.live;
+  ctx.fillStyle = "#000"; ctx.fillRect(0, 0, cv.width, cv.height);
+  const cap = fig.querySelector("figcaption");
+  if (!h) { cap.textContent = `${name}: waiting`; return; }
+  const w = h.w || 160, hh = h.h || 120;
+  if (cv.width !== w || cv.height !== hh) { cv.width = w; cv.height = hh; }
+  if (stream.samples) paintSamples(ctx, stream.samples, w, hh, 1, 1);
+  for (const z of h.zones) {
+    if (!z.points.length) continue;
+    ctx.strokeStyle = z.clear === null ? "#9aa0a6" : z.clear ? "#69f0ae" : (ROLE_COLOURS[z.role] || "#fff");
+    ctx.lineWidth = 1;
+    ctx.beginPath();
+    z.points.forEach(([x, y], k) => (k ? ctx.lineTo(x, y) : ctx.moveTo(x, y)));
+    ctx.closePath(); ctx.stroke();
+  }
+  for (const b of h.blobs) {
+    const [x0, y0, x1, y1] = b.bbox;
+    ctx.strokeStyle = "#fff"; ctx.strokeRect(x0, y0, x1 - x0, y1 - y0);
+  }
+  const cam = h.camera || {};
+  cap.textContent = `${name} · ${(cam.fps || 0).toFixed(1)} fps · ${cam.faults && cam.faults.length ? cam.faults.join(", ") : "no fault"}` +
+    ` · cells ${(cam.cells || []).join(", ")}`;
+}
+
+// --- several cells: a state banner each, with its reset ---------------------------------------------------
+function renderCells(cells, live) {
+  const box = $("cells");
+  const multi = several(cells);
+  box.hidden = !multi;
+  $("banner").hidden = multi;
+  if (!multi) { box.innerHTML = ""; return; }
+  if (box.children.length !== cells.length) {
+    box.innerHTML = "";
+    for (const cell of cells) {
+      const b = document.createElement("div");
+      b.className = "banner STOP";
+      b.dataset.cell = cell.name;
+      for (const cls of ["cell-name", "cell-state", "cell-reason"]) {
+        const span = document.createElement("span"); span.className = cls; b.append(span);
+      }
+      const reset = document.createElement("button");
+      reset.type = "button"; reset.className = "cell-reset"; reset.textContent = "Reset"; reset.hidden = true;
+      reset.onclick = () => resetCell(cell.name, b);
+      const result = document.createElement("span"); result.className = "result cell-result";
+      const details = document.createElement("span"); details.className = "cell-details";
+      b.append(reset, result, details);
+      box.append(b);
+    }
+  }
+  cells.forEach((cell, i) => {
+    const b = box.children[i];
+    if (!live && b.dataset.shown) return;  // the configuration's copy is older than the live one
+    if (live) b.dataset.shown = "1";
+    const state = STATE_COLOURS[cell.state] ? cell.state : "STOP";
+    b.className = "banner " + state;
+    b.querySelector(".cell-name").textContent = cell.name;
+    b.querySelector(".cell-state").textContent = state;
+    b.querySelector(".cell-reason").textContent = cell.reason || "";
+    const faults = cell.faults && cell.faults.length ? cell.faults.join(", ") : "none";
+    b.querySelector(".cell-details").textContent = `people ${cell.people || 0} · faults ${faults} · cameras ` +
+      `${(cell.cameras || []).join(", ")} · Modbus unit ${cell.modbus_unit_id} · CANopen node ${cell.canopen_node_id}`;
+    const waiting = (cell.flags || []).includes("waiting_for_reset");
+    const reset = b.querySelector(".cell-reset");
+    reset.hidden = !waiting;
+    reset.disabled = !(page.config && page.config.can_write);
+    reset.title = reset.disabled ? "the reset needs the token" : `Reset the restart interlock of ${cell.name} (like Modbus coil 0 of unit ${cell.modbus_unit_id})`;
+    const res = b.querySelector(".cell-result");
+    if (!waiting && res.className.includes("ok")) res.textContent = "";
+  });
+}
+
+async function resetCell(name, banner) {
+  const res = await postJSON("/api/reset", { cell: name });
+  const el = banner.querySelector(".cell-result");
+  el.textContent = res.ok ? "reset requested" : `reset refused: ${res.error}`;
+  el.className = "result cell-result " + (res.ok ? "ok" : "error");
 }
 
 function showState(h) {
@@ -196,8 +350,8 @@ function showFigures(h) {
     tr.insertCell().textContent = z.name;
     tr.insertCell().textContent = z.role;
     const st = tr.insertCell();
-    st.textContent = z.clear ? "clear" : "occupied";
-    st.className = z.clear ? "zone-clear" : "zone-occupied";
+    st.textContent = z.clear === null ? "not in a cell" : z.clear ? "clear" : "occupied";
+    st.className = z.clear === null ? "zone-unused" : z.clear ? "zone-clear" : "zone-occupied";
     tr.insertCell().textContent = z.people;
   }
   const fb = $("fence-table").tBodies[0];
@@ -205,7 +359,7 @@ function showFigures(h) {
   for (const f of h.fences || []) {
     const tr = fb.insertRow();
     tr.dataset.fence = f.name;
-    for (const v of [f.name, f.counts[0], f.counts[1]]) tr.insertCell().textContent = v;
+    for (const v of [f.name, f.counts ? f.counts[0] : "–", f.counts ? f.counts[1] : "–"]) tr.insertCell().textContent = v;
   }
   $("fence-table").hidden = !(h.fences || []).length;
   if (h.registers.length) updateRegisterValues(h.registers);
@@ -244,6 +398,7 @@ function showTeach() {
 
 async function teach(action) {
   const body = { action };
+  if (page.config && several(page.config.cameras)) body.camera = page.camera;
   if (action === "start") body.confirm_empty = $("teach-confirm").checked;
   const res = await postJSON("/api/teach", body);
   const el = $("teach-result");
@@ -262,6 +417,22 @@ function frameSize() {
   return [w, h];
 }
 
+// the samples through the colour map onto ctx, scaled to cw x ch (1, 1: the frame's own size)
+function paintSamples(ctx, s, w, hh, cw, ch) {
+  if (frameCanvas.width !== w || frameCanvas.height !== hh) { frameCanvas.width = w; frameCanvas.height = hh; }
+  const fctx = frameCanvas.getContext("2d");
+  const img = fctx.createImageData(w, hh);
+  const d = img.data;
+  for (let i = 0, j = 0; i < s.length; i++, j += 4) {
+    const k = (s[i] >> 8) * 3;
+    d[j] = LUT[k]; d[j + 1] = LUT[k + 1]; d[j + 2] = LUT[k + 2]; d[j + 3] = 255;
+  }
+  fctx.putImageData(img, 0, 0);
+  ctx.imageSmoothingEnabled = false;
+  if (cw === 1 && ch === 1) ctx.drawImage(frameCanvas, 0, 0);
+  else ctx.drawImage(frameCanvas, 0, 0, cw, ch);
+}
+
 function draw() {
   const cv = $("thermal"), ctx = cv.getContext("2d");
   const h = page.live;
@@ -269,19 +440,7 @@ function draw() {
   ctx.fillRect(0, 0, cv.width, cv.height);
   const [w, hh] = frameSize();
   const sx = cv.width / w, sy = cv.height / hh;
-  if (h && page.samples) {
-    if (frameCanvas.width !== w || frameCanvas.height !== hh) { frameCanvas.width = w; frameCanvas.height = hh; }
-    const fctx = frameCanvas.getContext("2d");
-    const img = fctx.createImageData(w, hh);
-    const d = img.data, s = page.samples;
-    for (let i = 0, j = 0; i < s.length; i++, j += 4) {
-      const k = (s[i] >> 8) * 3;
-      d[j] = LUT[k]; d[j + 1] = LUT[k + 1]; d[j + 2] = LUT[k + 2]; d[j + 3] = 255;
-    }
-    fctx.putImageData(img, 0, 0);
-    ctx.imageSmoothingEnabled = false;
-    ctx.drawImage(frameCanvas, 0, 0, cv.width, cv.height);
-  }
+  if (h && page.samples) paintSamples(ctx, page.samples, w, hh, cv.width, cv.height);
   const zones = page.editing || (h ? h.zones : []);
   zones.forEach((z, i) => drawZone(ctx, z, sx, sy, i));
   const fences = page.fences || (h ? h.fences || [] : (page.config ? page.config.fences : []));
@@ -330,17 +489,17 @@ function drawZone(ctx, z, sx, sy, i) {
   const editing = page.editing !== null;
   const selected = editing && page.selKind === "zone" && i === page.selected;
   let colour = ROLE_COLOURS[z.role] || "#ffffff";
-  if (!editing) colour = z.clear ? "#69f0ae" : (z.role === "protective" ? "#ff1744" : z.role === "warning" ? "#ffc400" : "#40c4ff");
+  if (!editing) colour = z.clear === null ? "#9aa0a6" : z.clear ? "#69f0ae" : (z.role === "protective" ? "#ff1744" : z.role === "warning" ? "#ffc400" : "#40c4ff");
   ctx.strokeStyle = colour;
   ctx.lineWidth = selected ? 3 : 2;
   ctx.beginPath();
   z.points.forEach(([x, y], k) => (k ? ctx.lineTo(x * sx, y * sy) : ctx.moveTo(x * sx, y * sy)));
   if (!(editing && page.drawingNew === "zone" && selected)) ctx.closePath();
   ctx.stroke();
-  if (!editing && !z.clear) { ctx.fillStyle = colour + "33"; ctx.fill(); }
+  if (!editing && z.clear === false) { ctx.fillStyle = colour + "33"; ctx.fill(); }
   ctx.fillStyle = colour; ctx.font = "12px system-ui, sans-serif";
   const [lx, ly] = z.points[0];
-  ctx.fillText(`${z.name} (${z.role})${editing ? "" : z.clear ? " clear" : ` occupied ${z.people}`}`, lx * sx + 3, ly * sy + 13);
+  ctx.fillText(`${z.name} (${z.role})${editing ? "" : z.clear === null ? " not in a cell" : z.clear ? " clear" : ` occupied ${z.people}`}`, lx * sx + 3, ly * sy + 13);
   if (editing) {
     for (const [x, y] of z.points) {
       ctx.fillStyle = selected ? "#ffffff" : colour;
@@ -567,7 +726,8 @@ function startEditing() {
   setTools(true);
   refreshZoneSelect();
   showLost(null);
-  editorMessage(`Editing zone set ${index} (${set.name})${index === c.zone_set ? ", the active one" : ""}. ` +
+  editorMessage(`Editing zone set ${index} (${set.name})${index === c.zone_set ? ", the active one" : ""}` +
+    `${several(c.cameras) ? ` of camera ${c.camera}` : ""}. ` +
     "Nothing changes in the gateway until you validate and confirm.", "");
   setHint("editing");
   draw();
@@ -729,7 +889,7 @@ async function validate() {
   if (page.drawingNew) finishZone();
   const zones = page.editing.map((z) => ({ name: z.name, role: z.role, polygon: z.points }));
   const fences = page.fences.map((f) => ({ name: f.name, line: f.line }));
-  const res = await postJSON("/api/zones/validate", { zone_set: page.editSet, zones, fences });
+  const res = await postJSON("/api/zones/validate", { camera: page.config.camera, zone_set: page.editSet, zones, fences });
   if (res.ok) {
     page.proposal = res;
     $("apply").textContent = `Confirm and apply (CRC ${res.crc32})`;
@@ -929,6 +1089,7 @@ function pickHazard(x, y) {
 async function isoCalc() {
   const p = new URLSearchParams({ stopping_time_ms: $("iso-stop").value, plc_poll_ms: $("iso-poll").value || "0",
                                   plc_cycle_ms: $("iso-cycle").value || "0", height_mm: $("iso-h").value || "0" });
+  if (page.config && several(page.config.cameras)) p.set("camera", page.camera);
   if (page.hm && $("iso-hx").value !== "" && $("iso-hy").value !== "") {
     p.set("hazard_x_m", $("iso-hx").value); p.set("hazard_y_m", $("iso-hy").value);
     page.hazard = [Number($("iso-hx").value), Number($("iso-hy").value)];
@@ -1033,7 +1194,7 @@ async function main() {
   setTools(false);
   setHint("view");
   try { await loadConfig(); } catch (e) { $("reason").textContent = String(e); }
-  connect();
+  connectAll();
   setInterval(() => {
     if ($("tab-events").classList.contains("active") && page.evOffset === 0) loadEvents().catch(() => {});
   }, 3000);
