@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from gateway.detection import DETECTORS, Detector, make_detector
-from gateway.frame import Frame
+from gateway.frame import Frame, Truth
 from gateway.pipeline import MountingAwareDetector, TeachableDetector
 from gateway.profile import MountingConfig, Profile, load_profile
 from gateway.recording import Recording, RecordingError, load_recording
@@ -645,3 +645,185 @@ def _truth_outcomes(truth: np.ndarray) -> list[str]:
 def _outcomes(decisions: np.ndarray, truth: np.ndarray) -> list[str]:
     names = {(1, 1): "tp", (0, 1): "fn", (1, 0): "fp", (0, 0): "tn"}
     return [names.get((int(d), int(t)), "none") for d, t in zip(decisions.tolist(), truth.tolist(), strict=True)]
+
+
+# --- per cell: a multi-camera profile on recording sets ---------------------------------------------------
+#
+# `thermal-gateway eval SET... --profile P` with a profile that has `cameras:` runs the profile's cells
+# offline (gateway.cell_pipeline.CellPipeline: each camera's own detector, zones and stream health, each
+# cell's safety logic) on recording sets (one folder per camera, named as the cameras, as `record` writes
+# them). The frames of all cameras go in the order of their time stamps (labels.csv t_s, one origin per
+# set; gateway.sources.replay.due_offsets), on a virtual clock. Every telegram of a cell is one step
+# scored:
+# - ground truth: a person in any zone of the cell's active zone set, as the labels of the cameras that
+#   zone is made of say (a labelled person's `zones`, the names of the zones of that camera's zone set 0,
+#   which the synthetic sources report; the latest labelled frame of each camera). A step whose cameras
+#   have no labels yet is not scored ("no ground truth"); a cell zone made of another camera zone set than
+#   0 has no truth per zone and is left out of the truth (counted in `unscored` as "zone set without truth").
+# - decision: the telegram says a zone of the cell is not clear (occupied, unknown, or within its clear
+#   time): what the PLC sees.
+# - `missed_stops`: steps where the truth has a person in a protective zone of the cell and the cell's
+#   state is not STOP: the number that must be 0.
+
+EVAL_EPOCH_S = 1000.0  # the virtual clock of an evaluated recording set starts here (seconds)
+
+
+@dataclass
+class CellScore:
+    """One cell on one recording set (or, merged, on all of them)."""
+
+    cell: str
+    path: str
+    cameras: tuple[str, ...]
+    confusion: Confusion = field(default_factory=Confusion)
+    steps: int = 0  # telegrams of this cell
+    stops: int = 0  # ... of them STOP
+    missed_stops: int = 0  # person in a protective zone (truth) while the cell was not STOP
+    not_ready: int = 0  # scored steps with WARMING_UP
+    unscored: dict[str, int] = field(default_factory=dict)
+    # per step: seconds since the set's origin, truth (1 person, 0 none, -1 not scored), decision (1 / 0), STOP
+    times: list[float] = field(default_factory=list)
+    truth: list[int] = field(default_factory=list)
+    decisions: list[int] = field(default_factory=list)
+    stopped: list[bool] = field(default_factory=list)
+
+    def merged(self, other: CellScore, path: str) -> CellScore:
+        """Both together (the counts; the per-step lists stay with the inputs)."""
+        unscored = dict(self.unscored)
+        for k, v in other.unscored.items():
+            unscored[k] = unscored.get(k, 0) + v
+        return CellScore(self.cell, path, self.cameras, self.confusion.merged(other.confusion),
+                         self.steps + other.steps, self.stops + other.stops,
+                         self.missed_stops + other.missed_stops, self.not_ready + other.not_ready, unscored)
+
+    def to_dict(self) -> dict:
+        return {"cell": self.cell, "path": self.path, "cameras": list(self.cameras), **_counts_dict(self.confusion),
+                "steps": self.steps, "stops": self.stops, "missed_stops": self.missed_stops,
+                "not_ready": self.not_ready, "unscored": dict(self.unscored)}
+
+
+def set_frames(recordings: dict[str, Recording], epoch: float = EVAL_EPOCH_S) -> Iterator[tuple[str, Frame]]:
+    """(camera, frame) of every camera of a recording set in time-stamp order (ties: profile order)."""
+    import heapq
+
+    from gateway.sources.replay import due_offsets
+
+    def stream(k: int, name: str, rec: Recording) -> Iterator[tuple[float, int, int, str]]:
+        for i, offset in enumerate(due_offsets(rec).tolist()):
+            yield float(offset), k, i, name
+
+    streams = [stream(k, name, rec) for k, (name, rec) in enumerate(recordings.items())]
+    for t, _, i, name in heapq.merge(*streams):
+        rec = recordings[name]
+        yield name, Frame(pixels=np.asarray(rec.frames[i]), seq=i + 1, t=epoch + t, truth=rec.truths[i],
+                          meta={"index": i})
+
+
+def evaluate_cells(inputs: Sequence[str | Path], profile: Profile, kelvin_per_count: float | None = None,
+                   progress: Progress | None = None) -> list[CellScore]:
+    """Every cell of `profile` (with `cameras:`) on every recording set: one CellScore per cell and set."""
+    from gateway.cells import layout_of
+    from gateway.recording import camera_folders
+
+    if not profile.cameras:
+        raise EvaluationError("scoring per cell needs a profile with cameras: and cells: (--profile)")
+    if not inputs:
+        raise EvaluationError("no recording set given")
+    names = [c.name for c in layout_of(profile).cameras]
+    kpc = kelvin_per_count if kelvin_per_count is not None else 0.04
+    sets: list[tuple[str, dict[str, Recording]]] = []
+    for raw in inputs:  # every input is read before anything runs
+        try:
+            folders = camera_folders(raw, names)
+            sets.append((str(raw), {n: load_recording(f, kelvin_per_count=kpc) for n, f in folders.items()}))
+        except RecordingError as err:
+            raise EvaluationError(str(err)) from None
+    out: list[CellScore] = []
+    for path, recordings in sets:
+        out.extend(_evaluate_set(path, recordings, profile, progress))
+    return out
+
+
+def _evaluate_set(path: str, recordings: dict[str, Recording], profile: Profile,
+                  progress: Progress | None) -> list[CellScore]:
+    from gateway.cell_pipeline import CellPipeline
+    from gateway.telegram import Flag, SafetyState
+
+    try:
+        cells = CellPipeline(profile)
+    except ValueError as err:  # ProfileError: e.g. a layout that does not fit the frames
+        raise EvaluationError(f"{path}: {err}") from None
+    plans = cells.plans
+    scores = [CellScore(p.name, path, p.cameras) for p in plans]
+    latest: dict[str, Truth] = {}  # each camera's latest labelled frame's truth
+    none: list = [None] * len(plans)
+    total = sum(len(r) for r in recordings.values())
+    for n, (camera, frame) in enumerate(set_frames(recordings)):
+        if progress is not None and n % 16 == 0:
+            progress(path, n, total)
+        if frame.truth is not None:
+            latest[camera] = frame.truth
+        telegrams = cells.tick(none, frame.t) + cells.process(camera, frame, none, None, frame.t)
+        for telegram in telegrams:
+            i = telegram.cell
+            score, plan = scores[i], plans[i]
+            score.steps += 1
+            stop = telegram.state == SafetyState.STOP
+            score.stops += stop
+            zones = plan.sets[telegram.active_zone_set] if telegram.active_zone_set < len(plan.sets) else ()
+            predicted = any(not telegram.zone_clear_bits & (1 << zi) for zi in range(len(zones)))
+            score.times.append(round(frame.t - EVAL_EPOCH_S, 6))
+            score.decisions.append(int(predicted))
+            score.stopped.append(stop)
+            why = ("zone set without truth" if any(src.set_index != 0 for z in zones for src in z.sources)
+                   else "no ground truth" if any(name not in latest for name in plan.cameras) else "")
+            if why:
+                score.unscored[why] = score.unscored.get(why, 0) + 1
+                score.truth.append(-1)
+                continue
+            occupied = [any(src.zone in p.zones for src in z.sources for p in latest[src.camera].people)
+                        for z in zones]
+            actual = any(occupied)
+            score.truth.append(int(actual))
+            score.confusion.add(predicted, actual)
+            if telegram.flags & Flag.WARMING_UP:
+                score.not_ready += 1
+            if not stop and any(o for o, z in zip(occupied, zones, strict=True) if z.role == "protective"):
+                score.missed_stops += 1
+    cells.shutdown(EVAL_EPOCH_S + max((float(r.times[-1]) if r.times is not None and len(r) else 0.0)
+                                      for r in recordings.values()) + 1.0)
+    if progress is not None:
+        progress(path, total, total)
+    return scores
+
+
+def format_cell_report(scores: Sequence[CellScore]) -> str:
+    """Per cell: each recording set, then all sets together; confusion matrix, ratios, stops."""
+    out: list[str] = []
+    by_cell: dict[str, list[CellScore]] = {}
+    for s in scores:
+        by_cell.setdefault(s.cell, []).append(s)
+    for cell, rows in by_cell.items():
+        out.append(f"=== cell {cell}  (cameras {', '.join(rows[0].cameras)})")
+        for r in rows:
+            out.extend(_cell_lines(r, f"--- {r.path}"))
+        if len(rows) > 1:
+            total = rows[0]
+            for r in rows[1:]:
+                total = total.merged(r, "all")
+            out.extend(_cell_lines(total, f"--- all {len(rows)} recording sets"))
+        out.append("")
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _cell_lines(s: CellScore, title: str) -> list[str]:
+    extra = []
+    if s.unscored:
+        extra.append("unscored: " + ", ".join(f"{v} {k}" for k, v in sorted(s.unscored.items())))
+    if s.not_ready:
+        extra.append(f"{s.not_ready} scored while warming up")
+    c = s.confusion
+    return [f"{title}: {c.frames} of {s.steps} steps scored" + (f" ({'; '.join(extra)})" if extra else ""),
+            format_confusion(c),
+            f"  accuracy {_pct(c.accuracy)}  recall {_pct(c.recall)}  false-positive rate {_pct(c.fpr)}  "
+            f"STOP {s.stops} of {s.steps} steps  missed stops {s.missed_stops}"]

@@ -300,3 +300,72 @@ def test_the_presence_comparison_table_is_a_fresh_run():
             pct(taught[0].recordings[i]), pct(no_geometry.recordings[i]),
             pct(taught[1].recordings[i]), pct(taught[2].recordings[i])], \
             f"docs/detection.md's comparison is stale for {name}: re-run the command it shows"
+
+
+# --- per cell: a profile with cameras: on recording sets -------------------------------------------------
+
+TWO_CAMERAS = Path(__file__).resolve().parents[1] / "profiles" / "demo-two-cameras.yaml"
+
+
+@pytest.fixture(scope="module")
+def walk_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """13 s of the two-camera walk, one folder per camera: in, into the robot zone, hidden from camera left."""
+    out = tmp_path_factory.mktemp("walk") / "set"
+    assert cli.main(["record", "--profile", str(TWO_CAMERAS), str(out), "--seconds", "13"]) == 0
+    return out
+
+
+def test_set_frames_come_in_time_stamp_order_across_cameras(tmp_path):
+    from gateway.evaluation import EVAL_EPOCH_S, set_frames
+    from gateway.recording import load_recording
+
+    frames = np.zeros((3, 4, 4), np.float32)
+    recs = {"a": load_recording(write_recording(tmp_path / "a", frames, [None] * 3, 10, times=[0.0, 0.1, 0.2])),
+            "b": load_recording(write_recording(tmp_path / "b", frames, [None] * 3, 10, times=[0.0, 0.05, 0.3]))}
+    order = [(name, round(f.t - EVAL_EPOCH_S, 3), f.meta["index"]) for name, f in set_frames(recs)]
+    assert order == [("a", 0.0, 0), ("b", 0.0, 0), ("b", 0.05, 1), ("a", 0.1, 1), ("a", 0.2, 2), ("b", 0.3, 2)]
+
+
+def test_each_cell_is_scored_on_its_cameras_labels(walk_set):
+    from gateway.evaluation import evaluate_cells
+    from gateway.sources.multiview import HIDDEN_S
+
+    profile = load_profile(TWO_CAMERAS)
+    robot, loading = evaluate_cells([walk_set], profile)
+    assert (robot.cell, robot.cameras, loading.cell, loading.cameras) == \
+        ("robot-cell", ("left", "right"), "loading", ("left",))
+    n = round(13 * 8.7)
+    assert robot.steps >= 2 * n and loading.steps >= n  # a step per frame of each of its cameras (+ ticks)
+    for s in (robot, loading):
+        assert s.confusion.tp > 0 and s.confusion.tn > 0 and s.confusion.recall >= 0.9
+        assert len(s.times) == len(s.truth) == len(s.decisions) == s.steps
+    # while the robot's panel hides the person from camera left, camera right's labels say "in the robot
+    # zone" and the cell says so too: STOP on every step (the left camera alone sees nobody there)
+    hidden = [i for i, t in enumerate(robot.times) if HIDDEN_S[0] + 1.0 <= t <= 13.0]
+    assert len(hidden) > 30
+    assert all(robot.truth[i] == 1 and robot.decisions[i] == 1 and robot.stopped[i] for i in hidden)
+    # the loading station is left behind by then: its cell is clear again
+    assert all(loading.truth[i] == 0 for i, t in enumerate(loading.times) if t >= HIDDEN_S[0])
+
+
+def test_eval_per_cell_from_the_command_line_prints_and_writes_json(walk_set, tmp_path, capsys):
+    out = tmp_path / "cells.json"
+    assert cli.main(["eval", "--profile", str(TWO_CAMERAS), str(walk_set), "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "=== cell robot-cell  (cameras left, right)" in text and "=== cell loading  (cameras left)" in text
+    assert "missed stops" in text and "--detector is not used" in text
+    doc = json.loads(out.read_text())
+    assert [d["cell"] for d in doc] == ["robot-cell", "loading"]
+    assert {"tp", "fp", "tn", "fn", "accuracy", "recall", "fpr", "steps", "stops", "missed_stops"} <= set(doc[0])
+
+
+def test_eval_per_cell_refuses_what_it_cannot_do_with_exit_2(walk_set, tmp_path, capsys):
+    partial = tmp_path / "partial"
+    partial.mkdir()
+    (partial / "left").symlink_to(walk_set / "left")
+    assert cli.main(["eval", "--profile", str(TWO_CAMERAS), str(partial)]) == 2
+    assert "no recording of camera right" in capsys.readouterr().err
+    assert cli.main(["eval", "--profile", str(TWO_CAMERAS), str(walk_set), "--plot", str(tmp_path / "p.png")]) == 2
+    assert "--plot" in capsys.readouterr().err
+    assert cli.main(["eval", "--profile", str(TWO_CAMERAS), str(walk_set), "--teach-frames", "5"]) == 2
+    assert "--teach-frames" in capsys.readouterr().err

@@ -1,4 +1,5 @@
-"""`thermal-gateway eval`: detectors against ground truth on recordings or synthetic scenarios.
+"""`thermal-gateway eval`: detectors against ground truth on recordings or synthetic scenarios; with a
+profile that has `cameras:`, its cells against ground truth on recording sets (one folder per camera).
 
 The measuring is gateway.evaluation; this module parses nothing but the arguments and prints the report.
 """
@@ -15,12 +16,14 @@ from gateway.cli import EXIT_OK, EXIT_USAGE
 from gateway.evaluation import (
     EvaluationError,
     evaluate,
+    evaluate_cells,
+    format_cell_report,
     format_report,
     plot_decisions,
     resolve_inputs,
     scores_to_json,
 )
-from gateway.profile import ProfileError, load_profile
+from gateway.profile import Profile, ProfileError, load_profile
 
 
 class _ProgressBar:
@@ -55,6 +58,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
             print(f"error: {out}: the folder {Path(out).parent} does not exist", file=sys.stderr)
             return EXIT_USAGE
     progress = _ProgressBar() if sys.stderr.isatty() else None
+    if profile.cameras:
+        return _eval_cells(args, profile, progress)
     try:
         inputs = resolve_inputs(args.inputs)
         notes: list[str] = []
@@ -76,4 +81,29 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.plot:
         plot_decisions(scores, args.plot)
         print(f"# wrote {args.plot}")
+    return EXIT_OK
+
+
+def _eval_cells(args: argparse.Namespace, profile: Profile, progress: _ProgressBar | None) -> int:
+    """A profile with cameras: its cells, scored on recording sets (each camera's detector is its profile's)."""
+    if getattr(args, "teach_frames", 0):
+        print("error: --teach-frames: not available per cell (a profile with cameras:); teach each camera in "
+              "the running gateway", file=sys.stderr)
+        return EXIT_USAGE
+    if args.plot:
+        print("error: --plot: not available per cell (a profile with cameras:); use --json", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        scores = evaluate_cells(args.inputs, profile, kelvin_per_count=args.kelvin_per_count, progress=progress)
+    except EvaluationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"# thermal-gateway eval per cell: cameras, detectors and cells from {args.profile}"
+          + (f" with --set {' '.join(args.set)}" if args.set else ""))
+    print("# note: each camera runs the detector of its profile section (--detector is not used); a step is one "
+          "telegram of a cell; truth: a person in a zone of the cell as its cameras' labels say")
+    print(format_cell_report(scores), end="")
+    if args.json:
+        args.json.write_text(json.dumps([s.to_dict() for s in scores], indent=2) + "\n")
+        print(f"# wrote {args.json}")
     return EXIT_OK
