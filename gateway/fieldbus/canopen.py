@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import can
 
 from gateway.cells import CellsLayout
-from gateway.fieldbus import stored_params
+from gateway.fieldbus import srdo, stored_params
 from gateway.fieldbus.canopen_cell import gateway_cells
 from gateway.fieldbus.canopen_node import CanopenNode, CanopenStats, log
 from gateway.fieldbus.canopen_telegram import decode_tpdo
@@ -112,6 +112,9 @@ class CanopenPublisher:
                         lss_served=not several, several=several, view=view, gateway_commands=commands)
             for i, cell in enumerate(cells))
         if several:
+            if self.cfg.srdo and (high := [n.node_id for n in self.nodes if n.node_id > srdo.MAX_NODE_ID]):
+                log.warning("canopen: no SRDO from nodes %s: SRDO COB-IDs need a node-ID <= %d",
+                            ", ".join(map(str, high)), srdo.MAX_NODE_ID)
             stale = [n.cell.name for n in self.nodes if n.stored.lss]
             if stale:
                 log.warning("canopen: LSS values stored for cells %s are ignored: with several cells the "
