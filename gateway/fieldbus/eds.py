@@ -112,10 +112,11 @@ def dcf_text(node_id: int, node_name: str, values: Mapping[tuple[int, int], int 
     for (index, sub), value in values.items():
         section = f"{index:04X}sub{sub:X}" if sub or f"[{index:04X}sub0]" in text else f"{index:04X}"
         shown = value if isinstance(value, str) else f"0x{value:X}"
-        text, found = re.subn(rf"(?m)^(\[{section}\]\n(?:(?!\[).*\n)*?DefaultValue=.*)$",
-                              lambda m, v=shown: f"{m.group(1)}\nParameterValue={v}", text, count=1)
-        if not found:
+        pattern = re.compile(rf"(?m)^(\[{section}\]\n(?:(?!\[).*\n)*?DefaultValue=.*)$")
+        match = pattern.search(text)
+        if match is None:
             raise KeyError(f"0x{index:04X} sub {sub} is not in the EDS")
+        text = f"{text[:match.end()]}\nParameterValue={shown}{text[match.end():]}"
     return text
 
 
