@@ -12,12 +12,21 @@ naming the key path (`zone_sets[1].zones[0].polygon: ...`). What it refuses (doc
   than it needs to trip;
 - a fence of zero length or wholly outside the frame (it could never count).
 `layout_shape(profile)` is the frame size a profile is checked against before any frame exists.
+
+A profile with `cameras:` and `cells:` (docs/cells.md) is checked per camera and per cell
+(`check_cells_layout`): each camera's one-camera profile (gateway.cells.camera_profile) as above, on its
+own frame size, with the key paths of that camera (`cameras[1].zones[0].rect: ...`), except that a camera's
+zone set needs no protective zone of its own; and every zone set of every cell needs a protective cell zone
+(unless `allow_no_protective: true`), since a cell is what gives STOP.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
+from gateway.cells import camera_profile, layout_of
 from gateway.detection import smallest_person_px
 from gateway.geometry import polygon_mask
 from gateway.profile import Profile, ProfileError
@@ -130,8 +139,34 @@ def blanking_mask(profile: Profile, set_index: int, shape: tuple[int, int]) -> n
     return out
 
 
+def check_cells_layout(profile: Profile, shapes: Mapping[str, tuple[int, int]] | None = None) -> None:
+    """The layout check of a profile with `cameras:` and `cells:`: every camera on its frame size (`shapes`
+    by camera name; a camera left out: its `layout_shape`), then every cell's zone sets. ProfileError naming
+    the key path. A one-camera profile: `check_layout` on the shape of its camera (`shapes['camera']`)."""
+    shapes = shapes or {}
+    if not profile.cameras:
+        check_layout(profile, shapes.get(layout_of(profile).cameras[0].name))
+        return
+    for i, camera in enumerate(profile.cameras):
+        try:
+            check_layout(camera_profile(profile, camera.name), shapes.get(camera.name))
+        except ProfileError as err:
+            raise ProfileError(f"cameras[{i}].{err}") from None
+    for ci, plan in enumerate(layout_of(profile).plans()):
+        for si, zones in enumerate(plan.sets):
+            if not profile.allow_no_protective and not any(z.role == "protective" for z in zones):
+                raise ProfileError(f"cells[{ci}].zone_sets[{si}].zones: zone set {si} ({plan.set_names[si]!r}) "
+                                   f"of cell {plan.name!r} has no protective zone, so it can never give STOP; "
+                                   "add one, or set allow_no_protective: true if that is intended")
+
+
 def check_layout(profile: Profile, shape: tuple[int, int] | None = None) -> None:
-    """Refuse (ProfileError with the key path) a layout that cannot protect on frames of `shape`."""
+    """Refuse (ProfileError with the key path) a layout that cannot protect on frames of `shape`.
+
+    A profile with `cameras:`: `check_cells_layout` (every camera on `shape` when given, else on its own)."""
+    if profile.cameras:
+        check_cells_layout(profile, None if shape is None else {c.name: shape for c in profile.cameras})
+        return
     shape = layout_shape(profile) if shape is None else (int(shape[0]), int(shape[1]))
     h, w = shape
     smallest = smallest_person(profile, shape)

@@ -128,3 +128,55 @@ def _crosses_brute(points) -> bool:
 @given(st.lists(st.tuples(st.integers(0, 12), st.integers(0, 12)), min_size=3, max_size=9))
 def test_self_intersection_agrees_with_a_pairwise_check(points):
     assert (self_intersection(points) is not None) == _crosses_brute(points)
+
+
+# --- several cameras and cells: every camera on its own image, every cell -------------------------
+
+def two(**edits: object) -> dict:
+    """The two-camera fixture of tests/test_cells.py as data, with top-level keys replaced."""
+    import yaml
+
+    from tests.test_cells import TWO_CAMERA_YAML
+
+    return {**yaml.safe_load(TWO_CAMERA_YAML), **edits}
+
+
+def test_a_camera_of_a_multi_camera_profile_is_checked_on_its_image_with_its_key_paths() -> None:
+    check_layout(profile_from_dict(two()))
+    data = two()
+    data["cameras"][1]["zones"][0]["rect"] = [200, 200, 300, 300]
+    refused(data, r"^cameras\[1\]\.zones\[0\]\.rect: zone 'robot' lies outside the 160x120 frame")
+    data = two()
+    data["cameras"][0]["source"]["synthetic"].update(width=80, height=60)  # its own frame size
+    refused(data, r"^cameras\[0\]\.zones\[0\]\.rect: zone 'robot' lies outside the 80x60 frame")
+    data = two()
+    data["cameras"][1]["zone_sets"][0]["masks"] = [[[0, 0], [60, 0], [60, 120], [0, 120]]]
+    refused(data, r"^cameras\[1\]\.zone_sets\[0\]\.masks: blanking covers all of protective zone 'bench'")
+    data = two()
+    data["cameras"][0]["fences"][0]["line"] = [[5, 5], [5, 5]]
+    refused(data, r"^cameras\[0\]\.fences\[0\]\.line: fence 'cell-entry' has zero length")
+
+
+def test_the_shape_given_applies_to_every_camera() -> None:
+    refused(two(), r"^cameras\[0\]\.zones\[0\]\.rect: zone 'robot' lies outside the 80x60 frame", shape=(60, 80))
+    from gateway.layout import check_cells_layout
+
+    with pytest.raises(ProfileError, match=r"^cameras\[1\]\.zones\[0\]\.rect: .* 80x60 frame"):
+        check_cells_layout(profile_from_dict(two()), {"right": (60, 80)})
+    check_cells_layout(load_profile(ROOT / "profiles" / "demo.yaml"), {"camera": (120, 160)})
+
+
+def test_a_camera_needs_no_protective_zone_but_every_cell_zone_set_does() -> None:
+    data = two()
+    # camera right's night set: a warning zone only; cell-b's night set made of it has no protective zone
+    data["cameras"][1]["zone_sets"][0]["zones"][0]["role"] = "warning"
+    refused(data, r"^cells\[1\]\.zone_sets\[1\]\.zones: zone set 1 \('night'\) of cell 'cell-b' has no "
+                  r"protective zone, so it can never give STOP; add one, or set allow_no_protective: true")
+    check_layout(profile_from_dict({**data, "allow_no_protective": True}))
+    data = two()
+    data["cells"][0]["zone_sets"][0]["zones"] = data["cells"][0]["zone_sets"][0]["zones"][1:]  # approach only
+    refused(data, r"^cells\[0\]\.zone_sets\[0\]\.zones: zone set 0 \('main'\) of cell 'cell-a' has no protective")
+    data = two()  # a camera whose only zone is a warning zone: fine, a cell gives STOP
+    data["cameras"][0]["zones"] = [z for z in data["cameras"][0]["zones"] if z["role"] == "warning"]
+    data["cells"][0]["zone_sets"][0]["zones"][0]["cameras"] = [{"camera": "right", "zone": "robot"}]
+    check_layout(profile_from_dict(data))
