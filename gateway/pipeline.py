@@ -449,7 +449,10 @@ class Pipeline:
 
     @property
     def active_set(self) -> int:
-        """The index of the zone set the safety logic uses now (Telegram.active_zone_set)."""
+        """The index of the zone set the safety logic uses now (Telegram.active_zone_set); a camera of cells
+        (camera_only): the first of the sets its cells use (`use_zone_sets`), what its view shows."""
+        if self.camera_only and self._sets_in_use:
+            return self._sets_in_use[0]
         return self.safety.active_set
 
     @property

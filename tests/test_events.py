@@ -14,7 +14,15 @@ from pathlib import Path
 import pytest
 
 from gateway.cli import main
-from gateway.events import EventKind, EventLog, EventLogStats, kinds_table_markdown, parse_since, read_events
+from gateway.events import (
+    EventKind,
+    EventLog,
+    EventLogStats,
+    LabelledEvents,
+    kinds_table_markdown,
+    parse_since,
+    read_events,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -277,3 +285,17 @@ def test_reading_a_directory_as_the_log_is_an_event_log_error(tmp_path):
     (tmp_path / "events.jsonl").mkdir()
     with pytest.raises(EventLogError, match="is a directory"):
         list(read_events(tmp_path / "events.jsonl"))
+
+
+def test_a_labelled_view_adds_its_labels_to_every_event_and_still_refuses_undeclared_kinds(tmp_path):
+    log = EventLog(tmp_path / "events.jsonl")
+    cell = LabelledEvents(log, cell="cell-a")
+    camera = LabelledEvents(log, camera="left")
+    cell.emit(EventKind.STATE_CHANGE, reason="clear", cell="forged")
+    camera.emit("ffc_requested", source="plc")
+    with pytest.raises(ValueError, match="'state_chnage' is not declared"):
+        cell.emit("state_chnage")
+    log.close()
+    got = [{k: v for k, v in e.items() if k != "ts"} for e in read_events(tmp_path / "events.jsonl")]
+    assert got == [{"kind": "state_change", "cell": "cell-a", "reason": "clear"},
+                   {"kind": "ffc_requested", "camera": "left", "source": "plc"}]
