@@ -361,8 +361,8 @@ def combine(plan: CellPlan, cameras: Mapping[str, CameraState]) -> CellOccupancy
     # decided by a redundant partner) anyway, so its warm-up does not hold the cell (when none is healthy,
     # every camera's counts: a cell that never saw a frame is warming up)
     present = [s for s in used if s is not None]
-    healthy = [s for s in present if s.healthy]
-    ready = len(present) == len(used) and all(s.ready for s in (healthy or present))
+    healthy_cameras = [s for s in present if s.healthy]
+    ready = len(present) == len(used) and all(s.ready for s in (healthy_cameras or present))
     return CellOccupancy(occupancy=occupancy, states=tuple(states), ready=ready)
 
 
