@@ -31,5 +31,8 @@ def cmd_devices(args: argparse.Namespace | None, *, backend=None, sysfs_root: st
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)) + ("  " + r[4] if r[4] else ""),
               file=out)
+    if len(boards) > 1:
+        print(f"{len(boards)} boards: give each camera its board's serial (cameras[i].source.purethermal.serial); "
+              "a camera without one opens whichever board is found first", file=out)
     return 0
 
