@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gateway.cells import layout_of
 from gateway.commands import CommandInbox
@@ -333,3 +335,41 @@ def test_mbpoll_polls_every_unit_id_and_writes_one_cell():
             assert status == 0, err
             assert s.inboxes[1].take().reset and not s.inboxes[0].take().reset
     run(scenario(), timeout=60)
+
+
+class _Peer:
+    """What ModbusPublisher.answer reads of a connection: its peer and write permission."""
+
+    peer, host, write_allowed = "127.0.0.1:50000", "127.0.0.1", True
+
+
+@settings(max_examples=1000, deadline=None)
+@given(unit=st.integers(0, 255), pdu=st.one_of(
+    st.binary(min_size=1, max_size=253),
+    st.tuples(st.sampled_from([1, 2, 3, 4, 5, 6]), st.integers(0, 0xFFFF), st.integers(0, 0xFFFF)).map(
+        lambda t: struct.pack(">BHH", *t)),
+    st.tuples(st.sampled_from([1, 2, 3, 4, 5, 6]), st.integers(0, 200), st.integers(0, 130)).map(
+        lambda t: struct.pack(">BHH", *t))))
+def test_every_request_to_any_unit_id_gets_one_answer_and_only_a_cell_unit_acts(unit, pdu):
+    inboxes = [CommandInbox(), CommandInbox()]
+    root = CommandInbox()
+    pub = server_of(inboxes, root)
+    answer = pub.answer(_Peer(), struct.pack(">HHHB", 0x1234, 0, len(pdu) + 1, unit) + pdu)
+    assert answer[:2] == b"\x12\x34" and answer[6] == unit
+    assert answer[7] & 0x7F == pdu[0] & 0x7F
+    if answer[7] & 0x80:
+        assert len(answer) == 9 and answer[8] in (1, 2, 3, 0x0B)  # never 04: no request is a bug
+    acted = [i for i, inbox in enumerate(inboxes) if inbox.take() != CommandInbox().take()]
+    assert root.take() == CommandInbox().take()
+    if unit not in (1, 7):
+        assert not acted and (answer[7] & 0x80 or pdu[0] in (4, 43))  # 0, 255 and the rest: no cell acts
+    else:
+        assert acted in ([], [0 if unit == 1 else 1])
+
+
+_PROFILE = cells_profile()
+
+
+def server_of(inboxes: list[CommandInbox], root: CommandInbox) -> ModbusPublisher:
+    return ModbusPublisher(_PROFILE, GatewayCommands(root, cells=[GatewayCommands(i) for i in inboxes]),
+                           view=HealthView((health(0, "left", frames=1),)))
