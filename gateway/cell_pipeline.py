@@ -57,6 +57,7 @@ CAMERA_FAULTS = int(OCCUPANCY_FAULTS)
 CAMERA_FLAGS = int(Flag.FFC_IN_PROGRESS | Flag.FFC_IMMINENT)
 FPS_WINDOW_S = 2.0  # CameraHealth.fps: frames captured within this many seconds before now
 _RECENT_FRAMES = 64
+_NO_COMMANDS = Commands()
 
 
 def _join(cell: Commands | None, camera: Commands | None) -> Commands | None:
@@ -123,8 +124,9 @@ class CellPipeline:
             self._configure_cell(i)
 
     def _index_cells(self) -> None:
+        self._cameras_of: list[tuple[str, ...]] = [p.cameras for p in self.plans]  # per cell
         self._cells_of: dict[str, tuple[int, ...]] = {
-            name: tuple(i for i, p in enumerate(self.plans) if name in p.cameras) for name in self.cameras}
+            name: tuple(i for i, cams in enumerate(self._cameras_of) if name in cams) for name in self.cameras}
 
     # --- read-only views ----------------------------------------------------------------------------
 
@@ -153,7 +155,7 @@ class CellPipeline:
         """Why a reset of the cell would be refused now ('' = it would be accepted)."""
         if self.single:
             return next(iter(self.cameras.values())).reset_refusal()
-        if any(self.cameras[n].teaching is not None for n in self.plans[cell].cameras):
+        if any(self.cameras[n].teaching is not None for n in self._cameras_of[cell]):
             return "a teach-in is running"
         return self.logics[cell].reset_refusal()
 
@@ -216,9 +218,9 @@ class CellPipeline:
             return [telegram]
         stale = {name for name, cam in self.cameras.items() if cam.tick(None, now) is not None}
         out = []
-        for i, plan in enumerate(self.plans):
+        for i, cams in enumerate(self._cameras_of):
             cmds = self._take(i, _at(cell_commands, i), now)
-            if stale.intersection(plan.cameras):
+            if stale.intersection(cams):
                 out.append(self._step_cell(i, cmds, now, None))
             else:
                 self._pending[i] = cmds
@@ -256,16 +258,18 @@ class CellPipeline:
     def _watch_partners(self, camera: str, now: float) -> None:
         """The other cameras of the cells about to step: one whose last frame is older than its timeout is
         faulted (NO_FRAME) now, not at the next tick (a cell never decides on a stale camera's occupancy)."""
-        for name in dict.fromkeys(n for i in self._cells_of[camera] for n in self.plans[i].cameras):
+        for name in dict.fromkeys(n for i in self._cells_of[camera] for n in self._cameras_of[i]):
             if name != camera:
                 self.cameras[name].tick(None, now)
 
     def _take(self, i: int, commands: Commands | None, now: float) -> Commands:
         """Cell i's commands: merged with what waited; a zone set is selected at once (the cameras' blanking
         follows on their next frame), teach-in and FFC go to every camera of the cell at once."""
-        plan = self.plans[i]
+        if commands is None and self._pending[i] is None:
+            return _NO_COMMANDS
+        cams = self._cameras_of[i]
         if commands is not None and commands.ffc_request:
-            for name in plan.cameras:
+            for name in cams:
                 self.cameras[name].camera_command(
                     Commands(ffc_request=True, ffc_source=commands.ffc_source), now)
         cmds = merge_commands(self._pending[i], commands or Commands())
@@ -273,7 +277,7 @@ class CellPipeline:
         if cmds.zone_set is not None:
             self.logics[i].select_zone_set(cmds, now)
         if cmds.teach is not None:
-            for name in plan.cameras:
+            for name in cams:
                 self.cameras[name].camera_command(Commands(teach=cmds.teach, teach_source=cmds.teach_source), now)
         return dataclasses.replace(cmds, zone_set=None, teach=None, ffc_request=False)
 
@@ -297,8 +301,8 @@ class CellPipeline:
         """The cell's configuration identity (profile CRC and its cameras' taught models) and which of its
         zone sets cannot protect (a camera zone covering no pixel of that camera's frames)."""
         plan = self.plans[i]
-        cams = [(name, self.cameras[name]) for name in plan.cameras]
-        key = (self._crc, tuple(cam.teach_sha256 for _, cam in cams), self._cell_safety[i])
+        cams = [(name, self.cameras[name]) for name in self._cameras_of[i]]
+        key = (self._crc, tuple(cam.teach_sha256 for _, cam in cams))  # (apply_profile resets it)
         if key != self._identity_key[i]:
             self._identity_key[i] = key
             taught = [(name, cam.taught.sha256) for name, cam in cams if cam.taught is not None]
@@ -344,7 +348,8 @@ class CellPipeline:
     def _step_cell(self, i: int, cmds: Commands, now: float, t0: int | None, shutdown: bool = False) -> Telegram:
         plan = self.plans[i]
         self._configure_cell(i)
-        states = {name: s for name in plan.cameras if (s := self._camera_state(name)) is not None}
+        cams = self._cameras_of[i]
+        states = {name: s for name in cams if (s := self._camera_state(name)) is not None}
         combined = combine(plan, states)
         self.last_combined[i] = combined
         faulted = {name for z in combined.unknown if z.role != "monitor" for name in z.faulted}
@@ -354,7 +359,7 @@ class CellPipeline:
         hold = []
         age_ms = 0.0
         fences: list[tuple[int, int]] = []
-        for name in plan.cameras:
+        for name in cams:
             cam = self.cameras[name]
             c = cam.last_conditions
             if c is not None:
