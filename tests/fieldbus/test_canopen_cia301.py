@@ -54,8 +54,10 @@ async def begin(profile):
     inbox, events = CommandInbox(), EventLog()
     refusal.update(teach="", reset="")
     # what the runtime hands in: the inbox, the refusals it would answer now, the profile change
+    # a profile with cells: one GatewayCommands (own inbox) per cell, as the runtime hands them in
+    cells = [GatewayCommands(CommandInbox()) for _ in profile.get("cells", [])]
     commands = GatewayCommands(inbox, teach_refusal=lambda: refusal["teach"], reset_refusal=lambda: refusal["reset"],
-                               apply_profile=lambda new, origin: node["pub"].apply_profile(new))
+                               apply_profile=lambda new, origin: node["pub"].apply_profile(new), cells=cells)
     pub = CanopenPublisher(profile_from_dict(profile), commands, events)
     node["pub"] = pub
     await pub.start()
