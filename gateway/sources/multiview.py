@@ -119,14 +119,15 @@ def camera_source(floor: Scenario, camera: FloorCamera, index: int, *, fps: floa
                   speed: float = 0.0, loop: bool = False,
                   noise_k: float = SyntheticConfig.model_fields["noise_k"].default, ffc_interval_s: float = 0.0,
                   robot_heights_m: Sequence[float] = (), zones: Sequence[ZoneOutline] | None = None,
-                  ) -> SyntheticSource:
+                  epoch: float | None = None) -> SyntheticSource:
     """The synthetic camera that renders `camera`'s view of `floor` (camera number `index` of the scene:
-    seed `camera_seed(seed, index)`); truth per zone of `zones` (default: the camera's own)."""
+    seed `camera_seed(seed, index)`); truth per zone of `zones` (default: the camera's own); `epoch`: the
+    virtual time of its first frame (SyntheticSource)."""
     config = SyntheticConfig(width=camera.width, height=camera.height, fps=fps, seed=camera_seed(seed, index),
                              mounting_height_m=camera.mounting_height_m, hfov_deg=camera.hfov_deg,
                              speed=speed, loop=loop, noise_k=noise_k, ffc_interval_s=ffc_interval_s)
     return SyntheticSource(config, zones=camera.zones if zones is None else zones,
-                           scenario=camera_scenario(floor, camera, robot_heights_m))
+                           scenario=camera_scenario(floor, camera, robot_heights_m), epoch=epoch)
 
 
 @dataclass(frozen=True, slots=True)
@@ -298,11 +299,15 @@ class FloorConfig(PluginConfig):
             raise ValueError(f"camera: needed when source.kind is floor (scene {self.scene}: one of {names})")
 
 
+VIRTUAL_EPOCH_S = 1000.0  # virtual time (speed 0) of every floor camera's first frame: the cameras are in step
+
+
 class FloorSource:
     """`source.kind: floor`: one camera's view of a floor scene, rendered by the synthetic camera.
 
     Frame times, pacing, looping, FFC and end of stream are the synthetic source's (speed 0: virtual time,
-    frames as fast as read; loop false: EndOfStream at the scene's end). Two FloorSources of the same scene
+    frames as fast as read, the first at VIRTUAL_EPOCH_S for every camera, so the frames of one step of the
+    scene have one time; loop false: EndOfStream at the scene's end). Two FloorSources of the same scene
     and seed, one per camera, give exactly MultiViewScene's frames of those cameras (with ffc_interval_s 0).
     """
 
@@ -318,7 +323,8 @@ class FloorSource:
         self.camera_source = camera_source(scene.floor, camera, index, fps=config.fps, seed=config.seed,
                                            speed=config.speed, loop=config.loop, noise_k=config.noise_k,
                                            ffc_interval_s=config.ffc_interval_s,
-                                           robot_heights_m=scene.robot_heights_m, zones=zones)
+                                           robot_heights_m=scene.robot_heights_m, zones=zones,
+                                           epoch=VIRTUAL_EPOCH_S)
         self.fps = config.fps
         self.realtime = config.speed > 0
         self.scenario = self.camera_source.scenario  # the scene as this camera sees it (in its pixels)

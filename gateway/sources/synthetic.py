@@ -122,8 +122,11 @@ class SyntheticSource:
     config_model = SyntheticConfig
 
     def __init__(self, config: SyntheticConfig, zones: Sequence[ZoneOutline] | None = None,
-                 scenario: Scenario | None = None) -> None:
+                 scenario: Scenario | None = None, *, epoch: float | None = None) -> None:
+        """`epoch`: on virtual time (speed 0), the time of slot 0 (cameras of one scene share it, so their
+        frames come in step); None = time.monotonic() at open()."""
         self.config = config
+        self.epoch = epoch
         self.fps = config.fps
         self.realtime = config.speed > 0
         self.scenario = scenario if scenario is not None else load_scenario(config.scenario)
@@ -200,6 +203,8 @@ class SyntheticSource:
         self._seq = 0
         self._t0 = time.monotonic()
         self._t_real0 = self._t0
+        if self.epoch is not None and not self.realtime:
+            self._t0 = self.epoch
         self._last_pixels: np.ndarray | None = None
         self._last_telemetry: Telemetry | None = None
         self._hold: np.ndarray | None = None  # the image the camera repeats during an FFC

@@ -14,6 +14,7 @@ from gateway.sources.multiview import (
     HIDDEN_S,
     LEFT,
     RIGHT,
+    VIRTUAL_EPOCH_S,
     FloorConfig,
     FloorSceneName,
     FloorSource,
@@ -76,6 +77,7 @@ def test_truth_per_frame_while_the_robot_hides_the_person_from_the_left_camera()
     first_hidden = int((HIDDEN_S[0] + 1.0) * fps)
     left, right = (read(floor(name, fps=fps), first_hidden + 1)[-1] for name in ("left", "right"))
     assert left.meta["scenario_t"] == right.meta["scenario_t"] == pytest.approx(first_hidden / fps)
+    assert left.t == right.t == VIRTUAL_EPOCH_S + first_hidden / fps  # one virtual clock: in step
     assert left.truth.count == 0 and right.truth.count == 1
 
 
