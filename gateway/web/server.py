@@ -797,7 +797,8 @@ class WebServer:
 
     async def healthz(self, request: web.Request) -> web.Response:
         snap = self.view.snapshot()
-        limit = snap.profile.safety.frame_timeout_s
+        # the longest frame timeout of its cameras (a profile of today: safety.frame_timeout_s)
+        limit = max(c.frame_timeout_s for c in cams.layout(snap.profile).cameras)
         ok, age = healthy(snap.stats.last_publish, limit, time.monotonic())
         t = snap.telegram
         degraded = self.degraded() if ok else []
@@ -897,7 +898,7 @@ class WebServer:
             "token_set": self.token_set,
             "status_block": block,
             "modbus": modbus_map(),
-            "canopen": canopen_map(snap),
+            "canopen": canopen_map(snap, own),
             "faults": [{"bit": int(i.fault).bit_length() - 1, "name": str(i.fault.name).lower(), "title": i.title,
                         "meaning": i.meaning, "emcy": f"{i.emcy_code:#06x}"} for i in FAULTS],
             "iso13855": {"k_mm_s": iso13855.K_MM_S, "c_min_mm": iso13855.C_MIN_MM,
@@ -913,7 +914,13 @@ class WebServer:
         return web.json_response(body, dumps=_dumps)
 
     async def canopen(self, request: web.Request) -> web.Response:
-        return web.json_response(canopen_map(self.view.snapshot()))
+        """The TPDO view of one cell's node: `?cell=NAME` (default: the first cell)."""
+        snap = self.view.snapshot()
+        try:
+            cell = cams.find_cell(snap, request.query.get("cell") or cams.cell_views(snap)[0].name)
+        except cams.NotFound as err:
+            return web.json_response({"ok": False, "error": str(err)}, status=err.status)
+        return web.json_response(canopen_map(snap, cell))
 
     async def min_distance(self, request: web.Request) -> web.Response:
         """ISO 13855 S (parallel approach) from the measured response, and optionally the zone check."""
@@ -1295,19 +1302,23 @@ def tpdo_view(node_id: int, maps: Sequence[PdoMap], payloads: Mapping[str, str] 
     return out
 
 
-def canopen_map(snap: GatewaySnapshot) -> dict[str, Any]:
-    """The TPDOs with the last payloads and their values when the CANopen node runs (its `CanopenStats`: the
-    node ID, NMT state, live mapping and payloads), else the EDS's mapping for the profile's node ID."""
+def canopen_map(snap: GatewaySnapshot, cell: CellView | None = None) -> dict[str, Any]:
+    """The TPDOs of a cell's node (default: the first cell's) with the last payloads and their values when
+    the CANopen node runs (its `CanopenStats`, or with several cells the one of `nodes` of that cell: the
+    node ID, NMT state, live mapping and payloads), else the EDS's mapping for the cell's node ID."""
     from gateway.fieldbus.canopen import CanopenStats
 
+    cell = cell if cell is not None else cams.cell_views(snap)[0]
     stats = snap.publishers.get("canopen")
     live = stats if isinstance(stats, CanopenStats) else None
+    if live is not None and live.nodes:
+        live = next((n for n in live.nodes if n.cell == cell.index), None)
     if live is None:
-        node_id = snap.profile.canopen.node_id
-        return {"available": True, "live": False, "node_id": node_id, "state": "",
+        node_id = cell.canopen_node_id
+        return {"available": True, "live": False, "cell": cell.name, "node_id": node_id, "state": "",
                 "tpdos": tpdo_view(node_id, eds_tpdos(node_id), None)}
     maps = live.tpdo_maps or eds_tpdos(live.node_id)
-    return {"available": True, "live": True, "node_id": live.node_id, "state": live.nmt_state,
+    return {"available": True, "live": True, "cell": cell.name, "node_id": live.node_id, "state": live.nmt_state,
             "tpdos": tpdo_view(live.node_id, maps, dict(live.tpdo_payloads))}
 
 

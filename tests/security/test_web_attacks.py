@@ -117,13 +117,14 @@ def test_writes_must_be_non_simple_requests(web_page):
     assert status == 403  # another origin on this very host
 
 
-def _ws_handshake(port: int, origin: str | None = None, rcvbuf: int | None = None) -> tuple[socket.socket, bytes]:
+def _ws_handshake(port: int, origin: str | None = None, rcvbuf: int | None = None,
+                  path: str = "/ws") -> tuple[socket.socket, bytes]:
     s = socket.socket()
     if rcvbuf:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
     s.connect(("127.0.0.1", port))
     key = base64.b64encode(os.urandom(16)).decode()
-    lines = ["GET /ws HTTP/1.1", f"Host: 127.0.0.1:{port}", "Upgrade: websocket", "Connection: Upgrade",
+    lines = [f"GET {path} HTTP/1.1", f"Host: 127.0.0.1:{port}", "Upgrade: websocket", "Connection: Upgrade",
              f"Sec-WebSocket-Key: {key}", "Sec-WebSocket-Version: 13"]
     if origin:
         lines.append(f"Origin: {origin}")
@@ -150,6 +151,37 @@ def test_live_view_checks_origin_and_limits_clients():
         assert b" 503 " in head
         for s in socks:
             s.close()
+
+
+def test_with_several_cameras_every_live_socket_counts_and_names_are_only_looked_up():
+    from urllib.parse import quote
+
+    from tests.web.test_cameras import two_profile
+    with ServerThread(web_server(two_profile("web.live_max_clients=2"))) as gt:
+        s, head = _ws_handshake(gt.web_port, origin="http://evil.example", path="/ws?camera=right")
+        s.close()
+        assert b" 403 " in head  # another site's page watches no camera
+        s, head = _ws_handshake(gt.web_port, path=f"/ws?camera={quote('../../etc/passwd')}")
+        s.close()
+        assert b" 404 " in head
+        socks = []
+        for camera in ("left", "right"):
+            s, head = _ws_handshake(gt.web_port, path=f"/ws?camera={camera}")
+            assert b" 101 " in head
+            socks.append(s)
+        s, head = _ws_handshake(gt.web_port, path="/ws?camera=right")
+        s.close()
+        assert b" 503 " in head  # the limit is per gateway, not per camera
+        for s in socks:
+            s.close()
+        for body in ({"action": "cancel", "camera": {"$ne": 1}}, {"action": "cancel", "camera": ["left"]}):
+            status, reply, _ = http("POST", gt.url("/api/teach"), body)
+            assert status == 400 and json.loads(reply)["error"].startswith("camera: expected a camera name")
+        assert http("POST", gt.url("/api/reset"), {"cell": True})[0] == 404  # not cell 1
+        assert http("POST", gt.url("/api/reset"), {"cell": -1})[0] == 404
+        status, reply, _ = http("POST", gt.url("/api/zones/validate"), {"camera": "x" * 5000, "zones": [ZONE]})
+        assert status == 404 and json.loads(reply)["errors"][0]["path"] == "camera"
+        assert http("GET", gt.url("/healthz"))[0] in (200, 503)  # still up
 
 
 def test_never_reading_live_clients_are_dropped_with_bounded_buffers_while_modbus_keeps_answering(

@@ -18,7 +18,7 @@ from gateway.faults import Fault
 from gateway.profile import load_profile
 from gateway.telegram import Flag, SafetyState, Telegram
 from gateway.view import TeachView
-from tests.web.test_web import http, page_profile, published
+from tests.web.test_web import ROOT, http, page_profile, published
 from tests.web.view import ServerThread, web_server
 
 HERE = Path(__file__).resolve().parent
@@ -242,6 +242,22 @@ def test_config_is_per_camera(two):
     assert status == 404 and "cameras: left, right" in json.loads(body)["error"]
 
 
+def test_the_tpdo_view_is_per_cell_node(two):
+    from gateway.fieldbus.canopen import CanopenStats
+    b = json.loads(http("GET", two.url("/api/canopen?cell=cell-b"))[1])
+    assert (b["cell"], b["node_id"], b["live"]) == ("cell-b", 0x21, False)  # CANopen off: the EDS mapping
+    a = json.loads(http("GET", two.url("/api/canopen"))[1])
+    assert (a["cell"], a["node_id"]) == ("cell-a", 0x20)
+    assert http("GET", two.url("/api/canopen?cell=nope"))[0] == 404
+    nodes = (CanopenStats(cell=0, node_id=0x20, nmt_state="PRE_OPERATIONAL"),
+             CanopenStats(cell=1, node_id=0x21, nmt_state="OPERATIONAL", tpdo_payloads=(("TPDO1", ""),)))
+    two.view.stats["canopen"] = CanopenStats(node_id=0x20, nodes=nodes)
+    b = json.loads(http("GET", two.url("/api/canopen?cell=cell-b"))[1])
+    assert (b["live"], b["node_id"], b["state"]) == (True, 0x21, "OPERATIONAL")
+    config = json.loads(http("GET", two.url("/api/config?camera=right"))[1])
+    assert config["canopen"]["cell"] == "cell-a" and config["canopen"]["state"] == "PRE_OPERATIONAL"
+
+
 def test_the_zone_editor_edits_one_cameras_zones_and_saves_them_in_its_section(tmp_path):
     profile_file = tmp_path / "two.yaml"
     profile_file.write_text(TWO.read_text())
@@ -291,3 +307,54 @@ def test_the_zone_editor_edits_one_cameras_zones_and_saves_them_in_its_section(t
         assert http("POST", st.url("/api/zones/apply"), {"proposal": proposal["proposal"],
                                                          "confirm_lost": proposal["lost"]})[0] == 200
         assert len(st.commands.applied) == 2
+
+
+# --- end to end: a real Gateway running profiles/demo-two-cameras.yaml ---------------------------------
+
+def test_a_running_two_camera_gateway_serves_both_cameras_and_cells(tmp_path):
+    import aiohttp
+
+    from tests.web.test_web import GatewayThread
+    profile = load_profile(ROOT / "profiles/demo-two-cameras.yaml", [
+        f"web.port={free_port()}", f"modbus.port={free_port()}", "canopen.enabled=false",
+        f"logging.event_log={tmp_path / 'events.jsonl'}", f"data_dir={tmp_path}"])
+    with GatewayThread(profile) as gt:
+        status = json.loads(http("GET", gt.url("/status"))[1])
+        assert [c["name"] for c in status["cameras"]] == ["left", "right"]
+        assert [c["cells"] for c in status["cameras"]] == [["robot-cell", "loading"], ["robot-cell"]]
+        assert [(c["name"], c["modbus_unit_id"], c["canopen_node_id"]) for c in status["cells"]] == [
+            ("robot-cell", 1, 32), ("loading", 2, 33)]
+        values = samples(http("GET", gt.url("/metrics"))[1])
+        for name in ("left", "right"):
+            assert ("thermal_gateway_camera_fps", (("camera", name),)) in values
+        assert ("thermal_gateway_cell_zone_clear", (("cell", "loading"), ("zone", "station"))) in values
+        assert ("thermal_gateway_safety_state", ()) in values  # today's series are there too
+
+        async def with_image(path: str) -> dict:
+            async with aiohttp.ClientSession() as s, s.ws_connect(gt.url(path)) as ws:
+                for _ in range(50):  # the camera's first frame may still be on its way
+                    header = live_header(await ws.receive_bytes(timeout=5))
+                    if header["w"]:
+                        return header
+            raise AssertionError("no live message with an image of the camera")
+
+        right = asyncio.run(with_image("/ws?camera=right"))
+        assert right["camera"]["name"] == "right" and (right["w"], right["h"]) == (160, 120)
+        assert [z["name"] for z in right["zones"]] == ["robot", "approach"]
+        assert [c["name"] for c in right["cells"]] == ["robot-cell", "loading"]
+        status, body, _ = http("POST", gt.url("/api/reset"), {"cell": "loading"})
+        assert status in (202, 409) and json.loads(body)["cell"] == "loading", body  # the cell's own answer
+        status, body, _ = http("POST", gt.url("/api/teach"), {"action": "cancel", "camera": "right"})
+        assert status == 409 and "no teach-in" in json.loads(body)["error"]
+        config = json.loads(http("GET", gt.url("/api/config?camera=right"))[1])
+        zones = [{"name": z["name"], "role": z["role"], "polygon": z["points"]} for z in config["zone_sets"][0]["zones"]]
+        zones[1]["polygon"][0] = [20.0, 5.0]  # right's approach (warning) a little larger: nothing lost
+        status, body, _ = http("POST", gt.url("/api/zones/validate"), {"camera": "right", "zones": zones})
+        proposal = json.loads(body)
+        assert status == 200 and proposal["lost"] == [], proposal
+        status, body, _ = http("POST", gt.url("/api/zones/apply"), {"proposal": proposal["proposal"]})
+        assert status == 200, body
+        status = json.loads(http("GET", gt.url("/status"))[1])
+        assert status["profile"]["crc32"] == proposal["crc32"]  # the running gateway took it
+        right = json.loads(http("GET", gt.url("/api/config?camera=right"))[1])
+        assert right["zones"][1]["points"][0] == [20.0, 5.0]

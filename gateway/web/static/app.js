@@ -1039,8 +1039,9 @@ function renderCanopen(co) {
   el.innerHTML = "";
   if (!co.available) { el.textContent = "The CANopen mapping is not available in this build."; return; }
   const note = document.createElement("p");
-  note.textContent = co.live ? `node ${co.node_id}, NMT ${co.state}: live values` :
-    `node ${co.node_id}: CANopen is disabled in this profile (canopen.enabled), mapping only`;
+  const of = page.config && several(page.config.cells) ? `cell ${co.cell}, ` : "";
+  note.textContent = co.live ? `${of}node ${co.node_id}, NMT ${co.state}: live values` :
+    `${of}node ${co.node_id}: CANopen is disabled in this profile (canopen.enabled), mapping only`;
   el.append(note);
   for (const t of co.tpdos) {
     const h = document.createElement("h2");
@@ -1051,7 +1052,8 @@ function renderCanopen(co) {
 
 async function pollCanopen() {
   if (!$("tab-integrator").classList.contains("active") || !page.config || !page.config.canopen.live) return;
-  renderCanopen(await getJSON("/api/canopen"));
+  const cell = page.config.canopen.cell;
+  renderCanopen(await getJSON("/api/canopen" + (cell ? `?cell=${encodeURIComponent(cell)}` : "")));
 }
 
 function tableOf(rows) {
