@@ -139,3 +139,13 @@ def test_run_replays_a_set_of_two_cameras_in_step_to_the_end(recording_set: Path
     gateway = Gateway(profile, sources=sources)
     assert asyncio.run(gateway.run()) == 0
     assert gateway.stats.frames == 2 * round(2 * FPS)
+
+
+def test_cameras_on_a_real_clock_are_recorded_at_once_from_one_origin(tmp_path: Path):
+    out = tmp_path / "live"
+    assert main(["record", "--profile", TWO, str(out), "--seconds", "0.5", "--speed", "1"]) == 0
+    left, right = (load_recording(out / n) for n in ("left", "right"))
+    assert len(left) >= 3 and len(right) >= 3
+    assert min(left.times[0], right.times[0]) == 0.0  # the earliest first frame is the origin
+    # both over the same span of the real clock (at once, not one after the other): the spans overlap
+    assert max(left.times[0], right.times[0]) < min(left.times[-1], right.times[-1])
