@@ -102,11 +102,13 @@ class CanopenPublisher:
         self._layout = layout
         cells = gateway_cells(profile, layout)
         several = len(cells) > 1
+        if commands.cell_count < len(cells):
+            raise CanopenError(f"canopen: {len(cells)} cells but commands for {commands.cell_count}")
         base = self.cfg.serial_number if self.cfg.serial_number is not None else machine_serial()
         data_dir = profile.data_dir if self.cfg.store_parameters else None
         self.nodes: tuple[CanopenNode, ...] = tuple(
             CanopenNode(profile, commands.cell(i), events, clock, self._transmit, cell=cell,
-                        node_id=cell.node_id if several else self.cfg.node_id, serial=node_serial(base, i),
+                        node_id=cell.node_id, serial=node_serial(base, i),
                         stored=stored_params.StoredParameters.load(
                             data_dir, stored_params.file_name(cell.name if several else None)),
                         lss_served=not several, several=several, view=view, gateway_commands=commands)

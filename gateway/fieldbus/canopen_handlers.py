@@ -74,7 +74,7 @@ class Node(Protocol):
     command_objects: CommandObjects
     tpdos: tuple[pdo.PdoMap, ...]
     cell: CellObjects  # what it serves about its cell (canopen_cell)
-    several: bool  # one of several local nodes: the thresholds are the cell's, read-only
+    cell_thresholds: bool  # a profile with cells: 0x2040 is the cell's values, read-only
     view: GatewayView | None  # the cameras' stream health (None: no cameras to show, e.g. a test)
 
     @property
@@ -146,8 +146,8 @@ def read_command(node: Node, index: int, subindex: int) -> int:
 
 
 def read_threshold(node: Node, subindex: int) -> int | None:
-    """0x2040: the profile's values; with several cells, the values as the node's cell applies them."""
-    if node.several:
+    """0x2040: the profile's values; in a profile with cells, the values as the node's cell applies them."""
+    if node.cell_thresholds:
         return node.cell.threshold(subindex)
     return thresholds.threshold_value(node.profile, subindex)
 
@@ -279,8 +279,8 @@ def write_restore(node: Node, subindex: int, value: int) -> None:
 
 def write_threshold(node: Node, subindex: int, value: int) -> None:
     """Guarded write: PRE-OPERATIONAL only, the profile schema validates it, the gateway applies it."""
-    if node.several:  # the top-level keys are not what a cell applies: the profile sets them per cell/camera
-        raise SdoAbort(abort.CANNOT_TRANSFER, "with several cells the thresholds are set in the profile")
+    if node.cell_thresholds:  # the top-level keys are not what a cell applies: the profile sets them per cell/camera
+        raise SdoAbort(abort.CANNOT_TRANSFER, "in a profile with cells the thresholds are set in the profile")
     if node.state != NmtState.PRE_OPERATIONAL:
         raise SdoAbort(abort.DEVICE_STATE)
     node.change_profile(thresholds.with_threshold(node.profile, subindex, value))

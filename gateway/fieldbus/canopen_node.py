@@ -160,7 +160,8 @@ class CanopenNode:
         self.clock = clock
         self._transmit = transmit
         self.cell_index = cell.index
-        self.several = several  # one of several local nodes: per-cell labels, no LSS, read-only thresholds
+        self.several = several  # one of several local nodes: per-cell labels and stored file, no LSS
+        self.cell_thresholds = several or bool(profile.cells)  # 0x2040 is the cell's, read-only
         self.lss_served = lss_served
         self.view = view
         self.cell = cell

@@ -34,6 +34,7 @@ from gateway.fieldbus.canopen_cell import gateway_cells
 from gateway.fieldbus.canopen_telegram import decode_tpdo
 from gateway.fieldbus.eds import eds_path, load_object_dictionary
 from gateway.fieldbus.od import PRODUCT_CODE, REVISION, VENDOR_ID
+from gateway.fieldbus.sdo_server import SdoAbort
 from gateway.profile import Profile, load_profile, profile_from_dict
 from gateway.publisher import PublisherContext
 from gateway.telegram import SafetyState, Telegram
@@ -371,6 +372,17 @@ def test_a_one_cell_profile_is_one_node_with_the_profiles_node_id():
     assert node_serial(0xFFFFFFFF, 1) == 0  # the serial wraps
     pub.publish(Telegram(cell=1, counter=1))  # a cell this gateway does not have: not this bus's
     assert pub.stats().counter == 0
+
+
+def test_a_cells_list_of_one_cell_is_one_node_with_that_cells_node_id_and_its_thresholds():
+    one = {**PROFILE, "cameras": PROFILE["cameras"][:1], "cells": [{**PROFILE["cells"][1], "clear_time_s": 2.5}]}
+    pub = CanopenPublisher(profile_from_dict(one), GatewayCommands(CommandInbox()))
+    [node] = pub.nodes
+    assert (node.node_id, node.lss_served, node.several) == (B, True, False)
+    assert node.objects.upload(0x2040, 1) == (2500).to_bytes(2, "little")  # the cell's clear time
+    with pytest.raises(SdoAbort) as err:
+        node.objects.download(0x2040, 1, (100).to_bytes(2, "little"), size_known=True)
+    assert err.value.code == 0x08000020
 
 
 # --- the whole gateway ---------------------------------------------------------------------------------------
