@@ -43,6 +43,7 @@ from gateway.profile import (  # noqa: F401 (the camera and cell keys, re-export
     Profile,
     SafetyConfig,
     ZoneRefConfig,
+    camera_zones,
     cell_ids,
     check_cameras_and_cells,
     resolve_cell_zone,
@@ -116,13 +117,14 @@ class CellsLayout(Section):
     def plans(self) -> tuple[CellPlan, ...]:
         """Every cell resolved, in profile order, with its unit id and node id (defaults filled in)."""
         if self._plans is None:
+            zones_of = camera_zones(self.cameras)
             out = []
             for ci, (cell, (unit, node)) in enumerate(zip(self.cells, cell_ids(self.cells), strict=True)):
                 sets = []
                 for si, zs in enumerate(cell.zone_sets):
                     zones = []
                     for zi, z in enumerate(zs.zones):
-                        role, sources = resolve_cell_zone(self.cameras, z, si,
+                        role, sources = resolve_cell_zone(zones_of, z, si,
                                                           f"cells[{ci}].zone_sets[{si}].zones[{zi}]")
                         zones.append(CellZone(z.name, role, tuple(ZoneSource(*s) for s in sources), z.redundant))
                     sets.append(tuple(zones))
@@ -168,12 +170,13 @@ def cells_from_profile(profile: Profile) -> CellsLayout:
 
 
 # Caches of what a profile resolves to. Keyed by the profile's identity and a cheap fingerprint of what may be
-# reassigned on it (every section object, the safety values, the two addresses a one-camera layout reads),
-# holding the profile so its id is not reused while cached. A profile's lists are not edited in place once it
-# is loaded (a new profile is loaded and applied instead).
+# reassigned on it (every section object, the safety values, the two addresses a one-camera layout reads); an
+# entry holds the profile and its sections, so no id in its key is reused while it is cached. A profile's
+# lists are not edited in place once it is loaded (a new profile is loaded and applied instead).
 _CACHE_SIZE = 64
-_LAYOUTS: OrderedDict[tuple[Any, ...], tuple[Profile, CellsLayout]] = OrderedDict()
-_CAMERA_PROFILES: OrderedDict[tuple[Any, ...], tuple[Profile, Profile]] = OrderedDict()
+_Entry = tuple[tuple[Any, ...], Any]  # (the profile and its section objects, the cached value)
+_LAYOUTS: OrderedDict[tuple[Any, ...], _Entry] = OrderedDict()
+_CAMERA_PROFILES: OrderedDict[tuple[Any, ...], _Entry] = OrderedDict()
 
 
 def _fingerprint(profile: Profile) -> tuple[Any, ...]:
@@ -181,7 +184,7 @@ def _fingerprint(profile: Profile) -> tuple[Any, ...]:
             profile.modbus.unit_id, profile.canopen.node_id)
 
 
-def _cached(cache: OrderedDict[tuple[Any, ...], tuple[Profile, Any]], key: tuple[Any, ...]) -> Any:
+def _cached(cache: OrderedDict[tuple[Any, ...], _Entry], key: tuple[Any, ...]) -> Any:
     hit = cache.get(key)
     if hit is None:
         return None
@@ -189,9 +192,9 @@ def _cached(cache: OrderedDict[tuple[Any, ...], tuple[Profile, Any]], key: tuple
     return hit[1]
 
 
-def _store(cache: OrderedDict[tuple[Any, ...], tuple[Profile, Any]], key: tuple[Any, ...], profile: Profile,
+def _store(cache: OrderedDict[tuple[Any, ...], _Entry], key: tuple[Any, ...], profile: Profile,
            value: Any) -> None:
-    cache[key] = (profile, value)
+    cache[key] = ((profile, *profile.__dict__.values()), value)
     while len(cache) > _CACHE_SIZE:
         cache.popitem(last=False)
 

@@ -12,7 +12,7 @@ import ipaddress
 import json
 import re
 import zlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from copy import copy
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
@@ -550,40 +550,46 @@ class CellConfig(Section):
 
 
 ResolvedRef = tuple[str, int, str]  # a camera zone: camera name, index of its zone set, zone name
+# camera name -> its zone sets in index order, each (set name, {zone name: role}): what a reference is resolved in
+CameraZones = Mapping[str, Sequence[tuple[str, Mapping[str, str]]]]
 
 
-def resolve_cell_zone(cameras: Sequence[CameraConfig], zone: CellZoneConfig, cell_set: int,
+def camera_zones(cameras: Sequence[CameraConfig]) -> dict[str, list[tuple[str, dict[str, str]]]]:
+    """The zone sets and zone roles of each camera, computed once for resolving many references."""
+    return {c.name: [(s.name, s.roles()) for s in c.zone_set_list()] for c in cameras}
+
+
+def resolve_cell_zone(cameras: CameraZones, zone: CellZoneConfig, cell_set: int,
                       where: str) -> tuple[str, tuple[ResolvedRef, ...]]:
-    """The role and the camera zones of a cell zone in cell set `cell_set` (ValueError naming `where`...)."""
-    by_name = {c.name: c for c in cameras}
+    """The role and the camera zones of a cell zone in cell set `cell_set` (`cameras`: `camera_zones(...)`).
+    ValueError naming the key under `where` (the cell zone's key path)."""
     sources: list[ResolvedRef] = []
     roles: dict[str, str] = {}
     for ri, ref in enumerate(zone.cameras):
         at = f"{where}.cameras[{ri}]"
-        cam = by_name.get(ref.camera)
-        if cam is None:
-            raise ValueError(f"{at}.camera: no camera {ref.camera!r}; cameras: {', '.join(by_name)}")
-        sets = cam.zone_set_list()
+        sets = cameras.get(ref.camera)
+        if sets is None:
+            raise ValueError(f"{at}.camera: no camera {ref.camera!r}; cameras: {', '.join(cameras)}")
         if ref.zone_set is None:
             set_index: int | None = cell_set
             if cell_set >= len(sets):
-                raise ValueError(f"{at}.zone_set: camera {cam.name!r} has no zone set {cell_set} "
+                raise ValueError(f"{at}.zone_set: camera {ref.camera!r} has no zone set {cell_set} "
                                  f"(it has {len(sets)}); name one")
         else:
-            set_index = next((i for i, s in enumerate(sets) if s.name == ref.zone_set), None)
+            set_index = next((i for i, (name, _) in enumerate(sets) if name == ref.zone_set), None)
             if set_index is None:
-                raise ValueError(f"{at}.zone_set: camera {cam.name!r} has no zone set {ref.zone_set!r}; "
-                                 f"its sets: {', '.join(s.name for s in sets)}")
+                raise ValueError(f"{at}.zone_set: camera {ref.camera!r} has no zone set {ref.zone_set!r}; "
+                                 f"its sets: {', '.join(name for name, _ in sets)}")
         assert set_index is not None  # for the type checker: both branches set it or raised
-        cam_roles = sets[set_index].roles()
+        set_name, cam_roles = sets[set_index]
         if ref.zone not in cam_roles:
-            raise ValueError(f"{at}.zone: camera {cam.name!r}, zone set {sets[set_index].name!r} has no zone "
+            raise ValueError(f"{at}.zone: camera {ref.camera!r}, zone set {set_name!r} has no zone "
                              f"{ref.zone!r}; its zones: {', '.join(cam_roles) or '(none)'}")
-        source = (cam.name, set_index, ref.zone)
+        source = (ref.camera, set_index, ref.zone)
         if source in sources:
-            raise ValueError(f"{at}: camera {cam.name!r} zone {ref.zone!r} is listed twice")
+            raise ValueError(f"{at}: camera {ref.camera!r} zone {ref.zone!r} is listed twice")
         sources.append(source)
-        roles[f"{cam.name}/{ref.zone}"] = cam_roles[ref.zone]
+        roles[f"{ref.camera}/{ref.zone}"] = cam_roles[ref.zone]
     if len(set(roles.values())) > 1:
         listed = ", ".join(f"{k} is {v}" for k, v in roles.items())
         raise ValueError(f"{where}.cameras: a cell zone is made of zones of one role; here {listed}")
@@ -620,12 +626,13 @@ def check_cameras_and_cells(cameras: Sequence[CameraConfig], cells: Sequence[Cel
     _check_unique([c.name for c in cameras], "cameras")
     _check_unique([c.name for c in cells], "cells")
     cell_ids(cells)
+    zones_of = camera_zones(cameras)
     used: set[str] = set()
     for ci, cell in enumerate(cells):
         for si, zone_set in enumerate(cell.zone_sets):
             _check_unique([z.name for z in zone_set.zones], f"cells[{ci}].zone_sets[{si}].zones")
             for zi, zone in enumerate(zone_set.zones):
-                _, sources = resolve_cell_zone(cameras, zone, si, f"cells[{ci}].zone_sets[{si}].zones[{zi}]")
+                _, sources = resolve_cell_zone(zones_of, zone, si, f"cells[{ci}].zone_sets[{si}].zones[{zi}]")
                 used.update(s[0] for s in sources)
     for i, camera in enumerate(cameras):
         if camera.name not in used:

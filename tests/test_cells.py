@@ -38,6 +38,7 @@ from gateway.safety import Conditions, SafetyLogic
 from gateway.sources import make_source
 from gateway.telegram import Flag, SafetyState
 from gateway.zones import Occupancy, ZoneMap, ZoneOccupancy
+from tests.test_plugins import warmspot  # noqa: F401 (a fixture: a throw-away detector plugin)
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles"
 
@@ -643,3 +644,13 @@ def test_camera_profile_builds_a_working_pipeline_for_each_camera(tmp_path):
         assert [z.name for z in pipe.last_occupancy.zones(0)] == [z.name for z in one.zones]
         robot = pipe.last_occupancy.zones(0)[0]
         assert not robot.occupied and telegram.state in (SafetyState.RUN, SafetyState.SLOW), name
+
+
+@pytest.mark.usefixtures("warmspot")
+def test_a_plugin_registered_later_is_a_cameras_detector_too():
+    """profile_schema() assembles the cameras' sections again when a registry changed (a throw-away plugin)."""
+    profile = two_cameras(overrides=("cameras[1].detector.kind=warmspot",))
+    assert profile.cameras[1].detector.kind == "warmspot"
+    one = camera_profile(profile, "right")
+    assert one.detector.kind == "warmspot" and type(one) is type(profile)
+    assert layout_of(profile).cameras[1].detector.kind == "warmspot"

@@ -204,3 +204,66 @@ def test_making_every_zone_monitor_is_refused() -> None:
 def test_an_endless_device_as_profile_is_refused_after_the_size_cap() -> None:
     with pytest.raises(ProfileError, match="larger than"):
         load_profile("/dev/zero")
+
+
+# --- several cameras and cells (issue #15): the same bounds per camera and per cell ------------------
+
+def _two_cameras() -> dict:
+    import yaml
+
+    from tests.test_cells import TWO_CAMERA_YAML
+
+    return yaml.safe_load(TWO_CAMERA_YAML)
+
+
+@pytest.mark.parametrize(("override", "path"), [
+    ("cameras[0].frame_timeout_s=.inf", "cameras[0].frame_timeout_s"),
+    ("cameras[0].frame_timeout_s=1000000", "cameras[0].frame_timeout_s"),
+    ("cameras[1].frozen_frames=100000", "cameras[1].frozen_frames"),
+    ("cameras[1].tamper_shift_k=.nan", "cameras[1].tamper_shift_k"),
+    ("cameras[1].min_valid_c=500", "cameras[1].min_valid_c"),
+    ("cameras[0].max_valid_c=-100", "cameras[0].max_valid_c"),
+    ("cameras[0].expected_shape=[0, 0]", "cameras[0].expected_shape[0]"),
+    ("cameras[0].zones[0].polygon=[[0, 0], [.inf, 0], [5, 5]]", "cameras[0].zones[0].polygon[1][0]"),
+    ("cells[0].clear_time_s=3600", "cells[0].clear_time_s"),
+    ("cells[0].fault_clear_s=.nan", "cells[0].fault_clear_s"),
+    ("cells[1].plc_watchdog_s=60", "cells[1].plc_watchdog_s"),
+    ("cells[1].switch_time_s=-1", "cells[1].switch_time_s"),
+    ("cells[0].modbus_unit_id=255", "cells[0].modbus_unit_id"),
+    ("cells[0].canopen_node_id=0", "cells[0].canopen_node_id"),
+])
+def test_per_camera_and_per_cell_timings_are_bounded_with_the_key_path(override: str, path: str) -> None:
+    with pytest.raises(ProfileError) as err:
+        load_profile(data=_two_cameras(), overrides=[override])
+    assert str(err.value).startswith(f"<built-in defaults>: {path}:"), str(err.value)
+
+
+def test_more_cameras_or_cells_than_allowed_are_refused() -> None:
+    data = _two_cameras()
+    cams = [{**data["cameras"][1], "name": f"c{i}"} for i in range(17)]
+    with pytest.raises(ProfileError, match=r"^cameras: List should have at most 16 items"):
+        profile_from_dict({**data, "cameras": cams})
+    cells = [{**data["cells"][0], "name": f"cell{i}", "modbus_unit_id": i + 1, "canopen_node_id": i + 1}
+             for i in range(17)]
+    with pytest.raises(ProfileError, match=r"^cells: List should have at most 16 items"):
+        profile_from_dict({**data, "cells": cells})
+
+
+def test_the_largest_layout_allowed_resolves_in_one_pass() -> None:
+    """16 cameras x 17 zone sets x 16 zones, 16 cells x 16 sets x 16 zones x 16 references (65,536): each
+    camera's zones are listed once for all references, so this loads (and resolves) without blocking for
+    minutes; the figure is printed, not asserted."""
+    from gateway.cells import layout_of
+
+    zones = [{"name": f"z{i}", "role": "protective", "rect": [0, 0, 9, 9]} for i in range(16)]
+    cams = [{"name": f"c{i}", "zones": zones, "zone_sets": [{"name": f"s{j}", "zones": zones} for j in range(16)]}
+            for i in range(16)]
+    cells = [{"name": f"cell{k}", "zone_sets": [
+        {"name": f"s{j}", "zones": [{"name": f"z{i}", "cameras": [{"camera": f"c{c}", "zone": f"z{i}"}
+                                                                  for c in range(16)]} for i in range(16)]}
+        for j in range(16)]} for k in range(16)]
+    start = time.perf_counter()
+    profile = profile_from_dict({"cameras": cams, "cells": cells})
+    plans = layout_of(profile).plans()
+    print(f"largest layout: loaded and resolved in {time.perf_counter() - start:.2f} s")
+    assert len(plans) == 16 and sum(len(z.sources) for p in plans for zs in p.sets for z in zs) == 65536
