@@ -149,3 +149,14 @@ def test_cameras_on_a_real_clock_are_recorded_at_once_from_one_origin(tmp_path: 
     assert min(left.times[0], right.times[0]) == 0.0  # the earliest first frame is the origin
     # both over the same span of the real clock (at once, not one after the other): the spans overlap
     assert max(left.times[0], right.times[0]) < min(left.times[-1], right.times[-1])
+
+
+def test_a_profile_with_one_camera_replays_a_plain_recording_folder_or_a_set(recording_set: Path):
+    from gateway.cli.run import replay_paths
+
+    one = load_profile(TWO, overrides=["cameras=[{name: left, source: {kind: floor, floor: {camera: left}}, "
+                                       "zones: [{name: robot, role: protective, rect: [114, 21, 160, 99]}]}]",
+                                       "cells=[{name: c, zone_sets: [{name: main, zones: [{name: robot, "
+                                       "cameras: [{camera: left, zone: robot}]}]}]}]"])
+    assert replay_paths(one, recording_set) == {"left": recording_set / "left"}
+    assert replay_paths(one, recording_set / "left") == {"left": recording_set / "left"}

@@ -2,7 +2,7 @@
 
 `--replay DIR`: a one-camera profile replays the recording DIR; a profile with `cameras:` replays a
 recording set, DIR/<camera>/ for each camera (as `thermal-gateway record` writes it), in step by the
-recordings' time stamps.
+recordings' time stamps (with one camera, DIR may also be that camera's recording folder).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import asyncio
 import logging
 import sys
 import time
+from pathlib import Path
 
 from gateway.cli import EXIT_USAGE, default_profile_path, resolve_profile
 from gateway.profile import Profile
@@ -37,9 +38,10 @@ def replay_overrides(args: argparse.Namespace, profile: Profile | None = None) -
     replays DIR/<camera>, and --speed paces each camera's source."""
     overrides = list(args.set or [])
     if profile is not None and profile.cameras:
+        paths = replay_paths(profile, args.replay) if args.replay is not None else {}
         for name, prefix in camera_prefixes(profile).items():
             if args.replay is not None:
-                overrides += [f"{prefix}.kind=replay", f"{prefix}.replay.path={args.replay / name}"]
+                overrides += [f"{prefix}.kind=replay", f"{prefix}.replay.path={paths[name]}"]
                 if args.speed is not None:
                     overrides.append(f"{prefix}.replay.speed={args.speed}")
             elif args.speed is not None:
@@ -57,6 +59,17 @@ def replay_overrides(args: argparse.Namespace, profile: Profile | None = None) -
         if profile is not None and profile.source.kind == "floor":
             overrides.append(f"source.floor.speed={args.speed}")
     return overrides
+
+
+def replay_paths(profile: Profile, folder: Path) -> dict[str, Path]:
+    """The recording each camera of a profile with `cameras:` replays: `folder/<camera>/` (a recording set);
+    a profile with one camera also takes a plain recording folder. RecordingError names what is missing."""
+    from gateway.recording import camera_folders
+
+    names = [c.name for c in profile.cameras]
+    if len(names) == 1 and not (folder / names[0]).is_dir():
+        return {names[0]: folder}
+    return camera_folders(folder, names)
 
 
 def replay_sources(profile: Profile) -> dict[str, FrameSource] | str:
@@ -90,10 +103,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         args.set = user_set
         base = resolve_profile(args)  # which cameras (ProfileError -> exit 2, before any port)
         if base.cameras and args.replay is not None:
-            from gateway.recording import RecordingError, camera_folders
+            from gateway.recording import RecordingError
 
             try:
-                camera_folders(args.replay, [c.name for c in base.cameras])
+                replay_paths(base, args.replay)
             except RecordingError as err:
                 print(f"error: --replay: {err}", file=sys.stderr)
                 return EXIT_USAGE
