@@ -1056,12 +1056,12 @@ class WebServer:
         return out
 
     def _propose(self, body: dict[str, Any], profile: Profile, zone_set: int, shape: tuple[int, int],
-                 camera: str = "") -> _Proposal:
+                 camera: str = "", shapes: Mapping[str, tuple[int, int]] | None = None) -> _Proposal:
         """Build and check the proposed profile (runs in a worker thread, never on the gateway's loop): the
         zones of one zone set of one camera (its section of `cameras:`, or the top-level keys of a
-        one-camera profile), checked like a file, then that camera's layout on its frames and what the edit
-        does to its protection."""
-        from gateway.layout import check_layout  # late: the layout check needs the detectors
+        one-camera profile), checked like a file, then the start-up layout check (every camera on its frame
+        size, `shapes`; every cell's zone sets) and what the edit does to that camera's protection."""
+        from gateway.layout import check_cells_layout  # late: the layout check needs the detectors
         from gateway.protection import protection_changes
 
         camera = camera or cams.camera_names(profile)[0]
@@ -1081,13 +1081,7 @@ class WebServer:
             set_masks(target, zone_set, masks)
         new = profile_from_dict(data, "zone editor")
         new_camera = cams.camera_profile(new, camera)
-        try:
-            check_layout(new_camera, shape)
-        except ProfileError as err:  # the key path within the profile, not within the camera's own
-            if section is None:
-                raise
-            raise ProfileError("; ".join(f"cameras[{section}].{e['path']}: {e['message']}" if e["path"]
-                                         else e["message"] for e in error_list(err)), err.source) from None
+        check_cells_layout(new, {**(shapes or {}), camera: shape})
         diff = protection_changes(old_camera, new_camera, shape)
         return _Proposal(new=new, zones=zones, fences=fences, masks=masks, zone_set=zone_set,
                          base_crc=profile.crc32(), lost=list(diff.lost), changes=list(diff.changes),
@@ -1119,7 +1113,9 @@ class WebServer:
                  f"{sets[zone_set].preset!r}; edit it in the profile file"}]}, status=422)
         loop = asyncio.get_running_loop()
         try:
-            entry = await loop.run_in_executor(None, self._propose, body, profile, zone_set, camera.shape, name)
+            shapes = {c.health.name: c.shape for c in cams.camera_views(snap)}
+            entry = await loop.run_in_executor(None, self._propose, body, profile, zone_set, camera.shape, name,
+                                               shapes)
         except ProfileError as err:
             return web.json_response({"ok": False, "errors": error_list(err)}, status=422)
         except (IndexError, KeyError, TypeError, ValueError) as err:

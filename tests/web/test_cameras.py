@@ -298,6 +298,11 @@ def test_the_zone_editor_edits_one_cameras_zones_and_saves_them_in_its_section(t
         status, body, _ = http("POST", st.url("/api/zones/validate"), {"camera": "right", "zones": [bench]})
         errors = json.loads(body)["errors"]
         assert status == 422 and errors[0]["path"] == "cells[0].zone_sets[0].zones[0].cameras[1].zone", errors
+        # right's bench a warning zone: cell-b, made of it alone, would have no protective zone
+        status, body, _ = http("POST", st.url("/api/zones/validate"), {"camera": "right", "zones": [
+            robot, {**bench, "role": "warning"}]})
+        errors = json.loads(body)["errors"]
+        assert status == 422 and errors[0]["path"] == "cells[1].zone_sets[0].zones", errors
         # right's bench made smaller: the protection it loses is listed and must be confirmed exactly
         small = {**bench, "polygon": [[120, 40], [150, 40], [150, 100], [120, 100]]}
         status, body, _ = http("POST", st.url("/api/zones/validate"), {"camera": "right", "zones": [robot, small]})
