@@ -419,6 +419,12 @@ class CellPipeline:
                                f"{', '.join(p.name for p in self.plans)}; this profile has cameras "
                                f"{', '.join(names)} and cells {', '.join(p.name for p in plans)}: "
                                "restart the gateway to change which cameras and cells run")
+        if not self.single:
+            moved = [f"cell {p.name!r}" for p, q in zip(plans, self.plans, strict=True)
+                     if (p.modbus_unit_id, p.canopen_node_id) != (q.modbus_unit_id, q.canopen_node_id)]
+            if moved:
+                raise ProfileError(f"{', '.join(moved)}: the Modbus unit id or CANopen node id changed; the "
+                                   "fieldbuses answer on the ids they started with: restart the gateway")
         if self.single:
             next(iter(self.cameras.values())).apply_profile(profile, now)
             self.profile, self.layout, self.plans, self._crc = profile, layout, plans, profile.crc32()

@@ -59,12 +59,14 @@ def timed(t: Telegram) -> Telegram:
 
 
 def script(frames: list[Frame]):
-    """(kind, frame or None, commands, now): frames, a zone-set switch, a stall of 0.8 s, a reset."""
+    """(kind, frame or None, commands, now): frames, a missing zone set selected, a stall of 0.8 s, resets."""
     for i, f in enumerate(frames):
         cmds = Commands()
-        if i == 60:
+        if i == 60:  # the demo has one zone set: CONFIG_ERROR until set 0 is selected again
             cmds = Commands(zone_set=1, zone_set_source="test")
-        if i == 100:
+        if i == 70:
+            cmds = Commands(zone_set=0, zone_set_source="test")
+        if i in (100, 120, 140, 155):
             cmds = Commands(reset=True, reset_source="test")
         if 80 <= i < 88:  # a stall: no frames, the watchdog ticks
             yield "tick", None, cmds, f.t
@@ -103,13 +105,16 @@ def wire(t: Telegram) -> tuple:
             t.profile_crc, t.zone_people, t.teach_crc, t.active_zone_set, t.fence_counts, t.cell)
 
 
-def test_the_cell_path_with_one_camera_decides_as_todays_pipeline(frames):
+@pytest.mark.parametrize("restart", ["auto", "manual"])
+def test_the_cell_path_with_one_camera_decides_as_todays_pipeline(frames, restart):
     """general=True: a camera Pipeline, combine() and a cell SafetyLogic give the same telegrams."""
-    profile = load_profile(PROFILES / "demo.yaml", overrides=["source.synthetic.speed=0"])
+    profile = load_profile(PROFILES / "demo.yaml", overrides=["source.synthetic.speed=0",
+                                                             f"safety.restart={restart}"])
     old = Pipeline(profile)
     new = CellPipeline(profile, general=True)
     assert not new.single
     n = 0
+    states = set()
     for kind, frame, cmds, now in script(frames):
         if kind == "frame":
             a = [old.process(frame, cmds, now)]
@@ -120,7 +125,8 @@ def test_the_cell_path_with_one_camera_decides_as_todays_pipeline(frames):
             b = new.tick([cmds], now)
         assert [wire(t) for t in a] == [wire(t) for t in b], (kind, now, a, b)
         n += len(b)
-    assert n > 150
+        states |= {t.state for t in b}
+    assert n > 150 and states >= {STOP, RUN}
 
 
 # --- two cameras, two cells (gateway.sources.multiview.two_camera_walk) -------------------------------
@@ -421,6 +427,15 @@ def test_apply_profile_protective_edits_stop_the_cells_they_concern_warning_edit
     with pytest.raises(ProfileError, match="zones"):
         cp.apply_profile(edited(base, bad), walk[26].t)
     assert cp.profile is base and cp.cameras["left"].profile.zones[0].rect == base.cameras[0].zones[0].rect
+
+    def other_unit_id(d: dict) -> None:
+        d["cells"][1]["modbus_unit_id"] = 9
+
+    with pytest.raises(ProfileError, match="cell 'b': the Modbus unit id or CANopen node id changed"):
+        cp.apply_profile(edited(base, other_unit_id), walk[26].t)
+    with pytest.raises(ProfileError, match="restart the gateway"):
+        cp.apply_profile(load_profile(PROFILES / "demo.yaml"), walk[26].t)
+    assert cp.profile is base
 
     def grow_bench_add_approach(d: dict) -> None:  # warning and monitor edits of the right camera and cell b
         d["cameras"][1]["zones"].append(floor_zone(RIGHT, "approach", (3.6, 0.0, 4.6, 0.6), "warning"))
