@@ -23,7 +23,6 @@ from typing import TYPE_CHECKING
 
 import can
 
-from gateway.cells import CellsLayout
 from gateway.fieldbus import srdo, stored_params
 from gateway.fieldbus.canopen_cell import gateway_cells
 from gateway.fieldbus.canopen_node import CanopenNode, CanopenStats, log
@@ -87,7 +86,7 @@ class CanopenPublisher:
 
     def __init__(self, profile: Profile, commands: GatewayCommands, events: EventLog | None = None,
                  clock: Callable[[], float] = time.monotonic, bus: can.BusABC | None = None, *,
-                 view: GatewayView | None = None, layout: CellsLayout | None = None) -> None:
+                 view: GatewayView | None = None) -> None:
         self.profile = profile
         self.commands = commands
         self.cfg = profile.canopen
@@ -97,10 +96,7 @@ class CanopenPublisher:
         self._bus = bus
         self._own_bus = bus is None
         self._notifier: can.Notifier | None = None
-        # `layout`: the cells to serve when not the profile's own (a test of several cells before the profile
-        # has its cameras and cells)
-        self._layout = layout
-        cells = gateway_cells(profile, layout)
+        cells = gateway_cells(profile)
         several = len(cells) > 1
         if commands.cell_count < len(cells):
             raise CanopenError(f"canopen: {len(cells)} cells but commands for {commands.cell_count}")
@@ -190,7 +186,7 @@ class CanopenPublisher:
         """A changed profile (zone editor, SDO threshold write) from now on, in every node. The cells and
         their node-IDs are those the publisher started with (a changed layout takes a restart)."""
         self.profile = profile
-        cells = gateway_cells(profile, self._layout)
+        cells = gateway_cells(profile)
         if [c.node_id for c in cells] != [n.cell.node_id for n in self.nodes]:
             log.warning("canopen: the changed profile has other cells or node-IDs; they apply after a restart")
             cells = tuple(n.cell for n in self.nodes)

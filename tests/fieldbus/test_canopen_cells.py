@@ -30,7 +30,7 @@ from gateway.events import EventLog
 from gateway.faults import Fault
 from gateway.fieldbus import emcy, lss, pdo, stored_params
 from gateway.fieldbus.canopen import CanopenPublisher, node_serial
-from gateway.fieldbus.canopen_cell import gateway_cells
+from gateway.fieldbus.canopen_cell import camera_value, gateway_cells
 from gateway.fieldbus.canopen_telegram import decode_tpdo
 from gateway.fieldbus.eds import eds_path, load_object_dictionary
 from gateway.fieldbus.od import PRODUCT_CODE, REVISION, VENDOR_ID
@@ -383,6 +383,20 @@ def test_a_cells_list_of_one_cell_is_one_node_with_that_cells_node_id_and_its_th
     with pytest.raises(SdoAbort) as err:
         node.objects.download(0x2040, 1, (100).to_bytes(2, "little"), size_known=True)
     assert err.value.code == 0x08000020
+
+
+def test_camera_values_saturate_and_a_missing_camera_reads_empty():
+    wild = (CameraHealth(index=0, name="x", fps=1e6, frame_age_ms=-1.0, frames=1 << 40, dropped=3,
+                         fault_bits=0x1FFFF),)
+    assert [camera_value(wild, 0, sub) for sub in range(1, 8)] == ["x", 0xFFFF, 0, 0xFFFF, 0xFFFFFFFF, 3, 0]
+    assert [camera_value(wild, 1, sub) for sub in (1, 2, 4)] == ["", 0, 0]
+    assert camera_value(wild, 0, 8) is None  # no such sub-index: the EDS says so (abort 0x06090011)
+
+
+def test_a_profile_without_zones_is_one_cell_all_the_same():
+    [cell] = gateway_cells(profile_from_dict({}))
+    assert (cell.name, cell.node_id, cell.zone_name(0, 1), cell.zone_role(0, 1), cell.record(3)) == (
+        "cell", 0x20, "", 0, 1)
 
 
 # --- the whole gateway ---------------------------------------------------------------------------------------
