@@ -53,20 +53,35 @@ def add_recorded_run_args(args: argparse.Namespace) -> None:
 
 
 def modbus_health(profile: Profile, timeout: float) -> int:
-    """Health when the web server is disabled: the Modbus status block answers with a valid telegram and
-    its counter moves within min(timeout, 2 x safety.frame_timeout_s)."""
-    from gateway.fieldbus.mbap import ModbusError, Probe
-    from gateway.telegram import REGISTER_COUNT, TelegramError, decode
+    """Health when the web server is disabled: every cell's Modbus status block answers with a valid
+    telegram and its counter moves within min(timeout, 2 x the longest frame timeout). One cell of today:
+    `modbus.unit_id`; several cells (`cells:`): each cell's unit id."""
+    from gateway.cells import layout_of
 
     m = profile.modbus
     if not m.enabled:
         print("unhealthy: web and modbus are both disabled, nothing to probe", file=sys.stderr)
         return EXIT_FAIL
     host = "127.0.0.1" if m.host in ("0.0.0.0", "", "::") else m.host
-    where = f"modbus://{host}:{m.port} unit {m.unit_id}"
-    deadline = time.monotonic() + min(timeout, 2.0 * profile.safety.frame_timeout_s)
+    layout = layout_of(profile)
+    units = [p.modbus_unit_id for p in layout.plans()] if profile.cells else [m.unit_id]
+    frame_timeout = max([profile.safety.frame_timeout_s, *(c.frame_timeout_s for c in layout.cameras)])
+    window = min(timeout, 2.0 * frame_timeout)
+    for unit in units:
+        status = _probe_unit(host, m.port, unit, timeout, window)
+        if status != EXIT_OK:
+            return status
+    return EXIT_OK
+
+
+def _probe_unit(host: str, port: int, unit: int, timeout: float, window: float) -> int:
+    from gateway.fieldbus.mbap import ModbusError, Probe
+    from gateway.telegram import REGISTER_COUNT, TelegramError, decode
+
+    where = f"modbus://{host}:{port} unit {unit}"
+    deadline = time.monotonic() + window
     try:
-        client = Probe(host, m.port, m.unit_id, timeout=timeout)
+        client = Probe(host, port, unit, timeout=timeout)
     except OSError as err:
         print(f"unhealthy: {where} unreachable ({err})", file=sys.stderr)
         return EXIT_FAIL
