@@ -179,8 +179,11 @@ def _load_y16(p: Path, units: str, kpc: float, fps: float | None, width: int, he
 
 def camera_folders(path: str | Path, cameras: Sequence[str]) -> dict[str, Path]:
     """The recordings of a recording set (several cameras recorded together): `path/<camera>/` per camera
-    name, in the order given. RecordingError names what is missing and what is there."""
+    name, in the order given; with one camera, `path` may also be that camera's recording folder itself.
+    RecordingError names what is missing and what is there."""
     p = Path(path)
+    if len(cameras) == 1 and p.is_dir() and not (p / cameras[0]).is_dir():
+        return {cameras[0]: p}
     if not p.is_dir():
         raise RecordingError(f"{p}: no such recording set (a folder with one recording folder per camera, "
                              f"named as the cameras: {', '.join(cameras)})")

@@ -224,3 +224,5 @@ def test_a_recording_set_names_the_camera_folders_it_lacks(tmp_path: Path) -> No
         camera_folders(tmp_path / "set", ["left", "right"])
     with pytest.raises(RecordingError, match="no such recording set"):
         camera_folders(tmp_path / "nowhere", ["left"])
+    # one camera: its recording folder itself will do
+    assert camera_folders(tmp_path / "set" / "left", ["left"]) == {"left": tmp_path / "set" / "left"}

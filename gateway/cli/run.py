@@ -62,14 +62,11 @@ def replay_overrides(args: argparse.Namespace, profile: Profile | None = None) -
 
 
 def replay_paths(profile: Profile, folder: Path) -> dict[str, Path]:
-    """The recording each camera of a profile with `cameras:` replays: `folder/<camera>/` (a recording set);
-    a profile with one camera also takes a plain recording folder. RecordingError names what is missing."""
+    """The recording each camera of a profile with `cameras:` replays (gateway.recording.camera_folders:
+    `folder/<camera>/`; with one camera also `folder` itself). RecordingError names what is missing."""
     from gateway.recording import camera_folders
 
-    names = [c.name for c in profile.cameras]
-    if len(names) == 1 and not (folder / names[0]).is_dir():
-        return {names[0]: folder}
-    return camera_folders(folder, names)
+    return camera_folders(folder, [c.name for c in profile.cameras])
 
 
 def replay_sources(profile: Profile) -> dict[str, FrameSource] | str:
