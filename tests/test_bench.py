@@ -32,3 +32,19 @@ def test_an_unknown_benchmark_is_a_usage_error(capsys):
     assert cli.main(["bench", "no-such-bench"]) == 2
     err = capsys.readouterr().err
     assert "no benchmark 'no-such-bench'" in err and "detectors" in err
+
+
+def test_the_cameras_benchmark_runs_quick_and_prints_its_figures():
+    """A smoke test of bench_cameras --quick (2 cameras and cells, short phases): it runs and prints every
+    figure; the figures themselves are not asserted (they depend on the machine)."""
+    import subprocess
+    import sys
+
+    script = bench.available(bench.benchmarks_dir())["cameras"]
+    res = subprocess.run([sys.executable, str(script), "--quick"], capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = res.stdout
+    assert "2 cameras, 2 cells" in out and "dropped" in out
+    assert "cell1 (unit 2)" in out and "read on its unit id" in out
+    assert "camera 0 stalled" in out and "cell0 (camera 0 stalled): NO_FRAME STOP" in out
+    assert "per added camera" in out and "the synthetic camera of the latency runs" in out

@@ -1,0 +1,408 @@
+"""Several cameras and cells (issue #15): N synthetic cameras (160x120, 8.7 Hz, presence detector, the demo
+scenario with its own seed each) and N cells (cell i watches camera i's zones) in one gateway.
+
+    python benchmarks/bench_cameras.py [--cameras 8] [--seconds 5] [--quick]
+
+1. Latency, the whole gateway in this process with its Modbus server on 127.0.0.1, polled by a pymodbus
+   client in another thread that reads the 28-register block of unit id 1..N round robin. Per cell: capture
+   (Frame.t, monotonic) -> its telegram published (the block readable from then on), and capture -> the first
+   read of that telegram's counter by the client on the cell's unit id (the poll round is printed: it bounds
+   the read figure's resolution); frames and dropped frames per camera. First every camera runs, then camera
+   0 stalls (its source stops delivering, a fake unplug) while the others go on: the other cells' figures
+   again, and when camera 0's cell went to STOP (NO_FRAME).
+2. Cost per camera: one process per camera count (1, 2, 4, 8) runs the gateway (Modbus server up, nobody
+   polling): CPU in % of one core (process time / wall time after a warm-up) and RSS, with the increments.
+
+Figures are printed, never asserted (tests/test_bench.py runs --quick as a smoke test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gateway.frame import Frame
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from tests.conftest import Observer, free_port  # noqa: E402  (the helpers the tests use)
+
+ZONES = [{"name": "robot", "role": "protective", "rect": [95, 35, 145, 95]},
+         {"name": "approach", "role": "warning", "polygon": [[70, 15], [158, 15], [158, 115], [70, 115]]}]
+
+
+def profile_data(cameras: int, port: int, tmp: str, speed: float = 1.0) -> dict[str, Any]:
+    """N cameras (demo scenario, seed i + 1, real time) and N cells, cell i made of camera i's zones."""
+    cams = [{"name": f"cam{i}", "zones": ZONES, "frame_timeout_s": 0.5,
+             "source": {"kind": "synthetic", "synthetic": {"scenario": "demo", "fps": 8.7, "seed": i + 1,
+                                                           "speed": speed}}}
+            for i in range(cameras)]
+    cells = [{"name": f"cell{i}", "restart": "auto", "clear_time_s": 1.0, "zone_sets": [{"name": "main", "zones": [
+        {"name": z["name"], "cameras": [{"camera": f"cam{i}", "zone": z["name"]}]} for z in ZONES]}]}
+        for i in range(cameras)]
+    return {"name": f"bench-{cameras}-cameras", "cameras": cams, "cells": cells,
+            "modbus": {"enabled": True, "host": "127.0.0.1", "port": port}, "web": {"enabled": False},
+            "canopen": {"enabled": False}, "logging": {"event_log": f"{tmp}/events.jsonl", "level": "WARNING"}}
+
+
+def pct(values: list[float], q: float) -> float:
+    return float(np.percentile(np.array(values) * 1000, q)) if values else float("nan")
+
+
+class Stallable:
+    """A camera's source that stops delivering when `stalled` is set (reads wait and return nothing)."""
+
+    def __init__(self, inner: Any, delay_s: float = 0.0) -> None:
+        self.inner = inner
+        self.kind, self.fps, self.realtime = inner.kind, inner.fps, inner.realtime
+        self.delay_s = delay_s  # opened this much later: its frames come at another phase of the 8.7 Hz
+        self.stalled = threading.Event()
+        self.closed = threading.Event()
+
+    def request_ffc(self) -> bool:
+        return bool(self.inner.request_ffc())
+
+    def open(self) -> None:
+        time.sleep(self.delay_s)
+        self.inner.open()
+
+    def close(self) -> None:
+        self.closed.set()
+        self.inner.close()
+
+    def read(self, timeout: float) -> Any:
+        if self.stalled.is_set():
+            self.closed.wait(timeout)
+            return None
+        return self.inner.read(timeout)
+
+
+class LightCamera:
+    """A live fake camera that costs next to nothing (for the gateway's own cost per camera): 160x120 at
+    8.7 Hz, a fixed warm-cold pattern, 0.02 K of temporal noise and a person-warm blob circling the image."""
+
+    kind = "light"
+    realtime = True
+
+    def __init__(self, seed: int, fps: float = 8.7) -> None:
+        rng = np.random.default_rng(seed)
+        y, x = np.mgrid[0:120, 0:160]
+        self.background = (20.0 + 6.0 * x / 160 + rng.normal(0, 0.3, (120, 160))).astype(np.float32)
+        self.noise = rng.normal(0, 0.02, (16, 120, 160)).astype(np.float32)
+        self.y, self.x = y, x
+        self.fps, self.seq, self.start = fps, 0, 0.0
+        self.closed = threading.Event()
+
+    def request_ffc(self) -> bool:
+        return False
+
+    def open(self) -> None:
+        self.start = time.monotonic()
+
+    def close(self) -> None:
+        self.closed.set()
+
+    def read(self, timeout: float) -> Frame | None:
+        due = self.start + self.seq / self.fps
+        wait = due - time.monotonic()
+        if wait > timeout:
+            self.closed.wait(timeout)
+            return None
+        if wait > 0:
+            time.sleep(wait)
+        self.seq += 1
+        angle = self.seq / self.fps * 0.5
+        cx, cy = 80 + 50 * np.cos(angle), 60 + 35 * np.sin(angle)
+        pixels = self.background + self.noise[self.seq % len(self.noise)]
+        pixels[(self.x - cx) ** 2 + (self.y - cy) ** 2 < 25] = 33.0
+        return Frame(pixels=pixels, seq=self.seq, t=time.monotonic())
+
+
+class Stamp(Observer):
+    """Notes per (cell, counter) the capture time of the frame behind a frame's telegram and when it was
+    published (after every publisher before it in the list: the Modbus block is readable then)."""
+
+    name = "stamp"
+
+    def __init__(self, gw: Any) -> None:
+        self.gw = gw
+        self.capture_t: dict[tuple[int, int], float] = {}
+        self.published_t: dict[tuple[int, int], float] = {}
+        self.stopped_t: dict[int, float] = {}  # cell -> first NO_FRAME telegram after `armed` (the stall)
+        self.armed = False
+        self._last_seq: dict[int, int] = {}
+
+    def publish(self, telegram: Any) -> None:
+        from gateway.faults import Fault
+
+        now = time.monotonic()
+        cell = telegram.cell
+        if self.armed and telegram.fault_bits & Fault.NO_FRAME:
+            self.stopped_t.setdefault(cell, now)
+        camera = self.gw.plans[cell].cameras[0]
+        frame = self.gw.cell_pipeline.cameras[camera].last_frame
+        if frame is None or self._last_seq.get(cell) == frame.seq:
+            return  # a watchdog or start-up telegram: no new frame behind it
+        self._last_seq[cell] = frame.seq
+        self.capture_t[(cell, telegram.counter)] = frame.t
+        self.published_t[(cell, telegram.counter)] = now
+
+
+def poll_units(port: int, units: int, first_seen: dict[tuple[int, int], float], rounds: list[float],
+               stop: threading.Event) -> None:
+    """Reads the block of unit id 1..units round robin; the first time each (cell, counter) was read."""
+    from pymodbus.client import ModbusTcpClient
+
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=1)
+    while not client.connect() and not stop.is_set():
+        time.sleep(0.05)
+    errors = 0
+    while not stop.is_set():
+        start = time.monotonic()
+        for unit in range(1, units + 1):
+            try:
+                rr = client.read_input_registers(0, count=28, device_id=unit)
+            except Exception:
+                errors += 1
+                if errors > 50:
+                    return
+                continue
+            if not rr.isError():
+                first_seen.setdefault((unit - 1, rr.registers[3]), time.monotonic())
+        rounds.append(time.monotonic() - start)
+        time.sleep(0.0005)
+    client.close()
+
+
+def latency_run(cameras: int, seconds: float, warmup: float, spread: bool) -> None:
+    from gateway.cells import camera_profile
+    from gateway.profile import load_profile
+    from gateway.runtime import Gateway
+    from gateway.sources import make_source
+
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    tmp = tempfile.mkdtemp()
+    port = free_port()
+    profile = load_profile(None, data=profile_data(cameras, port, tmp))
+    # together: the cameras open at once and their frames come in the same instant (the worst case: each
+    # frame waits for the others'); spread: camera i opens i/N of a frame period later (free-running cameras
+    # at evenly spread phases; real ones drift through every phase, so "together" happens too)
+    period = 1 / 8.7
+    sources = {f"cam{i}": Stallable(make_source(camera_profile(profile, f"cam{i}").source),
+                                    i * period / cameras if spread else 0.0) for i in range(cameras)}
+    stalling = sources["cam0"]
+    first_seen: dict[tuple[int, int], float] = {}
+    rounds: list[float] = []
+    stop = threading.Event()
+    marks: dict[str, float] = {}
+
+    async def main() -> Any:
+        gw = Gateway(profile, sources=sources, max_seconds=warmup + 2 * seconds)
+        stamp = Stamp(gw)
+        gw.publishers.append(stamp)
+        task = asyncio.create_task(gw.run())
+        await asyncio.sleep(warmup)
+        marks["measure"] = time.monotonic()
+        await asyncio.sleep(seconds)
+        marks["stall"] = time.monotonic()
+        stamp.armed = True
+        stalling.stalled.set()
+        await task
+        marks["end"] = time.monotonic()
+        return gw, stamp
+
+    poller = threading.Thread(target=poll_units, args=(port, cameras, first_seen, rounds, stop), daemon=True)
+    poller.start()
+    gw, stamp = asyncio.run(main())
+    stop.set()
+    poller.join(2)
+    health = gw.camera_health()
+    dropped = sum(h.dropped for h in health)
+    print(f"{cameras} cameras, {cameras} cells, frames {'at spread phases' if spread else 'together'}: "
+          f"{gw.stats.frames} frames, {dropped} dropped, loop fps {gw.stats.fps():.1f}, processing p99 "
+          f"{gw.stats.processing_p99_us():.0f} us per frame, late telegrams {gw.stats.late_telegrams}; Modbus "
+          f"poll round over {cameras} unit ids: p50 {pct(rounds, 50):.2f} ms, p99 {pct(rounds, 99):.2f} ms "
+          "(the read figures' resolution)")
+
+    def phase(label: str, start: float, end: float, cells: range) -> None:
+        print(f"  {label}")
+        all_pub: list[float] = []
+        all_mod: list[float] = []
+        for cell in cells:
+            keys = [k for k, t in stamp.capture_t.items() if k[0] == cell and start <= t < end]
+            pub = [stamp.published_t[k] - stamp.capture_t[k] for k in keys]
+            mod = [first_seen[k] - stamp.capture_t[k] for k in keys if k in first_seen]
+            all_pub += pub
+            all_mod += mod
+            print(f"    cell{cell} (unit {cell + 1}): {len(keys):3d} frames  capture -> published p50 "
+                  f"{pct(pub, 50):5.2f} p99 {pct(pub, 99):5.2f} ms  -> read on its unit id p50 {pct(mod, 50):5.2f} "
+                  f"p99 {pct(mod, 99):5.2f} max {max(mod) * 1000 if mod else float('nan'):5.2f} ms "
+                  f"({len(keys) - len(mod)} not seen)")
+        print(f"    all these cells: published p99 {pct(all_pub, 99):.2f} ms, read p99 {pct(all_mod, 99):.2f} ms "
+              f"(n={len(all_mod)})")
+
+    phase(f"every camera running ({marks['stall'] - marks['measure']:.1f} s):", marks["measure"], marks["stall"],
+          range(cameras))
+    phase(f"camera 0 stalled ({marks['end'] - marks['stall']:.1f} s), the other cells:", marks["stall"] + 0.1,
+          marks["end"], range(1, cameras))
+    stopped = stamp.stopped_t.get(0)
+    others = [c for c in stamp.stopped_t if c != 0]
+    print(f"  cell0 (camera 0 stalled): NO_FRAME STOP {((stopped - marks['stall']) * 1000) if stopped else float('nan'):.0f}"
+          f" ms after the stall (frame timeout 500 ms, from its last frame); other cells with NO_FRAME: "
+          f"{others or 'none'}")
+
+
+def cost_child(cameras: int, seconds: float, warmup: float) -> None:
+    """One process: N light cameras for warmup + seconds; prints JSON (CPU % of one core, RSS MB, frames,
+    dropped). Light cameras (not the synthetic one, whose noise bank alone is ~10 MB): the gateway's cost."""
+    from gateway.profile import load_profile
+    from gateway.runtime import Gateway
+
+    tmp = tempfile.mkdtemp()
+    profile = load_profile(None, data=profile_data(cameras, free_port(), tmp))
+    sample: dict[str, float] = {}
+
+    async def main() -> Any:
+        gw = Gateway(profile, sources={f"cam{i}": LightCamera(i + 1) for i in range(cameras)},
+                     max_seconds=warmup + seconds)
+        task = asyncio.create_task(gw.run())
+        await asyncio.sleep(warmup)
+        sample["cpu0"], sample["wall0"] = time.process_time(), time.monotonic()
+        await asyncio.sleep(seconds)
+        sample["cpu1"], sample["wall1"] = time.process_time(), time.monotonic()
+        sample["rss"] = rss_mb()
+        await task
+        return gw
+
+    gw = asyncio.run(main())
+    cpu = (sample["cpu1"] - sample["cpu0"]) / (sample["wall1"] - sample["wall0"]) * 100
+    print(json.dumps({"cameras": cameras, "cpu_pct": cpu, "rss_mb": sample["rss"], "frames": gw.stats.frames,
+                      "dropped": sum(h.dropped for h in gw.camera_health()),
+                      "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+
+
+def simulator_child(frames: int) -> None:
+    """The synthetic camera alone (what the benchmark's fake cameras cost, which a real camera does not):
+    RSS of one opened source and its rendering time per frame; prints JSON."""
+    from gateway.cells import camera_profile
+    from gateway.profile import load_profile
+    from gateway.sources import make_source
+
+    profile = load_profile(None, data=profile_data(2, free_port(), tempfile.mkdtemp(), speed=0.0))
+    before = rss_mb()
+    sources = [make_source(camera_profile(profile, f"cam{i}").source) for i in range(2)]
+    for source in sources:
+        source.open()
+        source.read(1.0)
+    opened = rss_mb()
+    start = time.process_time()
+    for _ in range(frames):
+        for source in sources:
+            source.read(0.0)
+    per_frame = (time.process_time() - start) / (2 * frames)
+    print(json.dumps({"rss_mb": (opened - before) / 2, "frame_ms": per_frame * 1000}))
+
+
+def load() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "unknown"
+
+
+def rss_mb() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def simulator_share(frames: int) -> dict[str, float] | None:
+    """What one synthetic camera costs by itself (RSS per source, rendering ms per frame), or None."""
+    res = subprocess.run([sys.executable, __file__, "--simulator-child", str(frames)], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    if res.returncode != 0:
+        print(f"  the synthetic camera alone: failed (exit {res.returncode}): {res.stderr[-1500:]}")
+        return None
+    sim: dict[str, float] = json.loads(res.stdout.strip().splitlines()[-1])
+    return sim
+
+
+def cost_runs(counts: list[int], seconds: float, warmup: float, sim_frames: int) -> None:
+    rows = []
+    for n in counts:
+        res = subprocess.run([sys.executable, __file__, "--cost-child", str(n), "--seconds", str(seconds),
+                              "--warmup", str(warmup)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+        if res.returncode != 0:
+            print(f"  {n} cameras: failed (exit {res.returncode}): {res.stderr[-1500:]}")
+            return
+        rows.append(json.loads(res.stdout.strip().splitlines()[-1]))
+    print(f"cost per camera: light fake cameras (160x120, 8.7 Hz, a warm blob circling; their own cost is next to "
+          f"nothing), presence detector, Modbus server up; {seconds:g} s each after a {warmup:g} s warm-up, one "
+          "process per row:")
+    previous = None
+    for row in rows:
+        line = (f"  {row['cameras']} cameras: CPU {row['cpu_pct']:5.1f} % of one core, RSS {row['rss_mb']:6.1f} MB, "
+                f"{row['frames']} frames, {row['dropped']} dropped")
+        if previous is not None:
+            added = row["cameras"] - previous["cameras"]
+            line += (f"   per added camera: CPU {(row['cpu_pct'] - previous['cpu_pct']) / added:+5.2f} %, "
+                     f"RSS {(row['rss_mb'] - previous['rss_mb']) / added:+5.2f} MB")
+        print(line)
+        previous = row
+    if len(rows) >= 2:
+        first, last = rows[0], rows[-1]
+        added = last["cameras"] - first["cameras"]
+        cpu = (last["cpu_pct"] - first["cpu_pct"]) / added
+        rss = (last["rss_mb"] - first["rss_mb"]) / added
+        print(f"  from {first['cameras']} to {last['cameras']} cameras: CPU {cpu:+.2f} % of one core and RSS "
+              f"{rss:+.2f} MB per added camera")
+    sim = simulator_share(sim_frames)
+    if sim is not None:
+        print(f"  (the synthetic camera of the latency runs costs by itself, besides: rendering {sim['frame_ms']:.2f} "
+              f"ms per frame = {sim['frame_ms'] * 8.7 / 10:.2f} % of one core, RSS about {sim['rss_mb']:.0f} MB per "
+              "source, its noise bank and what building it left)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cameras", type=int, default=8, help="cameras (and cells) of the latency run")
+    parser.add_argument("--seconds", type=float, default=4.0, help="length of each measured phase")
+    parser.add_argument("--warmup", type=float, default=3.0, help="seconds before measuring")
+    parser.add_argument("--quick", action="store_true", help="a smoke test: 2 cameras, short phases")
+    parser.add_argument("--cost-child", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--simulator-child", type=int, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.cost_child:
+        cost_child(args.cost_child, args.seconds, args.warmup)
+        return
+    if args.simulator_child:
+        simulator_child(args.simulator_child)
+        return
+    if args.quick:
+        latency_run(2, 1.5, 2.0, spread=False)
+        cost_runs([1, 2], 1.0, 1.5, 10)
+        return
+    print(f"machine: {os.cpu_count()} cores, load average {load()}")
+    latency_run(args.cameras, args.seconds, args.warmup, spread=False)
+    latency_run(args.cameras, args.seconds, args.warmup, spread=True)
+    cost_runs([n for n in (1, 2, 4, 8) if n <= max(args.cameras, 1)] or [1], args.seconds, 2.0, 100)
+    print(f"load average at the end: {load()} (other work on the machine shows in every figure above)")
+
+
+if __name__ == "__main__":
+    main()
