@@ -770,3 +770,23 @@ def test_the_profiles_mounting_reaches_the_detector_and_a_change_of_it_is_a_prot
     assert p.detector.mounting.height_m == 6.0
     p.apply_profile(profile_from_dict(base), 20.0)
     assert p.detector.mounting is None
+
+
+def test_a_camera_of_cells_keeps_its_telegram_internal_and_tells_its_conditions():
+    """camera_only (gateway.cell_pipeline): no events of its safety logic, no PLC watchdog, no zone entries,
+    its conditions of the last step readable, and the blanking of the zone sets its cells use."""
+    rig = Rig(cell_profile(plc_watchdog_s=0.5), camera_only=True)
+    rig.frames(20, person=(60, 30))
+    assert rig.pipe.last_conditions is not None and rig.pipe.last_conditions.fault_conditions == 0
+    assert rig.pipe.last_conditions.occupancy.zones(0)[0].occupied
+    assert not rig.pipe.safety.active_faults  # the PLC life-sign is the cells' watch
+    kinds = rig.kinds()
+    assert "state_change" not in kinds and "zone_entry" not in kinds and "fault_raised" not in kinds
+    rig.frame(pixels=np.full((H, W), np.nan, dtype=np.float32))
+    assert rig.pipe.last_conditions.fault_conditions & Fault.INVALID_FRAME
+    assert rig.pipe.last_conditions.occupancy is None
+    assert rig.pipe.sets_in_use() == (0,)
+    rig.pipe.use_zone_sets([1, 0, 1])
+    assert rig.pipe.sets_in_use() == (1, 0) and rig.pipe.active_set == 1
+    rig.pipe.use_zone_sets(None)
+    assert rig.pipe.sets_in_use() == (0,) and rig.pipe.active_set == 0
