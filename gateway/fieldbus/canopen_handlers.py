@@ -5,7 +5,7 @@ and restore (0x1010/0x1011), identity (0x1018), PDO communication and mapping pa
 0x1A00), the SRDO parameters, the command objects (0x2010-0x2013, `canopen_commands`), zone names and the
 thresholds (0x2040, `canopen_thresholds`). Every other object reads the telegram's value or its parameter,
 and a write to one goes to `write_param` (checked by `CommParams`, then put into effect by the node).
-What a handler needs of the node is the `Node` protocol below; `CanopenPublisher` implements it.
+What a handler needs of the node is the `Node` protocol below; `canopen_node.CanopenNode` implements it.
 """
 
 from __future__ import annotations
@@ -244,9 +244,10 @@ def write_tpdo_map(node: Node, n: int, subindex: int, value: int) -> None:
 
 
 def storable(node: Node) -> dict[tuple[int, int], int]:
-    """What 0x1010 stores: every writable communication parameter and the thresholds."""
+    """What 0x1010 stores: every writable communication parameter and the thresholds (those only where they
+    are writable: not in a profile with cells)."""
     values = node.params.writable()
-    for sub in thresholds.THRESHOLD_KEYS:
+    for sub in () if node.cell_thresholds else thresholds.THRESHOLD_KEYS:
         value = thresholds.threshold_value(node.profile, sub)
         if value is not None:
             values[(THRESHOLDS, sub)] = value

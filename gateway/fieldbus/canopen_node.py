@@ -461,7 +461,11 @@ class CanopenNode:
             self.apply_parameter(index)
 
     def _apply_stored_application(self) -> None:
-        """Stored application parameters (0x2040) merged over the profile, at start-up."""
+        """Stored application parameters (0x2040) merged over the profile, at start-up (not in a profile with
+        cells: there 0x2040 is the cell's, read-only, and a node changes no profile key)."""
+        if self.cell_thresholds:
+            self._threshold_power_on = {}
+            return
         new = self.profile
         for (index, sub), value in self.stored.objects.items():
             if index == THRESHOLDS and sub in thresholds.THRESHOLD_KEYS:
