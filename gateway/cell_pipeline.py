@@ -206,10 +206,17 @@ class CellPipeline:
                 self._pending[i] = taken[i]
         return out
 
-    def tick(self, cell_commands: Sequence[Commands | None], now: float) -> list[Telegram]:
+    def tick(self, cell_commands: Sequence[Commands | None], now: float,
+             camera_commands: Mapping[str, Commands | None] | None = None) -> list[Telegram]:
         """Watchdog: a camera without a frame for its frame_timeout_s is faulted (NO_FRAME) and the cells it
         covers step (STOP); other cells give no telegram (their commands wait for their next step). Before
-        the first frame every cell steps on every tick (STOP, WARMING_UP; NO_FRAME after the timeout)."""
+        the first frame every cell steps on every tick (STOP, WARMING_UP; NO_FRAME after the timeout).
+        `camera_commands` (teach-in, FFC of one camera) are acted on at once (a teach-in start of a camera
+        without frames is refused, with the reason)."""
+        if camera_commands:
+            for name, cmds in camera_commands.items():
+                if cmds is not None:
+                    self.cameras[name].camera_command(cmds, now)
         if self.single:
             telegram = next(iter(self.cameras.values())).tick(_at(cell_commands, 0), now)
             if telegram is None:

@@ -480,3 +480,11 @@ def test_a_redundant_zone_runs_on_its_healthy_camera_when_the_other_never_delive
     log = run(plain, walk[:30], left=lambda s: None)
     assert of(log, 0)[-1][1].state == STOP and of(log, 0)[-1][1].fault_bits & Fault.NO_FRAME
     assert of(log, 1)[-1][1].state == RUN
+
+
+def test_a_camera_command_between_frames_is_acted_on_at_once():
+    events = EventLog()
+    cp = CellPipeline(two_camera_profile(), events)
+    cp.tick([None, None], 0.0, {"left": Commands(teach="start", teach_source="web"), "right": None})
+    (refused,) = [e for e in events.recent if e["kind"] == "teach_refused"]
+    assert (refused["camera"], refused["reason"]) == ("left", "no frame yet")
