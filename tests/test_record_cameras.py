@@ -160,3 +160,12 @@ def test_a_profile_with_one_camera_replays_a_plain_recording_folder_or_a_set(rec
                                        "cameras: [{camera: left, zone: robot}]}]}]}]"])
     assert replay_paths(one, recording_set) == {"left": recording_set / "left"}
     assert replay_paths(one, recording_set / "left") == {"left": recording_set / "left"}
+
+
+def test_a_camera_whose_source_cannot_open_is_named_and_nothing_is_written(tmp_path: Path, capsys):
+    out = tmp_path / "out"
+    assert main(["record", "--profile", TWO, str(out), "--seconds", "1", "--set", "cameras[1].source.kind=replay",
+                 "--set", f"cameras[1].source.replay.path={tmp_path / 'nowhere'}"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot open the replay source of camera right" in err and "no such recording" in err
+    assert not out.exists()

@@ -11,10 +11,10 @@ import time
 from pathlib import Path
 
 from gateway.cells import camera_profile, layout_of
-from gateway.cli import EXIT_FAIL, EXIT_OK, resolve_profile
+from gateway.cli import EXIT_FAIL, EXIT_OK, EXIT_USAGE, resolve_profile
 from gateway.profile import Profile
 from gateway.record import RecordResult, camera_sources, record_cameras, relative_times
-from gateway.recording import write_recording
+from gateway.recording import RecordingError, write_recording
 from gateway.sources import FrameSource, SourceError
 
 
@@ -27,12 +27,15 @@ def cmd_record(args: argparse.Namespace) -> int:
     opened: list[FrameSource] = []
     try:
         for name, source in sources.items():
+            who = f" of camera {name}" if several else ""
             try:
                 source.open()
             except SourceError as err:
-                who = f" of camera {name}" if several else ""
                 print(f"error: cannot open the {source.kind} source{who}: {err}", file=sys.stderr)
                 return EXIT_FAIL
+            except RecordingError as err:  # a replay of a recording that cannot be read: bad input
+                print(f"error: cannot open the {source.kind} source{who}: {err}", file=sys.stderr)
+                return EXIT_USAGE
             opened.append(source)
         results = record_cameras(sources, args.seconds)
     finally:
