@@ -279,6 +279,21 @@ class LabelledEvents:
         return self.log.emit(kind, **merged)
 
 
+class KindFilter:
+    """A view of an event log that records only `kinds` (the others are checked as declared, then dropped):
+    a camera of several cells logs its own faults but not the state changes of its internal telegram."""
+
+    def __init__(self, log: EventSink, kinds: frozenset[EventKind]) -> None:
+        self.log = log
+        self.kinds = kinds
+
+    def emit(self, kind: EventKind | str, **fields: Any) -> dict[str, Any]:
+        declared = event_kind(kind)
+        if declared not in self.kinds:
+            return {}
+        return self.log.emit(declared, **fields)
+
+
 class EventLog:
     """Append-only JSON-lines event log: a safety ring and a traffic ring, each rotated at `max_events`."""
 

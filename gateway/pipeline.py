@@ -25,7 +25,7 @@ import numpy as np
 
 from gateway.commands import Commands
 from gateway.detection import Detection, Detector, make_detector
-from gateway.events import EventKind, EventSink
+from gateway.events import EventKind, EventSink, KindFilter
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
 from gateway.layout import DEFAULT_SHAPE, blanking_mask, check_layout, layout_shape, zone_map_for  # noqa: F401 (DEFAULT_SHAPE re-exported)
@@ -120,6 +120,11 @@ class TeachRun:
     frames: int = 0
 
 
+def _camera_faults(events: EventSink | None) -> EventSink | None:
+    """What a camera of cells logs of its own state machine: its faults (the cells log state changes)."""
+    return KindFilter(events, frozenset({EventKind.FAULT_RAISED, EventKind.FAULT_CLEARED})) if events else None
+
+
 class ZoneEvents:
     """Zone entry/exit events of the active set, from one occupancy per step (a camera's or a cell's)."""
 
@@ -151,7 +156,8 @@ class Pipeline:
 
     `camera_only=True` (gateway.cell_pipeline, a profile with several cameras or cells): this pipeline is one
     camera of a cell; its own telegram is internal, the cells decide on `last_conditions`. Its safety logic
-    then emits no events and watches no PLC life-sign (the cells do), it emits no zone entry/exit (the cells
+    then logs only the camera's faults (fault_raised / fault_cleared) and watches no PLC life-sign (the cells
+    do), it emits no zone entry/exit (the cells
     do, from their combined occupancy; fence crossings stay the camera's), and its detector's blanking and
     guarded area follow the zone sets its cells use (`use_zone_sets`).
     """
@@ -169,7 +175,7 @@ class Pipeline:
         self.zone_map = self._make_zone_map(profile)
         set_list = profile.zone_set_list()
         self.safety = SafetyLogic(self._safety_config(profile), self.zone_map.specs, profile_crc=profile.crc32(),
-                                  events=None if camera_only else events,
+                                  events=_camera_faults(events) if camera_only else events,
                                   zone_set_names=[s.name for s in set_list])
         self.last_conditions: Conditions | None = None  # what the last step decided on (the cells read it)
         self.last_frame: Frame | None = None

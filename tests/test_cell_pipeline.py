@@ -278,6 +278,8 @@ def test_a_redundant_zone_is_unknown_only_when_all_its_cameras_are_faulted(walk)
     warmed(cp, walk)
     log = run(cp, walk[30:40], left=lambda s: None)  # 1.1 s without the left camera (timeout 0.5 s)
     assert cp.camera_health(walk[39].t)[0].fault_bits & Fault.NO_FRAME
+    # the camera logs its fault though no cell stops for it
+    assert [(e.get("camera"), e["fault"]) for e in events.recent if e["kind"] == "fault_raised"] == [("left", "no_frame")]
     assert of(log, 0) and all(tel.state == RUN and tel.fault_bits == 0 for _, tel in of(log, 0))  # the right one decides
     now = walk[39].t
     tels = []
@@ -285,7 +287,7 @@ def test_a_redundant_zone_is_unknown_only_when_all_its_cameras_are_faulted(walk)
         tels += cp.tick([None, None], now + k * TICK)
     a = [t for t in tels if t.cell == 0]
     assert a[-1].state == STOP and a[-1].fault_bits & Fault.NO_FRAME
-    raised = [e for e in events.recent if e["kind"] == "fault_raised" and e["cell"] == "a"]
+    raised = [e for e in events.recent if e["kind"] == "fault_raised" and e.get("cell") == "a"]
     assert [e["fault"] for e in raised] == ["no_frame"] and raised[0]["message"].startswith("camera left: ")
     assert "; camera right: " in raised[0]["message"]  # the fault of every camera of the zone
     assert [t for t in tels if t.cell == 1][-1].fault_bits & Fault.NO_FRAME  # cell b's camera is the right one

@@ -773,8 +773,8 @@ def test_the_profiles_mounting_reaches_the_detector_and_a_change_of_it_is_a_prot
 
 
 def test_a_camera_of_cells_keeps_its_telegram_internal_and_tells_its_conditions():
-    """camera_only (gateway.cell_pipeline): no events of its safety logic, no PLC watchdog, no zone entries,
-    its conditions of the last step readable, and the blanking of the zone sets its cells use."""
+    """camera_only (gateway.cell_pipeline): of its safety logic's events only its faults, no PLC watchdog, no
+    zone entries; the conditions of its last step readable; the blanking of the zone sets its cells use."""
     rig = Rig(cell_profile(plc_watchdog_s=0.5), camera_only=True)
     rig.frames(20, person=(60, 30))
     assert rig.pipe.last_conditions is not None and rig.pipe.last_conditions.fault_conditions == 0
@@ -784,6 +784,8 @@ def test_a_camera_of_cells_keeps_its_telegram_internal_and_tells_its_conditions(
     assert "state_change" not in kinds and "zone_entry" not in kinds and "fault_raised" not in kinds
     rig.frame(pixels=np.full((H, W), np.nan, dtype=np.float32))
     assert rig.pipe.last_conditions.fault_conditions & Fault.INVALID_FRAME
+    assert rig.last("fault_raised")["fault"] == "invalid_frame"  # its own faults it logs
+    assert "state_change" not in rig.kinds()
     assert rig.pipe.last_conditions.occupancy is None
     assert rig.pipe.sets_in_use() == (0,)
     rig.pipe.use_zone_sets([1, 0, 1])
