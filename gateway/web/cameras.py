@@ -9,6 +9,7 @@ so every endpoint serves the same lists for a one-camera profile as for several.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from gateway import cells
@@ -18,8 +19,23 @@ from gateway.profile import Profile
 from gateway.telegram import Flag, SafetyState, Telegram
 from gateway.view import CameraHealth, CameraView, CellView, GatewaySnapshot
 
-# the last profile asked about, its layout and its cell plans (one entry: the profile in force)
-_LAYOUT: list[tuple[Profile, CellsLayout, tuple[CellPlan, ...]]] = []
+
+@dataclass(frozen=True, slots=True)
+class _Facts:
+    """What the web side asks of a profile's cameras and cells on every live message, worked out once."""
+
+    layout: CellsLayout
+    plans: tuple[CellPlan, ...]
+    names: tuple[str, ...]  # camera names, profile order
+    cells_of: dict[str, tuple[str, ...]]  # camera -> the cells it covers
+    cameras_of: tuple[tuple[str, ...], ...]  # cell index -> its cameras (CellPlan.cameras)
+    # (camera, its zone set, zone name) -> (cell index, cell zone set, cell zone index) of every cell zone made
+    # of it
+    uses: dict[tuple[str, int, str], tuple[tuple[int, int, int], ...]]
+
+
+# the last profile asked about and its facts (one entry: the profile in force)
+_FACTS: list[tuple[Profile, _Facts]] = []
 
 
 class NotFound(LookupError):
@@ -31,55 +47,76 @@ class NotFound(LookupError):
         self.status = status
 
 
-def _cached(profile: Profile) -> tuple[CellsLayout, tuple[CellPlan, ...]]:
-    if not (_LAYOUT and _LAYOUT[0][0] is profile):
-        lay = layout_of(profile)
-        _LAYOUT[:] = [(profile, lay, lay.plans())]
-    return _LAYOUT[0][1], _LAYOUT[0][2]
+def _facts(profile: Profile) -> _Facts:
+    """The facts of `profile`, kept for the profile in force (the snapshot's profile object changes only when
+    a profile is applied)."""
+    if _FACTS and _FACTS[0][0] is profile:
+        return _FACTS[0][1]
+    lay = layout_of(profile)
+    cell_plans = lay.plans()
+    names = tuple(c.name for c in lay.cameras)
+    uses: dict[tuple[str, int, str], list[tuple[int, int, int]]] = {}
+    for ci, plan in enumerate(cell_plans):
+        for si, zones in enumerate(plan.sets):
+            for zi, zone in enumerate(zones):
+                for src in zone.sources:
+                    uses.setdefault((src.camera, src.set_index, src.zone), []).append((ci, si, zi))
+    facts = _Facts(layout=lay, plans=cell_plans, names=names,
+                   cells_of={n: tuple(p.name for p in cell_plans if n in p.cameras) for n in names},
+                   cameras_of=tuple(p.cameras for p in cell_plans),
+                   uses={k: tuple(v) for k, v in uses.items()})
+    _FACTS[:] = [(profile, facts)]
+    return facts
 
 
 def layout(profile: Profile) -> CellsLayout:
-    """`layout_of(profile)`, kept for the profile in force (the snapshot's profile object changes only when
-    a profile is applied)."""
-    return _cached(profile)[0]
+    """`layout_of(profile)` (cached for the profile in force)."""
+    return _facts(profile).layout
 
 
 def plans(profile: Profile) -> tuple[CellPlan, ...]:
-    """`layout_of(profile).plans()`, kept like `layout`."""
-    return _cached(profile)[1]
+    """`layout_of(profile).plans()` (cached for the profile in force)."""
+    return _facts(profile).plans
 
 
 def camera_names(profile: Profile) -> tuple[str, ...]:
-    return tuple(c.name for c in layout(profile).cameras)
+    return _facts(profile).names
+
+
+def cell_cameras(profile: Profile, cell: int) -> tuple[str, ...]:
+    """The cameras of cell `cell` (profile order of `cells:`); () for a cell the profile does not have."""
+    cameras = _facts(profile).cameras_of
+    return cameras[cell] if 0 <= cell < len(cameras) else ()
 
 
 def several_cameras(profile: Profile) -> bool:
-    return len(layout(profile).cameras) > 1
+    return len(camera_names(profile)) > 1
 
 
 def camera_views(snap: GatewaySnapshot) -> tuple[CameraView, ...]:
     """Every camera of the snapshot in profile order (a snapshot without `cameras`: its single fields)."""
     if snap.cameras:
         return snap.cameras
-    lay = layout(snap.profile)
+    facts = _facts(snap.profile)
     t = snap.telegram
-    health = CameraHealth(index=0, name=lay.cameras[0].name, fps=snap.stats.fps,
+    health = CameraHealth(index=0, name=facts.names[0], fps=snap.stats.fps,
                           frame_age_ms=float(t.frame_age_ms) if t is not None else 0.0, frames=snap.stats.frames,
                           dropped=snap.stats.dropped, fault_bits=t.fault_bits if t is not None else 0,
                           ready=t is not None and not t.flags & Flag.WARMING_UP,
                           source_kind=str(snap.profile.source.kind))
     return (CameraView(health=health, shape=snap.shape, frame=snap.frame, active_zone_set=snap.active_zone_set,
                        zones=snap.zones, blobs=snap.blobs, teach=snap.teach,
-                       cells=tuple(p.name for p in plans(snap.profile))),)
+                       cells=facts.cells_of[facts.names[0]]),)
 
 
 def cell_views(snap: GatewaySnapshot) -> tuple[CellView, ...]:
     """Every cell of the snapshot in profile order (a snapshot without `cells`: its telegram as cell 0)."""
     if snap.cells:
         return snap.cells
-    plan = plans(snap.profile)[0]
+    facts = _facts(snap.profile)
+    plan = facts.plans[0]
     return (CellView(index=0, name=plan.name, modbus_unit_id=plan.modbus_unit_id,
-                     canopen_node_id=plan.canopen_node_id, cameras=plan.cameras, telegram=snap.telegram,
+                     canopen_node_id=plan.canopen_node_id, cameras=facts.cameras_of[0], telegram=snap.telegram,
                      active_zone_set=snap.active_zone_set, zone_names=tuple(z.name for z in snap.zones),
                      zone_roles=tuple(z.role for z in snap.zones)),)
 
@@ -145,6 +182,9 @@ def camera_index(profile: Profile, name: str) -> int:
     return names.index(name)
 
 
+_FLAGS = tuple((int(f), str(f.name).lower()) for f in Flag if f)
+
+
 def telegram_banner(t: Telegram | None) -> dict[str, Any]:
     """What a state banner shows of a telegram (the page's banner, per cell)."""
     return {
@@ -152,7 +192,7 @@ def telegram_banner(t: Telegram | None) -> dict[str, Any]:
         "reason": t.reason if t else "no telegram yet",
         "faults": fault_names(t.fault_bits) if t else [],
         "fault_bits": t.fault_bits if t else 0,
-        "flags": [str(f.name).lower() for f in Flag if f and t and t.flags & f] if t else [],
+        "flags": [name for bit, name in _FLAGS if t.flags & bit] if t else [],
         "people": t.people if t else 0,
         "counter": t.counter if t else 0,
     }
@@ -170,22 +210,20 @@ def camera_zone_states(profile: Profile, camera: CameraView,
     """(clear, people) of each zone of the camera's active set, from the telegrams of the cells whose active
     cell zones are made of it: clear when every such cell zone is clear, people the largest count; (None, 0)
     for a zone no cell uses now. With one camera and one cell: the telegram's bit and count of that zone."""
+    uses = _facts(profile).uses
     name, own_set = camera.health.name, camera.active_zone_set
-    cell_plans = plans(profile)
     out: list[tuple[bool | None, int]] = []
     for z in camera.zones:
         clear: bool | None = None
         people = 0
-        for cell in cells:
-            plan = cell_plans[cell.index] if 0 <= cell.index < len(cell_plans) else None
-            if plan is None or not 0 <= cell.active_zone_set < len(plan.sets):
+        for ci, si, zi in uses.get((name, own_set, z.name), ()):
+            cell = cells[ci] if ci < len(cells) else None
+            if cell is None or cell.active_zone_set != si:
                 continue
             t = cell.telegram
-            for zi, cz in enumerate(plan.sets[cell.active_zone_set]):
-                if not any(s.camera == name and s.set_index == own_set and s.zone == z.name for s in cz.sources):
-                    continue
-                bit = bool(t is not None and t.zone_clear_bits >> zi & 1)
-                clear = bit if clear is None else clear and bit
-                people = max(people, int(t.zone_people[zi]) if t is not None and zi < len(t.zone_people) else 0)
+            bit = t is not None and bool(t.zone_clear_bits >> zi & 1)
+            clear = bit if clear is None else clear and bit
+            if t is not None and zi < len(t.zone_people):
+                people = max(people, int(t.zone_people[zi]))
         out.append((clear, people))
     return out

@@ -131,8 +131,6 @@ def camera_metrics(snap: GatewaySnapshot) -> Iterator[Metric]:
                                   labels=["camera"])
     bits = GaugeMetricFamily(f"{PREFIX}_camera_fault_bits", "The camera's own fault bits (its image path)",
                              labels=["camera"])
-    active = GaugeMetricFamily(f"{PREFIX}_camera_fault_active", "1 while the camera has that fault",
-                               labels=["camera", "fault"])
     ready = GaugeMetricFamily(f"{PREFIX}_camera_ready", "1 once the camera's detector has warmed up",
                               labels=["camera"])
     for view in views:
@@ -143,10 +141,8 @@ def camera_metrics(snap: GatewaySnapshot) -> Iterator[Metric]:
         frames.add_metric([h.name], h.frames)
         dropped.add_metric([h.name], h.dropped)
         bits.add_metric([h.name], h.fault_bits)
-        for f in FAULTS:
-            active.add_metric([h.name, str(f.fault.name).lower()], 1.0 if h.fault_bits & int(f.fault) else 0.0)
         ready.add_metric([h.name], 1.0 if h.ready else 0.0)
-    yield from (info, fps, age, frames, dropped, bits, active, ready)
+    yield from (info, fps, age, frames, dropped, bits, ready)
 
 
 def cell_metrics(snap: GatewaySnapshot) -> Iterator[Metric]:
@@ -159,8 +155,6 @@ def cell_metrics(snap: GatewaySnapshot) -> Iterator[Metric]:
                                 labels=["cell", "state"])
     bits = GaugeMetricFamily(f"{PREFIX}_cell_fault_bits", "Fault bits of the cell's last telegram",
                              labels=["cell"])
-    active = GaugeMetricFamily(f"{PREFIX}_cell_fault_active", "1 while the cell has that fault",
-                               labels=["cell", "fault"])
     people = GaugeMetricFamily(f"{PREFIX}_cell_people", "People counted in the cell's zones", labels=["cell"])
     age = GaugeMetricFamily(f"{PREFIX}_cell_frame_age_seconds", "Age of the frame behind the cell's last telegram",
                             labels=["cell"])
@@ -177,14 +171,12 @@ def cell_metrics(snap: GatewaySnapshot) -> Iterator[Metric]:
         for st in SafetyState:
             by_name.add_metric([c.name, st.name], 1.0 if st == s else 0.0)
         bits.add_metric([c.name], fault_bits)
-        for f in FAULTS:
-            active.add_metric([c.name, str(f.fault.name).lower()], 1.0 if fault_bits & int(f.fault) else 0.0)
         people.add_metric([c.name], t.people if t is not None else 0)
         age.add_metric([c.name], (t.frame_age_ms / 1000.0) if t is not None else 0.0)
         for i, name in enumerate(c.zone_names):
             clear.add_metric([c.name, name], float(bool(t and t.zone_clear_bits >> i & 1)))
             zone_people.add_metric([c.name, name], float(t.zone_people[i] if t and i < len(t.zone_people) else 0))
-    yield from (info, state, by_name, bits, active, people, age, clear, zone_people)
+    yield from (info, state, by_name, bits, people, age, clear, zone_people)
 
 
 class ProcessingHistogram(Collector):

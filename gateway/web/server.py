@@ -506,9 +506,8 @@ class WebServer:
         state = (telegram.state, telegram.fault_bits)
         changed = state != self._last_pushed_state.get(telegram.cell)  # a new STOP shows at once, on every camera
         names = cams.camera_names(self.profile)
-        cell_plans = cams.plans(self.profile)
         # a telegram of a cell comes from a frame of one of its cameras: their images are the ones that moved
-        moved = set(cell_plans[telegram.cell].cameras) if 0 <= telegram.cell < len(cell_plans) else set(names)
+        moved = cams.cell_cameras(self.profile, telegram.cell) or names
         due = []
         for camera in dict.fromkeys((c.camera or names[0]) for c in self._clients):
             if changed or (camera in moved and now - self._last_push.get(camera, -math.inf) >= 1.0 / LIVE_MAX_HZ):
@@ -618,7 +617,7 @@ class WebServer:
         if t is None or cell is None:
             return [[0, 0]] * fences
         counts = t.fence_counts
-        names = cams.plans(snap.profile)[cell.index].cameras if cell.index < len(cams.plans(snap.profile)) else ()
+        names = cams.cell_cameras(snap.profile, cell.index)
         offset = 0
         if len(names) > 1 and camera.health.name in names:
             sizes = {c.name: len(c.fences) for c in cams.layout(snap.profile).cameras}

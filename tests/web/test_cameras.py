@@ -110,8 +110,7 @@ def test_metrics_have_a_series_per_camera_and_per_cell_and_keep_todays(two):
     assert values[("thermal_gateway_camera_dropped_frames_total", cam("right"))] == 2
     assert values[("thermal_gateway_camera_frames_total", cam("left"))] == 10
     assert values[("thermal_gateway_camera_fault_bits", cam("right"))] == int(Fault.FROZEN_STREAM)
-    assert values[("thermal_gateway_camera_fault_active", (("camera", "right"), ("fault", "frozen_stream")))] == 1
-    assert values[("thermal_gateway_camera_fault_active", (("camera", "left"), ("fault", "frozen_stream")))] == 0
+    assert values[("thermal_gateway_camera_fault_bits", cam("left"))] == 0
     assert values[("thermal_gateway_camera_ready", cam("left"))] == 1
     assert values[("thermal_gateway_camera_info", (("camera", "right"), ("cells", "cell-a,cell-b"),
                                                    ("serial", "PT-0002"), ("source_kind", "floor")))] == 1
@@ -119,7 +118,8 @@ def test_metrics_have_a_series_per_camera_and_per_cell_and_keep_todays(two):
     assert values[("thermal_gateway_cell_safety_state", cell("cell-b"))] == 0
     assert values[("thermal_gateway_cell_state", (("cell", "cell-b"), ("state", "STOP")))] == 1
     assert values[("thermal_gateway_cell_state", (("cell", "cell-b"), ("state", "RUN")))] == 0
-    assert values[("thermal_gateway_cell_fault_active", (("cell", "cell-b"), ("fault", "frozen_stream")))] == 1
+    assert values[("thermal_gateway_cell_fault_bits", cell("cell-b"))] == int(Fault.FROZEN_STREAM)
+    assert values[("thermal_gateway_cell_fault_bits", cell("cell-a"))] == 0
     assert values[("thermal_gateway_cell_people", cell("cell-b"))] == 1
     assert values[("thermal_gateway_cell_zone_clear", (("cell", "cell-a"), ("zone", "robot")))] == 1
     assert values[("thermal_gateway_cell_zone_clear", (("cell", "cell-b"), ("zone", "bench")))] == 0
