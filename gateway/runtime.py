@@ -38,7 +38,7 @@ from gateway.events import EventLog, LabelledEvents
 from gateway.faults import Fault, fault_names
 from gateway.frame import Frame
 from gateway.pipeline import Pipeline
-from gateway.profile import Profile
+from gateway.profile import Profile, ProfileError
 from gateway.publisher import Publisher, PublisherContext, build_publishers
 from gateway.sources import EndOfStream, FrameSource, SourceError, make_source
 from gateway.telegram import SafetyState, Telegram
@@ -285,8 +285,8 @@ class Gateway:
         if len(set(kinds.values())) > 1:
             live = ", ".join(n for n, r in kinds.items() if r)
             offline = ", ".join(n for n, r in kinds.items() if not r)
-            raise ValueError(f"cameras: {live} deliver live frames and {offline} replay on virtual time; "
-                             "a gateway runs either live cameras or replays, not both")
+            raise ProfileError(f"cameras: {live} deliver live frames and {offline} replay on virtual time; a "
+                               "gateway runs either live cameras or replays, not both")
         self.realtime = kinds[names[0]]
         self.cell_pipeline = CellPipeline(profile, self.events,
                                           request_ffc={n: s.request_ffc for n, s in built.items()})

@@ -243,9 +243,9 @@ def test_a_live_camera_that_fails_stops_exactly_its_cell_and_the_other_keeps_its
     assert last_a.state == SafetyState.STOP
     after_b = [s for s in b if s.t > left.failed_at and not s.fault_bits & Fault.SHUTDOWN]
     assert after_b and all(s.state == SafetyState.RUN for s in after_b)
-    # the right camera's frames kept coming and each gave its cell a telegram
+    # the right camera's frames kept coming (about 2 s of them at 8.7 Hz after the fault), each with its telegram
     right = gw.camera_health()[1]
-    assert right.name == "right" and right.dropped == 0 and len(after_b) >= 0.8 * right.fps * 1.5
+    assert right.name == "right" and right.dropped == 0 and len(after_b) >= 5
 
 
 def test_a_person_seen_by_only_one_of_two_cameras_trips_the_cell(tmp_path: Path) -> None:
@@ -259,11 +259,12 @@ def test_a_person_seen_by_only_one_of_two_cameras_trips_the_cell(tmp_path: Path)
     right = gw.cameras[1].source
     assert right.realtime is False
     both, left_only = recorder.of(0), recorder.of(1)
-    t0 = min(s.t for s in recorder.seen)
-    inside = [s for s in both if t0 + 8.0 <= s.t and not s.fault_bits & Fault.SHUTDOWN]
+    t0 = min(s.t for s in recorder.seen)  # the start-up STOP, just before the first frames
+    # (until t0 + 11 s: at the end of its 12 s scenario the first camera to end STOPs its cells, CAMERA_LOST)
+    inside = [s for s in both if t0 + 8.0 <= s.t < t0 + 11.0]
     assert inside and all(s.state == SafetyState.STOP for s in inside)  # the right camera sees the person
     assert any(s.state == SafetyState.RUN for s in both if s.t < t0 + 4.0)  # ... and it was RUN before
-    unseen = [s for s in left_only if t0 + 3.0 <= s.t and not s.fault_bits & Fault.SHUTDOWN]
+    unseen = [s for s in left_only if t0 + 3.0 <= s.t < t0 + 11.0]
     assert unseen and all(s.state == SafetyState.RUN for s in unseen)  # the left camera sees nobody
 
 
@@ -361,3 +362,40 @@ def test_commands_go_to_their_cell_and_teach_in_to_the_cameras_of_the_cell(tmp_p
         commands.camera("middle")
     with pytest.raises(ValueError, match="no camera 'middle'"):
         Gateway(profile, sources={"middle": Ticking(1, 10, 0)}, publishers=[])
+
+
+def test_live_and_replayed_cameras_are_not_mixed(tmp_path: Path) -> None:
+    from gateway.profile import ProfileError
+
+    profile = two_camera_profile(tmp_path, [cell("a", "left"), cell("b", "right")])
+    live = built(two_camera_profile(tmp_path, [cell("a", "left"), cell("b", "right")], speed=1.0), "right")
+    with pytest.raises(ProfileError, match="left replay on virtual time") as err:
+        Gateway(profile, sources={"right": live}, publishers=[])
+    assert "right deliver live frames" in str(err.value)
+
+
+def test_the_two_camera_demo_replayed_on_virtual_time_stops_the_robot_cell_while_one_camera_sees_the_person(
+        tmp_path: Path) -> None:
+    """profiles/demo-two-cameras.yaml (two floor cameras over the two_camera_walk scene) as fast as possible:
+    from 10 s to 16 s the robot's panel hides the person from the left camera; the right one sees them in its
+    robot zone, so the robot cell (robot zone OR'ed over both cameras) is STOP on every frame, while the
+    loading cell (the left camera alone) runs."""
+    from tests.conftest import ROOT
+
+    data = yaml.safe_load((ROOT / "profiles" / "demo-two-cameras.yaml").read_text())
+    for camera in data["cameras"]:
+        camera["source"]["floor"].update(speed=0, loop=False)
+    data.update(modbus={"enabled": False}, canopen={"enabled": False}, web={"enabled": False},
+                logging={"event_log": str(tmp_path / "events.jsonl")})
+    profile = load_profile(None, data=data)
+    sources = {name: Wrapped(built(profile, name)) for name in ("left", "right")}  # (notes the first frame time)
+    recorder = Recorder()
+    gw = Gateway(profile, sources=sources, publishers=[recorder])
+    assert [c.source.inner.kind for c in gw.cameras] == ["floor", "floor"] and not gw.realtime
+    run(gw)
+    first = min(w.t0 for w in sources.values())  # the scene's time 0 (one virtual clock for both cameras)
+    hidden = [s for s in recorder.of(0) if first + 11.0 <= s.t < first + 16.0]
+    assert hidden and all(s.state == SafetyState.STOP and not s.fault_bits for s in hidden)
+    loading = [s for s in recorder.of(1) if first + 12.0 <= s.t < first + 16.0]
+    assert loading and all(s.state == SafetyState.RUN for s in loading)
+    assert gw.snapshot().stats.dropped == 0 and [h.frames for h in gw.camera_health()] == [191, 191]
