@@ -490,3 +490,25 @@ def test_a_camera_command_between_frames_is_acted_on_at_once():
     cp.tick([None, None], 0.0, {"left": Commands(teach="start", teach_source="web"), "right": None})
     (refused,) = [e for e in events.recent if e["kind"] == "teach_refused"]
     assert (refused["camera"], refused["reason"]) == ("left", "no frame yet")
+
+
+def test_a_finished_teach_in_changes_the_identity_of_the_cells_of_that_camera(walk, tmp_path):
+    base = two_camera_profile(tmp=tmp_path)
+    data = base.model_dump(mode="json", exclude_unset=True)
+    data["cameras"][1]["detector"] = {"kind": "presence", "presence": {"teach_duration_s": 5.0}}
+    events = EventLog()
+    cp = CellPipeline(profile_from_dict(data), events)
+    run(cp, walk[:12])
+    before = (cp.identity(0), cp.identity(1))
+    assert before == (config_identity(cp.profile.crc32(), None),) * 2
+    step(cp, walk[12], cameras={"right": Commands(teach="start", teach_source="test")})
+    run(cp, walk[13:58])  # 5 s: nobody in the right camera's view yet
+    (done,) = [e for e in events.recent if e["kind"] == "teach_in"]
+    assert done["camera"] == "right" and (tmp_path / "teach" / "two.right.npz").exists()
+    right = cp.cameras["right"]
+    assert right.taught is not None
+    # cell b is the right camera alone: its model, as a one-camera profile has it; cell a: both cameras'
+    assert cp.identity(1) == config_identity(cp.profile.crc32(), right.taught.sha256)
+    assert cp.last_telegrams[1].teach_crc == right.teach_crc
+    assert cp.identity(0) not in before and cp.identity(0) != cp.identity(1)
+    assert cp.last_telegrams[0].teach_crc not in (0, right.teach_crc)
