@@ -59,6 +59,16 @@ def test_a_one_camera_profile_is_one_camera_and_one_cell_in_status_and_metrics()
                                          zone_people=(0, 1, 0), people=1, frame_age_ms=120))
         status = json.loads(http("GET", st.url("/status"))[1])
         body = http("GET", st.url("/metrics"))[1]
+        # the one camera and cell answer to their names too, and to no other
+        start = {"action": "start", "confirm_empty": True}
+        assert http("POST", st.url("/api/teach"), {**start, "camera": "camera"})[0] == 202
+        assert http("POST", st.url("/api/teach"), {**start, "camera": "left"})[0] == 404
+        assert http("POST", st.url("/api/reset"), {"cell": "cell"})[0] == 202
+        assert http("POST", st.url("/api/reset"), {"cell": 1})[0] == 404
+        assert json.loads(http("GET", st.url("/api/config?camera=camera"))[1])["camera"] == "camera"
+        assert http("GET", st.url("/ws?camera=left"))[0] == 404
+        taken = st.on_loop(st.commands.inbox.take)  # one cell, one camera: the gateway's own commands
+        assert taken.teach == "start" and taken.reset
     (camera,) = status["cameras"]
     assert camera["name"] == "camera" and camera["fps"] == 8.7 and camera["frames"] == 10 and camera["dropped"] == 1
     assert camera["cells"] == ["cell"] and camera["zone_set"] == 0 and camera["teach"]["teaching"] is False
