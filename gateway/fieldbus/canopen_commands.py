@@ -11,8 +11,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from gateway.events import EventSink
 from gateway.fieldbus import sdo_server as abort
-from gateway.fieldbus.canopen_objects import EventSink
 from gateway.fieldbus.od import FFC_REQUEST, RESET_REQUEST, TEACH, ZONE_SET
 from gateway.fieldbus.sdo_server import SdoAbort
 from gateway.view import GatewayCommands

@@ -13,11 +13,12 @@ from __future__ import annotations
 from functools import partial
 from typing import TYPE_CHECKING, Protocol
 
+from gateway.events import EventSink
 from gateway.fieldbus import canopen_thresholds as thresholds
 from gateway.fieldbus import pdo, srdo, stored_params
 from gateway.fieldbus import sdo_server as abort
 from gateway.fieldbus.canopen_cell import CellObjects, camera_value
-from gateway.fieldbus.canopen_objects import EventSink, ObjectTable, Reader, Value, Writer
+from gateway.fieldbus.canopen_objects import ObjectTable, Reader, Value, Writer
 from gateway.fieldbus.nmt import NmtState
 from gateway.fieldbus.od import (
     CAMERA_BASE,

@@ -23,10 +23,11 @@ import logging
 from collections.abc import Callable, Mapping
 from contextlib import suppress
 from dataclasses import dataclass, field, fields
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import can
 
+from gateway.events import EventSink, LabelledEvents
 from gateway.faults import Fault, error_register
 from gateway.fieldbus import canopen_thresholds as thresholds
 from gateway.fieldbus import emcy, heartbeat, lss, nmt, pdo, srdo, stored_params, sync
@@ -34,7 +35,7 @@ from gateway.fieldbus import sdo_server as abort
 from gateway.fieldbus.canopen_cell import CellObjects
 from gateway.fieldbus.canopen_commands import CommandObjects
 from gateway.fieldbus.canopen_handlers import object_table
-from gateway.fieldbus.canopen_objects import EventSink, Value
+from gateway.fieldbus.canopen_objects import Value
 from gateway.fieldbus.canopen_params import COMM_ERROR_NO_CHANGE, COMM_ERROR_STOPPED, CommParams
 from gateway.fieldbus.canopen_telegram import telegram_values
 from gateway.fieldbus.eds import load_object_dictionary
@@ -59,9 +60,6 @@ from gateway.fieldbus.sdo_server import SDO_RX_BASE, SDO_TX_BASE, SdoAbort, SdoS
 from gateway.profile import Profile, ProfileError
 from gateway.telegram import Telegram, next_counter, stop_telegram
 from gateway.view import GatewayCommands, GatewayView, PublisherStats
-
-if TYPE_CHECKING:
-    from gateway.events import EventLog
 
 log = logging.getLogger("gateway.fieldbus.canopen")  # one logger for the node and its publisher
 
@@ -131,24 +129,12 @@ class CanopenStats(PublisherStats):
 COUNTED = tuple(f.name for f in fields(CanopenStats) if f.metadata.get("counted"))
 
 
-class CellEvents:
-    """The event log as one of several nodes writes to it: every event names the cell and the node-ID."""
-
-    def __init__(self, events: EventLog, cell: str, node_id: Callable[[], int]) -> None:
-        self._events = events
-        self._cell = cell
-        self._node_id = node_id
-
-    def emit(self, kind: str, **fields: Any) -> object:
-        return self._events.emit(kind, **{"cell": self._cell, "canopen_node_id": self._node_id(), **fields})
-
-
 class CanopenNode:
     """One local node (one cell): TPDOs of its cell's telegram, heartbeat, EMCY, SDO, SYNC, LSS; commands in."""
 
     name = "canopen"
 
-    def __init__(self, profile: Profile, commands: GatewayCommands, events: EventLog | None,
+    def __init__(self, profile: Profile, commands: GatewayCommands, events: EventSink | None,
                  clock: Callable[[], float], transmit: Callable[[can.Message], None], *,
                  cell: CellObjects, node_id: int | None = None, serial: int | None = None,
                  stored: stored_params.StoredParameters, lss_served: bool = True, several: bool = False,
@@ -166,7 +152,7 @@ class CanopenNode:
         self.view = view
         self.cell = cell
         self.tag = f"canopen node {node_id} ({self.cell.name})" if several else "canopen"
-        self.events: EventSink | None = (CellEvents(events, self.cell.name, lambda: self.node_id)
+        self.events: EventSink | None = (LabelledEvents(events, cell=self.cell.name)
                                          if several and events is not None else events)
         self._counts: dict[str, Any] = dict.fromkeys(COUNTED, 0)  # a name not in CanopenStats is a KeyError
         self._last_error = ""

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol
 
 from canopen import objectdictionary
 
@@ -20,12 +19,6 @@ from gateway.fieldbus.eds import od_variable
 from gateway.fieldbus.sdo_server import SdoAbort
 
 Value = int | str
-
-
-class EventSink(Protocol):
-    """Where the node's handlers record events (gateway.events.EventLog, or a node's view of it)."""
-
-    def emit(self, kind: str, **fields: Any) -> object: ...
 
 Reader = Callable[[int], Value | None]  # sub-index -> value (None: not this handler's, use the stored value)
 Writer = Callable[[int, int], None]  # (sub-index, value); raises SdoAbort to refuse

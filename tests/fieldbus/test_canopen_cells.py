@@ -283,7 +283,7 @@ def test_a_reset_by_rpdo_or_sdo_to_one_node_resets_only_its_cell(gw):
     gw.nodes[A].sdo[0x2010].raw = 1  # cell 0 has no refusal
     assert gw.inboxes[0].take().reset and not gw.inboxes[1].take().reset
     refused = [e for e in gw.events.recent if e["kind"] == "command" and e.get("refused")]
-    assert [(e["cell"], e["canopen_node_id"]) for e in refused] == [("loading", B)]
+    assert [e["cell"] for e in refused] == ["loading"]
 
 
 def test_nmt_reset_of_one_node_boots_only_that_node(gw1):
