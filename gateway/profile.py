@@ -634,10 +634,32 @@ def check_cameras_and_cells(cameras: Sequence[CameraConfig], cells: Sequence[Cel
             for zi, zone in enumerate(zone_set.zones):
                 _, sources = resolve_cell_zone(zones_of, zone, si, f"cells[{ci}].zone_sets[{si}].zones[{zi}]")
                 used.update(s[0] for s in sources)
+    _check_distinct_boards(cameras)
     for i, camera in enumerate(cameras):
         if camera.name not in used:
             raise ValueError(f"cameras[{i}].name: camera {camera.name!r} is in no cell's zones: its faults would "
                              "stop nothing; use it in a cell zone (cells[].zone_sets[].zones[].cameras) or remove it")
+
+
+def _check_distinct_boards(cameras: Sequence[CameraConfig]) -> None:
+    """Two cameras on PureThermal boards must name different boards (by `serial`, or a fixed `device`): a
+    board re-enumerates at another address after a reset, so only its serial tells it apart, and "the first
+    board found" would give two cameras the same image (one camera's view presented as another's)."""
+    boards = [(i, c) for i, c in enumerate(cameras) if c.source.kind == "purethermal"]
+    if len(boards) < 2:
+        return
+    seen: dict[tuple[str, str], int] = {}
+    for i, camera in boards:
+        cfg = camera.source.selected()
+        serial, device = getattr(cfg, "serial", None), getattr(cfg, "device", None)
+        if not serial and not device:
+            raise ValueError(f"cameras[{i}].source.purethermal.serial: with several PureThermal cameras each "
+                             "names its board by serial (`thermal-gateway devices` lists them); none is given")
+        key = ("serial", str(serial)) if serial else ("device", str(device))
+        if key in seen:
+            raise ValueError(f"cameras[{i}].source.purethermal.{key[0]}: {key[1]!r} is already "
+                             f"cameras[{seen[key]}]'s board; each camera needs its own")
+        seen[key] = i
 
 
 class Profile(Section):

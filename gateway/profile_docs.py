@@ -60,7 +60,8 @@ level besides `cameras:`; `safety.frame_timeout_s` (each camera has its own), `s
 `safety.clear_time_s` (each cell has its own); camera or cell names used twice or outside `[A-Za-z0-9_.-]`;
 a unit id or node id outside its range or used by two cells (a default counts); a cell zone naming a
 camera, camera zone set or camera zone that does not exist, the same camera zone twice, or camera zones of
-different roles; a camera no cell zone uses (its faults would stop nothing). The layout check runs on each
+different roles; a camera no cell zone uses (its faults would stop nothing); two `purethermal` cameras
+that do not name different boards by `serial` (or a fixed `device`). The layout check runs on each
 camera's image (as for a one-camera profile, except that a camera's zone set needs no protective zone of
 its own) and on each cell: every cell zone set needs a protective zone unless `allow_no_protective: true`.
 A cell zone's camera zone comes from the camera's zone set of the same index as the cell's set, or from the

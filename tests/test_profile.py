@@ -178,3 +178,22 @@ def test_fence_names_are_unique() -> None:
     f = {"name": "door", "line": [[0, 0], [0, 10]]}
     with pytest.raises(ProfileError, match=r"fences\[1\].name: 'door' is used twice"):
         profile_from_dict({"fences": [f, f]})
+
+
+@pytest.mark.parametrize(("serials", "message"), [
+    (("ABC", None), "cameras[1].source.purethermal.serial: with several PureThermal cameras each names its board"),
+    (("ABC", "ABC"), "cameras[1].source.purethermal.serial: 'ABC' is already cameras[0]'s board"),
+])
+def test_two_purethermal_cameras_must_name_different_boards(tmp_path: Path, serials: tuple, message: str) -> None:
+    import yaml
+
+    data = yaml.safe_load((ROOT / "profiles" / "demo-two-cameras.yaml").read_text())
+    for camera, serial in zip(data["cameras"], serials, strict=True):
+        camera["source"] = {"kind": "purethermal", "purethermal": {"serial": serial} if serial else {}}
+    with pytest.raises(ProfileError, match=re.escape(message)):
+        profile_from_dict(data)
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert run_cli("check", str(path)).returncode == 2
+    data["cameras"][1]["source"]["purethermal"] = {"serial": "DEF"}
+    assert profile_from_dict(data).cameras[1].source.selected().serial == "DEF"
