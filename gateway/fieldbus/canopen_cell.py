@@ -17,12 +17,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from gateway.cells import CellsLayout, layout_of
+from gateway.cells import CellsLayout, cell_safety, layout_of
 from gateway.fieldbus.canopen_thresholds import THRESHOLD_KEYS
 from gateway.fieldbus.od import CAMERA_SUBS, CELL_SUBS, ZONE_ROLE_CODES
 from gateway.profile import Profile, SafetyConfig
 from gateway.view import CameraHealth
-from gateway.zones import zone_specs
 
 
 def _ms(seconds: float) -> int:
@@ -86,13 +85,8 @@ class CellObjects:
         return values[key] if key is not None else None
 
 
-def cell_safety(profile: Profile, layout: CellsLayout, cell: int) -> SafetyConfig:
-    """The SafetyConfig of cell `cell`'s state machine (the profile's `safety:` with the cell's own keys)."""
-    return layout.cells[cell].safety(profile.safety)
-
-
 def cell_objects(profile: Profile, layout: CellsLayout, cell: int) -> CellObjects:
-    """What the node of cell `cell` serves about it."""
+    """What the node of cell `cell` of `layout` (`gateway.cells.layout_of(profile)`) serves about it."""
     plans = layout.plans()
     plan = plans[cell]
     names = [c.name for c in layout.cameras]
@@ -104,34 +98,16 @@ def cell_objects(profile: Profile, layout: CellsLayout, cell: int) -> CellObject
         modbus_unit_id=plan.modbus_unit_id, set_names=plan.set_names,
         zone_names=tuple(tuple(z.name for z in zones) for zones in plan.sets),
         zone_roles=tuple(tuple(z.role for z in zones) for zones in plan.sets),
-        safety=cell_safety(profile, layout, cell),
+        safety=cell_safety(profile, cell),
         frame_timeout_s=max((c.frame_timeout_s for c in cameras), default=profile.safety.frame_timeout_s),
         min_margin_k=min(margins) if margins else None,
     )
 
 
-def gateway_cells(profile: Profile, layout: CellsLayout | None = None) -> tuple[CellObjects, ...]:
-    """Every cell of the gateway (`layout`, default `gateway.cells.layout_of(profile)`), in profile order."""
-    if layout is None:
-        try:
-            layout = layout_of(profile)
-        except ValueError:
-            if profile.cells:
-                raise
-            return (_one_cell(profile),)  # a one-camera profile the layout cannot state (no zones at all)
+def gateway_cells(profile: Profile) -> tuple[CellObjects, ...]:
+    """Every cell of the gateway (`gateway.cells.layout_of(profile)`), in profile order."""
+    layout = layout_of(profile)
     return tuple(cell_objects(profile, layout, i) for i in range(len(layout.cells)))
-
-
-def _one_cell(profile: Profile) -> CellObjects:
-    """A one-camera profile as its one cell, read from the profile itself."""
-    sets = profile.zone_set_list()
-    specs = [zone_specs(s) for s in sets]
-    return CellObjects(
-        index=0, name="cell", node_id=profile.canopen.node_id, cell_count=1, camera_count=1, camera_mask=1,
-        modbus_unit_id=profile.modbus.unit_id if 1 <= profile.modbus.unit_id <= 247 else 1,
-        set_names=tuple(s.name for s in sets), zone_names=tuple(tuple(z.name for z in zs) for zs in specs),
-        zone_roles=tuple(tuple(z.role for z in zs) for zs in specs), safety=profile.safety,
-        frame_timeout_s=profile.safety.frame_timeout_s, min_margin_k=_min_margin(profile.detector))
 
 
 def _min_margin(detector: object) -> float | None:
