@@ -138,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--token-file", type=Path, help="file holding the access token (else $THERMAL_GATEWAY_TOKEN)")
     p.add_argument("--confirm-empty", action="store_true",
                    help="start: you confirm that the cell is empty and the machinery runs its normal cycle")
+    p.add_argument("--camera", metavar="NAME",
+                   help="the camera to teach (needed when the profile has several cameras: docs/cells.md)")
     p.add_argument("--timeout", type=float, default=5.0)
 
     p = sub.add_parser("bench", help="run the benchmarks and print figures")

@@ -89,10 +89,18 @@ def cmd_teach(args: argparse.Namespace) -> int:
                 return EXIT_FAIL
             telegram = payload.get("telegram") or {}
             flags = telegram.get("flags") if isinstance(telegram, dict) else None
-            print(describe_teach(payload.get("teach")))
+            cameras = [c for c in payload.get("cameras") or [] if isinstance(c, dict)]
+            if len(cameras) > 1 or args.camera:
+                for camera in cameras:
+                    if not args.camera or camera.get("name") == args.camera:
+                        print(f"{camera.get('name')}: {describe_teach(camera.get('teach'))}")
+            else:
+                print(describe_teach(payload.get("teach")))
             print(f"state={telegram.get('state', '?')} flags={flags}")
             return EXIT_OK
         body: dict[str, Any] = {"action": args.action}
+        if args.camera:
+            body["camera"] = args.camera
         if args.action == "start":
             if not args.confirm_empty:
                 print(f"error: a teach-in needs your confirmation that {TEACH_CONFIRMATION}: "
