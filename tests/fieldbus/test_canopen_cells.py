@@ -21,10 +21,13 @@ from pathlib import Path
 
 import can
 import canopen
+import numpy as np
 import pytest
+import yaml
 from canopen.lss import LssError
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
+from gateway.cells import camera_profile
 from gateway.commands import CommandInbox
 from gateway.events import EventLog
 from gateway.faults import Fault
@@ -35,8 +38,11 @@ from gateway.fieldbus.canopen_telegram import decode_tpdo
 from gateway.fieldbus.eds import eds_path, load_object_dictionary
 from gateway.fieldbus.od import PRODUCT_CODE, REVISION, VENDOR_ID
 from gateway.fieldbus.sdo_server import SdoAbort
+from gateway.frame import Frame
 from gateway.profile import Profile, load_profile, profile_from_dict
 from gateway.publisher import PublisherContext
+from gateway.runtime import Gateway
+from gateway.sources import make_source
 from gateway.telegram import SafetyState, Telegram
 from gateway.view import CameraHealth, GatewayCommands
 from tests.canbus import Recorder as CanRecorder
@@ -400,6 +406,73 @@ def test_a_profile_without_zones_is_one_cell_all_the_same():
 
 
 # --- the whole gateway ---------------------------------------------------------------------------------------
+
+class CorruptLeft:
+    """Camera left's synthetic source with frames of NaN from 6 to 7 s after its first (a broken readout)."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.kind, self.fps, self.realtime = inner, inner.kind, inner.fps, inner.realtime
+        self.t0: float | None = None
+
+    def open(self) -> None:
+        self.inner.open()
+
+    def close(self) -> None:
+        self.inner.close()
+
+    def request_ffc(self) -> bool:
+        return False
+
+    def read(self, timeout: float):
+        frame = self.inner.read(timeout)
+        if frame is None:
+            return None
+        self.t0 = frame.t if self.t0 is None else self.t0
+        if 6.0 <= frame.t - self.t0 < 7.0:
+            return Frame(pixels=np.full_like(frame.pixels, np.nan), seq=frame.seq, t=frame.t)
+        return frame
+
+
+def test_in_the_gateway_a_camera_fault_reaches_exactly_the_node_of_its_cell(tmp_path):
+    """The real Gateway (two synthetic cameras replayed on virtual time, cell a on camera left, cell b on
+    camera right) builds the CANopen publisher itself; a listener on the bus sees each node's EMCY."""
+    scene = tmp_path / "empty.yaml"
+    scene.write_text(yaml.safe_dump({"name": "empty", "duration_s": 10, "ffc_interval_s": 0, "people": [],
+                                     "events": []}))
+    zone = {"name": "robot", "role": "protective", "rect": [95, 35, 145, 95]}
+    cameras = [{"name": name, "zones": [zone], "source": {"kind": "synthetic", "synthetic": {
+        "scenario": str(scene), "speed": 0.0, "loop": False, "seed": seed, "ffc_interval_s": 0}}}
+        for seed, name in enumerate(("left", "right"), start=1)]
+    cells = [{"name": name, "restart": "auto", "clear_time_s": 0.5, "canopen_node_id": node_id,
+              "zone_sets": [{"name": "main", "zones": [{"name": "robot", "cameras": [{"camera": cam,
+                                                                                     "zone": "robot"}]}]}]}
+             for name, cam, node_id in (("a", "left", A), ("b", "right", B))]
+    channel = f"gw-{uuid.uuid4().hex}"
+    profile = load_profile(None, data={
+        "name": "two", "cameras": cameras, "cells": cells, "modbus": {"enabled": False}, "web": {"enabled": False},
+        "canopen": {"enabled": True, "interface": "virtual", "channel": channel, "store_parameters": False},
+        "logging": {"event_log": ""}})
+    bus = can.Bus(interface="virtual", channel=channel)
+    recorder = CanRecorder()
+    notifier = can.Notifier(bus, [recorder], timeout=0.05)
+    try:
+        left = CorruptLeft(make_source(camera_profile(profile, "left").source))
+        assert asyncio.run(Gateway(profile, sources={"left": left}).run()) == 0
+        time.sleep(0.2)  # the listener's thread has the last frames
+    finally:
+        notifier.stop()
+        bus.shutdown()
+    sent = {node_id: [emcy.decode_payload(m.data) for m in recorder.of(0x80 + node_id)] for node_id in (A, B)}
+    raised = sent[A][0]  # camera left's fault, raised in cell a only
+    assert raised.code not in (0x0000, 0xFF0F) and raised.changed_bits
+    assert 0x0000 in [m.code for m in sent[A]] and sent[A][-1].code == 0xFF0F  # cleared; the final SHUTDOWN
+    assert sent[B][-1].code == 0xFF0F
+    # (a replay's end may raise CAMERA_LOST in cell b just before the shutdown: the end of camera right's file)
+    assert not any(m.fault_bits & raised.changed_bits for m in sent[B])
+    for node_id in (A, B):
+        assert bytes(recorder.of(0x700 + node_id)[0].data) == b"\x00"  # each node's boot-up
+        assert recorder.of(0x700 + node_id)[-1].data[0] == 0x04  # and its last heartbeat as STOPPED
+
 
 def test_a_gateway_process_with_two_cells_serves_both_nodes(remote_server):
     """`python -m gateway run --profile profiles/demo-two-cameras.yaml` with canopen on a python-can-remote bus."""
