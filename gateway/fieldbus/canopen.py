@@ -137,13 +137,6 @@ class CanopenPublisher:
     def serial(self) -> int:
         return self.node.serial
 
-    def node_of(self, node_id: int) -> CanopenNode:
-        """The local node with this node-ID (KeyError when none has it)."""
-        for node in self.nodes:
-            if node.node_id == node_id:
-                return node
-        raise KeyError(f"no local node {node_id}; nodes: {', '.join(str(n.node_id) for n in self.nodes)}")
-
     # --- life cycle ---------------------------------------------------------------------------------
 
     async def start(self) -> None:
