@@ -550,15 +550,20 @@ class Gateway:
 
     # --- tasks ------------------------------------------------------------------------------------------
 
-    def _cell_commands(self) -> list[Commands]:
-        return [inbox.take() for inbox in self.cell_inboxes]
+    def _cell_commands(self, cells: tuple[int, ...] | None = None) -> list[Commands | None]:
+        """What the inboxes of `cells` (all when None) hold; None for the others, whose commands wait in
+        their inbox for a step of their own (a frame of one of their cameras, or a watchdog tick)."""
+        if cells is None:
+            return [inbox.take() for inbox in self.cell_inboxes]
+        return [inbox.take() if i in cells else None for i, inbox in enumerate(self.cell_inboxes)]
 
     def _process(self, cam: Camera, frame: Frame) -> None:
         now = self.now(frame)
         if not self.realtime:
             self._virtual_t = frame.t
         cam.failing = False
-        telegrams = self.cell_pipeline.process(cam.name, frame, self._cell_commands(),
+        telegrams = self.cell_pipeline.process(cam.name, frame,
+                                               self._cell_commands(self.cell_pipeline.cells_of_camera(cam.name)),
                                                cam.inbox.take() if cam.inbox is not None else None, now)
         if self.realtime and time.monotonic() - frame.t > cam.frame_timeout_s:
             self.stats.late_telegrams += 1
