@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import logging
 import os
@@ -102,11 +103,12 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
             if pub.name in ("opcua", "mqtt"):
                 pub.publish = _timed(pub.publish, publish_us.setdefault(pub.name, []))
         if opcua_client is not None:
-            nice = ["nice", "-n", str(client_nice)] if client_nice else []
-            client_proc = subprocess.Popen([*nice, sys.executable, "-c", OPCUA_CLIENT,
+            client_proc = subprocess.Popen([sys.executable, "-c", OPCUA_CLIENT,
                                             f"opc.tcp://127.0.0.1:{ua_port}/thermal-gateway/", str(seconds - 1),
                                             str(opcua_client)],
-                                           stdout=subprocess.PIPE, text=True)
+                                           stdout=subprocess.PIPE, text=True,
+                                           preexec_fn=(lambda: lower_priority(0, client_nice)) if client_nice
+                                           else None)
         await asyncio.sleep(seconds + 1.0)  # the same steady-state span in every configuration
         gw.request_stop()
         await task
@@ -147,6 +149,25 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
             print(f"  capture -> OPC UA data change at the client: {latency_text(subs)}")
             print(f"  capture -> OPC UA read at the client ({opcua_client:g} ms loop): {latency_text(reads)}")
     return out
+
+
+def lower_priority(pid: int, nice: int) -> None:
+    """Run a peer of the benchmark that is not the gateway (the OPC UA client, the MQTT broker: in a plant on
+    other machines) at `nice`, and with nice >= 19 under SCHED_IDLE: it gets a core only when nothing else
+    wants it, so it takes no CPU time from the gateway's frame loop on these two cores."""
+    os.setpriority(os.PRIO_PROCESS, pid, nice)
+    if nice >= 19:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(pid, os.SCHED_IDLE, os.sched_param(0))
+
+
+def bootstrap_p99_diff(on: list[float], off: list[float], draws: int = 2000, seed: int = 1) -> tuple[float, float]:
+    """95 % interval of p99(on) - p99(off) (ms) by resampling each pooled set with replacement."""
+    rng = np.random.default_rng(seed)
+    a, b = np.asarray(on) * 1000, np.asarray(off) * 1000
+    diffs = [np.percentile(rng.choice(a, a.size), 99) - np.percentile(rng.choice(b, b.size), 99)
+             for _ in range(draws)]
+    return float(np.percentile(diffs, 2.5)), float(np.percentile(diffs, 97.5))
 
 
 class CpuSampler:
@@ -321,6 +342,155 @@ def mqtt_run(n_events: int) -> None:
         broker.stop()
 
 
+LOOP_PERIOD_S = 0.005  # telegrams of the loop-cost driver: every 5 ms (each OPC UA write on its own, no coalescing)
+STATE_EVERY = 25  # the driver's telegrams change state every 25 telegrams (the MQTT worker wakes for each change)
+
+
+class _OneCamera:
+    """The GatewayView the plant publishers read in the loop-cost driver: one camera's health (the runtime's
+    camera_health() is as cheap); never a snapshot."""
+
+    def snapshot(self):
+        raise AssertionError("not read by the plant publishers")
+
+    def camera_health(self):
+        from gateway.view import CameraHealth
+        return (CameraHealth(0, "camera", fps=8.7, frame_age_ms=10.0, frames=1, ready=True),)
+
+
+def _thread_cpu() -> dict[str, float]:
+    """CPU seconds of each thread of this process, by thread name."""
+    names = {t.native_id: t.name for t in threading.enumerate()}
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    for task in Path("/proc/self/task").iterdir():
+        try:
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        name = names.get(int(task.name), "other")
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def _with_view(cls, profile, commands, events, view):
+    """The publisher built with the view (code before issue 15's camera health took none: so that the same
+    driver measures an older checkout too)."""
+    try:
+        return cls(profile, commands, events, view)
+    except TypeError:
+        return cls(profile, commands, events)
+
+
+def loop_driver(n: int, config: str, broker_port: int, tmp: str, control: str) -> dict[str, float]:
+    """The gateway process's side of `n` telegrams published to the OPC UA and MQTT publishers ("on") or to
+    none ("off"), one every LOOP_PERIOD_S on an asyncio loop, as the frame loop publishes them. `control`:
+    "callgrind" switches valgrind's instrumentation on for exactly these telegrams (callgrind_control), "cpu"
+    measures the process's CPU time (every thread: the loop and the MQTT worker) over them."""
+    from gateway.events import EventLog
+    from gateway.fieldbus.mqtt import MqttPublisher
+    from gateway.fieldbus.opcua import OpcuaPublisher
+    from gateway.profile import Profile
+    from gateway.telegram import SafetyState, Telegram
+    from gateway.view import GatewayCommands
+    from tests.conftest import free_port
+    from tests.mosquitto import PASSWORD, USER
+
+    logging.getLogger().setLevel(logging.WARNING)
+    (Path(tmp) / "pw").write_text(PASSWORD)
+    profile = Profile(data_dir=tmp, opcua={"enabled": True, "port": free_port(), "security": ["None"]},
+                      mqtt={"enabled": True, "port": broker_port, "gateway_id": f"cost-{os.getpid()}",
+                            "username": USER, "password_file": str(Path(tmp) / "pw")})
+    events, view = EventLog(None), _OneCamera()
+    pubs: list[Any] = []
+    if config in ("on", "opcua"):
+        pubs.append(_with_view(OpcuaPublisher, profile, GatewayCommands(), events, view))
+    if config in ("on", "mqtt"):
+        pubs.append(_with_view(MqttPublisher, profile, None, events, view))
+    mqtt = next((p for p in pubs if isinstance(p, MqttPublisher)), None)
+
+    def telegram(i: int) -> Telegram:
+        return Telegram(state=SafetyState.RUN if (i // STATE_EVERY) % 2 else SafetyState.SLOW,
+                        zone_clear_bits=0b011, counter=i & 0xFFFF, people=1, frame_age_ms=12,
+                        processing_us=800, profile_crc=0x1234ABCD, zone_people=(0, 0, 1) + (0,) * 13,
+                        reason="warning zone occupied", t=time.monotonic())
+
+    async def main() -> dict[str, float]:
+        for pub in pubs:
+            await pub.start()
+        deadline = time.monotonic() + 60
+        while mqtt is not None and not mqtt.stats().connected and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        for i in range(50):  # warm-up: first calls, the first state message
+            for pub in pubs:
+                pub.publish(telegram(i))
+            await asyncio.sleep(LOOP_PERIOD_S)
+        if control == "callgrind":
+            subprocess.run(["callgrind_control", "-i", "on", str(os.getpid())], check=True, capture_output=True)
+        cpu0, wall0, threads0 = time.process_time(), time.monotonic(), _thread_cpu()
+        for i in range(50, 50 + n):
+            t = telegram(i)
+            for pub in pubs:
+                pub.publish(t)
+            await asyncio.sleep(LOOP_PERIOD_S)
+        cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
+        threads = {k: round(v - threads0.get(k, 0.0), 4) for k, v in _thread_cpu().items()}
+        if control == "callgrind":
+            subprocess.run(["callgrind_control", "-i", "off", str(os.getpid())], check=True, capture_output=True)
+        stats = {"mqtt_state_messages": mqtt.stats().state_messages} if mqtt is not None else {}
+        for pub in pubs:
+            await pub.stop()
+        return {"cpu_s": cpu, "wall_s": wall, "threads": threads, **stats}
+
+    return asyncio.run(main())
+
+
+def loop_cost(rounds: int, n: int, instructions: bool, parts: bool = False) -> None:
+    """What the OPC UA and MQTT publishers cost the gateway process per telegram: CPU time (interleaved
+    off/on rounds, the median of the per-round differences) and, with `instructions`, callgrind's
+    instruction count (the same figure whatever else the machine does)."""
+    from tests.mosquitto import Broker
+
+    tmp = Path(tempfile.mkdtemp())
+    broker = Broker(tmp / "broker")
+    broker.start()
+    try:
+        def run(config: str, count: int, control: str) -> dict[str, Any]:
+            work = tempfile.mkdtemp(dir=tmp)
+            cmd = [sys.executable, str(Path(__file__).resolve()), "--loop-driver", str(count), config,
+                   str(broker.port), work, control]
+            if control == "callgrind":
+                out = Path(work) / "callgrind.out"
+                cmd = ["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}", *cmd]
+            done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False,
+                                  env={**os.environ, "PYTHONHASHSEED": "0"})
+            if done.returncode != 0:
+                raise RuntimeError(done.stderr[-2000:])
+            result = json.loads(done.stdout.strip().splitlines()[-1])
+            if control == "callgrind":
+                totals = [ln for ln in out.read_text().splitlines() if ln.startswith(("summary:", "totals:"))]
+                result["instructions"] = int(totals[-1].split()[1])
+            return result
+
+        diffs = []
+        for _ in range(rounds):
+            off, on = run("off", n, "cpu"), run("on", n, "cpu")
+            diffs.append((on["cpu_s"] - off["cpu_s"]) / n * 1e6)
+        print(f"loop cost: CPU time of the gateway process per telegram, on - off ({rounds} interleaved rounds of "
+              f"{n} telegrams every {LOOP_PERIOD_S * 1000:g} ms, state change every {STATE_EVERY}): median "
+              f"{float(np.median(diffs)):.1f} us (rounds " + " ".join(f"{d:.1f}" for d in diffs) + ")")
+        if instructions:
+            small, large = max(50, n // 10), n
+            configs = ("off", "on", "opcua", "mqtt") if parts else ("off", "on")
+            counts = {c: {k: run(c, k, "callgrind")["instructions"] for k in (small, large)} for c in configs}
+            per = {c: (v[large] - v[small]) / (large - small) for c, v in counts.items()}
+            print(f"loop cost: instructions of the gateway process per telegram (callgrind, the difference of "
+                  f"{small} and {large} telegrams): off {per['off']:,.0f}; "
+                  + ", ".join(f"{c} - off {per[c] - per['off']:,.0f}" for c in configs if c != "off"))
+    finally:
+        broker.stop()
+
+
 CONFIGS = ("off", "on", "hung", "opcua", "mqtt")
 
 
@@ -335,12 +505,29 @@ def main() -> None:
                         "(opcua / mqtt = only that one on), run interleaved; comma-separated")
     parser.add_argument("--latency-only", action="store_true", help="only the frame -> Modbus comparison (no "
                         "MQTT throughput run, no fast OPC UA client run)")
-    parser.add_argument("--client-nice", type=int, default=0, help="run the OPC UA client of the 'on' runs at "
-                        "this nice level (it stands for a SCADA on another machine; 0 = it competes for this "
-                        "machine's cores like the gateway's own processes)")
+    parser.add_argument("--client-nice", type=int, default=19, help="run the benchmark's OPC UA client and MQTT "
+                        "broker at this nice level (19: also SCHED_IDLE); they stand for a SCADA and a broker on "
+                        "other machines; 0 = they compete for this machine's two cores like the gateway's own "
+                        "processes")
     parser.add_argument("--cpu", action="store_true", help="print the CPU seconds of each thread and process "
                         "per configuration")
+    parser.add_argument("--loop-cost", action="store_true", help="only what OPC UA and MQTT cost the gateway "
+                        "process per telegram (CPU time, interleaved rounds)")
+    parser.add_argument("--instructions", action="store_true", help="with --loop-cost: also count instructions "
+                        "with valgrind's callgrind (slow: minutes; independent of the machine's load)")
+    parser.add_argument("--parts", action="store_true", help="with --loop-cost --instructions: OPC UA alone and "
+                        "MQTT alone too")
+    parser.add_argument("--telegrams", type=int, default=2000, help="telegrams per --loop-cost round")
+    parser.add_argument("--loop-driver", nargs=5, metavar=("N", "CONFIG", "BROKER_PORT", "DIR", "CONTROL"),
+                        help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.loop_driver:
+        count, config, port, work, control = args.loop_driver
+        print(json.dumps(loop_driver(int(count), config, int(port), work, control)))
+        return
+    if args.loop_cost:
+        loop_cost(args.rounds, args.telegrams, args.instructions, parts=args.parts)
+        return
     configs = [c for c in args.configs.split(",") if c]
     if any(c not in CONFIGS for c in configs) or "off" not in configs:
         parser.error(f"--configs: choose from {', '.join(CONFIGS)}, including off")
@@ -355,6 +542,8 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp())
     broker = Broker(tmp / "broker")
     broker.start()
+    if args.client_nice:
+        lower_priority(broker.proc.pid, args.client_nice)
     (tmp / "pw").write_text(PASSWORD)
     opcua_on = ["opcua.enabled=true", f"opcua.cert_dir={tmp / 'opcua'}"]  # one certificate for every run
     mqtt_on = ["mqtt.enabled=true", f"mqtt.port={broker.port}", f"mqtt.username={USER}",
@@ -377,8 +566,8 @@ def main() -> None:
             per_round: dict[str, list[float]] = {c: [] for c in configs}
             cpu: dict[str, dict[str, float]] = {c: {} for c in configs}
             wakes: dict[str, dict[str, float]] = {c: {} for c in configs}
-            for _ in range(args.rounds):  # interleaved, so a change in the machine's load hits all of them
-                for c in configs:
+            for r in range(args.rounds):  # interleaved (ABBA...), so a drift in the machine's load hits all alike
+                for c in (configs if r % 2 == 0 else configs[::-1]):
                     r = modbus_run(c, source, args.seconds, quiet=True, client_nice=args.client_nice, **runs[c])
                     pooled[c] += r["modbus"]
                     per_round[c].append(float(np.percentile(r["modbus"], 99)) * 1000 if r["modbus"] else float("nan"))
@@ -388,11 +577,14 @@ def main() -> None:
                         wakes[c][k] = wakes[c].get(k, 0.0) + v
             p99 = {k: float(np.percentile(v, 99)) * 1000 for k, v in pooled.items() if v}
             p50 = {k: float(np.percentile(v, 50)) * 1000 for k, v in pooled.items() if v}
+            intervals = {k: bootstrap_p99_diff(pooled[k], pooled["off"]) for k in p99 if k != "off"}
             print(f"{name}, frame -> Modbus ({args.rounds} interleaved rounds of {args.seconds:g} s each; on = an OPC "
                   "UA client subscribed at 100 ms and reading every 100 ms + MQTT to a live broker; hung = the "
-                  "broker stopped with SIGSTOP): "
+                  f"broker stopped with SIGSTOP; client and broker at nice {args.client_nice}): "
                   + ", ".join(f"{k} p50 {p50[k]:.2f} / p99 {p99[k]:.2f} ms (n={len(pooled[k])})" for k in p99)
-                  + "; p99 " + ", ".join(f"{k} - off = {p99[k] - p99['off']:+.2f} ms" for k in p99 if k != "off")
+                  + "; pooled p99 " + ", ".join(
+                      f"{k} - off = {p99[k] - p99['off']:+.2f} ms (95 % bootstrap {intervals[k][0]:+.2f} .. "
+                      f"{intervals[k][1]:+.2f})" for k in p99 if k != "off")
                   + " (target: <= +0.5 ms)")
             print("  p99 per round: " + "; ".join(f"{k} " + " ".join(f"{v:.2f}" for v in vals)
                                                   for k, vals in per_round.items()) + " ms")

@@ -201,8 +201,8 @@ async def scenario_cells(url: str, user: str | None, password: str | None) -> di
         cameras = await root.get_child(f"{idx}:Cameras")
         deadline = time.monotonic() + 10  # the camera values come with the first health sample
         while time.monotonic() < deadline:
-            cam = await cameras.get_child([f"{idx}:south", f"{idx}:Serial"])
-            if await cam.read_value():
+            last = (await cameras.get_children())[-1]
+            if await (await last.get_child(f"{idx}:Health")).read_value():
                 break
             await asyncio.sleep(0.1)
         for node in await cells.get_children():
@@ -215,16 +215,17 @@ async def scenario_cells(url: str, user: str | None, password: str | None) -> di
             name = (await node.read_browse_name()).Name
             result["cameras"][name] = {v: await (await node.get_child(f"{idx}:{v}")).read_value()
                                        for v in ("Health", "FrameRate", "Frames", "Serial", "Faults", "Cells")}
-        press, weld = (await cells.get_child(f"{idx}:press")), (await cells.get_child(f"{idx}:weld"))
-        south = await cameras.get_child(f"{idx}:south")
-        result["calls"] = {
-            "weld.Reset": await call(weld, idx, "Reset"),
-            "press.Reset": await call(press, idx, "Reset"),
-            "weld.SelectZoneSet1": await call(weld, idx, "SelectZoneSet", ua.Variant(1, ua.VariantType.UInt16)),
-            "press.RequestFfc": await call(press, idx, "RequestFfc"),
-            "south.StartTeachIn": await call(south, idx, "StartTeachIn", ua.Variant(True, ua.VariantType.Boolean)),
-            "south.RequestFfc": await call(south, idx, "RequestFfc"),
-        }
+        for node in await cells.get_children():  # every cell's methods, then every camera's
+            name = (await node.read_browse_name()).Name
+            result["calls"][f"{name}.Reset"] = await call(node, idx, "Reset")
+            result["calls"][f"{name}.SelectZoneSet1"] = await call(node, idx, "SelectZoneSet",
+                                                                   ua.Variant(1, ua.VariantType.UInt16))
+            result["calls"][f"{name}.RequestFfc"] = await call(node, idx, "RequestFfc")
+        for node in await cameras.get_children():
+            name = (await node.read_browse_name()).Name
+            result["calls"][f"{name}.StartTeachIn"] = await call(node, idx, "StartTeachIn",
+                                                                 ua.Variant(True, ua.VariantType.Boolean))
+            result["calls"][f"{name}.RequestFfc"] = await call(node, idx, "RequestFfc")
     return result
 
 

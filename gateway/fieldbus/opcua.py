@@ -4,12 +4,13 @@ never the protective path (docs/plant.md, docs/safety.md).
 The server runs in a child process (`python -m gateway.fieldbus.opcua serve FD`, its own interpreter and
 GIL, at a lower CPU priority: nice +10), so encryption, session handling and slow clients never take CPU
 time from the frame loop (a thread did: its GIL hand-overs cost the frame loop milliseconds,
-benchmarks/bench_plant.py). `publish()` only stores the telegram and schedules one write FLUSH_DELAY_S
-later (O(1)); the write is a JSON line into a non-blocking socketpair, at most one per such span (the
-newest telegram wins), and no thread of ours wakes up in the gateway process for it: every extra
-thread that wants the GIL can make the frame loop wait for the OS to schedule that thread. The child
-writes only the values that changed, so a subscription sees every telegram's change within its publishing
-interval. Method calls (Reset, SelectZoneSet, RequestFfc, StartTeachIn, CancelTeachIn) come back over the
+benchmarks/bench_plant.py). `publish()` only writes the telegram into its cell's slot of a shared memory
+block (`TelegramSlots`: a memcpy, no system call, nobody woken); the server process looks at the slots
+every POLL_S and takes the newest telegram of each cell (a newer one overwrites an older one it never
+saw). No thread of ours wakes up in the gateway process for a telegram, and no extra turn of the frame
+loop either: every wake-up there costs the frame loop CPU time and every thread that wants the GIL can
+make it wait for the OS to schedule that thread. The child writes only the values that changed, so a
+subscription sees every telegram's change within its publishing interval (+ POLL_S). Method calls (Reset, SelectZoneSet, RequestFfc, StartTeachIn, CancelTeachIn) come back over the
 socket: the precondition check and the command run on the frame loop, in one step, through
 `GatewayCommands` (`reset_refusal()` / `teach_refusal()`: the same words as Modbus and the web API) and
 answer Status + Reason. The child ends when the gateway sends `stop` or goes away (EOF).
@@ -33,14 +34,17 @@ import hashlib
 import hmac
 import json
 import logging
+import mmap
 import os
 import secrets
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import threading
 import time
+import zlib
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,11 +79,14 @@ LINGER_S = 0.25  # the final STOP reaches a subscription with a publishing inter
 START_TIMEOUT_S = 60.0  # first start makes an RSA key (a second or two on a small CPU)
 MAX_BUFFERED = 4 * 1024 * 1024  # bytes the server process has not read yet; beyond, messages are dropped
 SERVER_NICE = 10  # the server process yields the CPU to the frame loop (and to the Modbus/CANopen servers)
-# A telegram reaches the server process this long after it was published, not at once: the moments right
-# after a telegram belong to the PLC reading it over Modbus/CANopen, and the server process's work for it
-# (about 1 ms of CPU) would compete with that on a small CPU (benchmarks/bench_plant.py). Well within a
-# frame (115 ms at 8.7 Hz, 10 ms at 100 Hz), so a subscription still gets every change within one frame.
-FLUSH_DELAY_S = 0.003
+# The server process looks at the telegram slots this often (in its own process, at nice +10: about 250
+# wake-ups a second there, none in the gateway process). Well within a frame (115 ms at 8.7 Hz, 10 ms at
+# 100 Hz), so a subscription still gets every change within one frame; and the server's work for a telegram
+# (about 1 ms of CPU) seldom starts in the very moment the PLC reads the same telegram over Modbus/CANopen.
+POLL_S = 0.004
+SLOT_SIZE = 4096  # bytes per cell in the shared block (a telegram line is ~150 bytes + its reason)
+SLOT_HEADER = struct.Struct("<III")  # sequence (odd while written), payload length, CRC-32 of the payload
+MAX_REASON = 200  # characters of a telegram's reason that reach OPC UA (the slot is bounded)
 HEALTH_INTERVAL_S = 1.0  # the cameras' stream health reaches the server process this often (frame loop timer)
 LINE_LIMIT = 4 * 1024 * 1024  # one message on the pipe (a profile is the largest)
 SCRYPT_N, SCRYPT_R, SCRYPT_P = 2**14, 8, 1
@@ -312,6 +319,58 @@ async def _never(parent, *args):
     return ua.StatusCode(ua.StatusCodes.BadNotImplemented)
 
 
+# --- the telegram slots -----------------------------------------------------------------------------------
+
+class TelegramSlots:
+    """One slot per cell in a shared memory block (a memfd the server process maps too): the gateway writes
+    the newest telegram of a cell into its slot, the server process reads the slots when it looks.
+
+    A slot is a seqlock: the sequence is odd while the writer copies, and the payload carries its CRC-32, so
+    a reader that raced the writer (on any CPU, whatever its memory order) sees a torn payload as such and
+    takes it at its next look. One writer (the frame loop), one reader (the server process)."""
+
+    def __init__(self, cells: int, fd: int | None = None) -> None:
+        self.cells = max(1, cells)
+        self.size = self.cells * SLOT_SIZE
+        self.fd = fd if fd is not None else os.memfd_create("thermal-gateway-opcua-slots", os.MFD_CLOEXEC)
+        if fd is None:
+            os.ftruncate(self.fd, self.size)
+        self.map = mmap.mmap(self.fd, self.size)
+        self._seq = [0] * self.cells
+        self._seen = [0] * self.cells
+
+    def write(self, cell: int, payload: bytes) -> bool:
+        """Put `payload` into the slot of `cell` (False: no such slot or too long; nothing written)."""
+        if not 0 <= cell < self.cells or len(payload) > SLOT_SIZE - SLOT_HEADER.size:
+            return False
+        off, m = cell * SLOT_SIZE, self.map
+        seq = self._seq[cell] + 1
+        SLOT_HEADER.pack_into(m, off, seq, 0, 0)  # odd: being written
+        m[off + SLOT_HEADER.size:off + SLOT_HEADER.size + len(payload)] = payload
+        SLOT_HEADER.pack_into(m, off, seq, len(payload), zlib.crc32(payload))
+        SLOT_HEADER.pack_into(m, off, seq + 1, len(payload), zlib.crc32(payload))
+        self._seq[cell] = seq + 1
+        return True
+
+    def read(self, cell: int) -> bytes | None:
+        """The payload of `cell`'s slot when it is new since the last read and whole, else None."""
+        off, m = cell * SLOT_SIZE, self.map
+        seq, length, crc = SLOT_HEADER.unpack_from(m, off)
+        if seq == self._seen[cell] or seq & 1 or length > SLOT_SIZE - SLOT_HEADER.size:
+            return None
+        payload = m[off + SLOT_HEADER.size:off + SLOT_HEADER.size + length]
+        if SLOT_HEADER.unpack_from(m, off)[0] != seq or zlib.crc32(payload) != crc:
+            return None  # the writer was at it: the next look takes it
+        self._seen[cell] = seq
+        return payload
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.map.close()
+        with contextlib.suppress(OSError):
+            os.close(self.fd)
+
+
 # --- the publisher ----------------------------------------------------------------------------------------
 
 @dataclass(frozen=True, slots=True)
@@ -319,7 +378,8 @@ class OpcuaStats(PublisherStats):
     """Counters of the OPC UA publisher (this process) and of its server process (reported once a second)."""
 
     telegrams: int = 0  # telegrams published to us
-    telegrams_skipped: int = 0  # coalesced: a newer one came before it was sent (at most one per frame is sent)
+    telegrams_skipped: int = 0  # never seen by the server process: a newer one of its cell came first
+    telegrams_read: int = 0  # server process: telegrams it took from the slots
     events: int = 0  # event-log entries forwarded
     method_calls: int = 0
     methods_refused: int = 0
@@ -351,13 +411,12 @@ class OpcuaPublisher:
         self._writer: asyncio.StreamWriter | None = None  # to the server process, written on the loop only
         self._reader_writer: asyncio.StreamWriter | None = None
         self._reader_task: asyncio.Task[None] | None = None
-        self._latest: dict[int, Telegram] = {}  # per cell (Telegram.cell): the newest not yet written
-        self._flush_scheduled = False
+        self._slots: TelegramSlots | None = None
         self._health_timer: asyncio.TimerHandle | None = None
         self._running = False
         self._child_stats: dict[str, int] = {}
-        self._counts = dict.fromkeys(("telegrams", "telegrams_skipped", "events", "method_calls",
-                                      "methods_refused", "messages_dropped"), 0)
+        self._counts = dict.fromkeys(("telegrams", "events", "method_calls", "methods_refused",
+                                      "messages_dropped"), 0)
         self.port = 0  # the port listened on, once started
 
     @classmethod
@@ -372,10 +431,12 @@ class OpcuaPublisher:
         self._loop_thread = threading.get_ident()
         to_child, child_in = socket.socketpair()  # gateway -> server: written on the frame loop, non-blocking
         from_child, child_out = socket.socketpair()  # server -> gateway: read on the frame loop
-        fds = (child_in.fileno(), child_out.fileno())
+        self._slots = TelegramSlots(len(self.layout.cells))
+        fds = (child_in.fileno(), child_out.fileno(), self._slots.fd)
         try:
             self._proc = subprocess.Popen([sys.executable, "-m", "gateway.fieldbus.opcua", "serve", *map(str, fds)],
                                           pass_fds=fds, stdin=subprocess.DEVNULL, start_new_session=True)
+            # (pass_fds makes the memfd inheritable in the child only; ours stays close-on-exec)
         finally:
             child_in.close()
             child_out.close()
@@ -401,18 +462,13 @@ class OpcuaPublisher:
                  self.config.host, self.port, ", ".join(policies(self.config)), self._proc.pid)
 
     def publish(self, telegram: Telegram) -> None:
-        """Keep the newest telegram of its cell; it is encoded and written FLUSH_DELAY_S later (the newest of
-        each cell in that span only). O(1) here."""
-        if not self._running:
+        """Write the telegram into its cell's slot (the server process takes it within POLL_S): a short
+        text line and a memcpy, no system call, nothing woken."""
+        slots = self._slots
+        if not self._running or slots is None:
             return
         self._counts["telegrams"] += 1
-        latest = self._latest
-        if telegram.cell in latest:
-            self._counts["telegrams_skipped"] += 1  # two within FLUSH_DELAY_S (a watchdog STOP and a frame)
-        latest[telegram.cell] = telegram
-        if not self._flush_scheduled and self._loop is not None:
-            self._flush_scheduled = True
-            self._loop.call_later(FLUSH_DELAY_S, self._flush)
+        slots.write(telegram.cell, _telegram_line(telegram))
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile  # zone names of the active set follow with the next telegram
@@ -429,8 +485,7 @@ class OpcuaPublisher:
         if self._health_timer is not None:
             self._health_timer.cancel()
             self._health_timer = None
-        self._flush()  # the final STOP
-        self._send({"stop": True})
+        self._send({"stop": True})  # the server process takes the final STOP from its slot, then stops
         writer = self._writer
         if writer is not None:
             with contextlib.suppress(Exception):
@@ -453,27 +508,16 @@ class OpcuaPublisher:
                 with contextlib.suppress(Exception):
                     closable.close()
         self._reader_writer = self._writer = None
+        if self._slots is not None:
+            self._slots.close()
+            self._slots = None
 
     def stats(self) -> OpcuaStats:
-        return OpcuaStats(**self._counts, **self._child_stats)
+        read = self._child_stats.get("telegrams_read", 0)
+        return OpcuaStats(**self._counts, **self._child_stats,
+                          telegrams_skipped=max(0, self._counts["telegrams"] - read) if read else 0)
 
     # -- the socket to the server process (frame loop only) --
-    def _flush(self) -> None:
-        """Write the newest telegram of each cell (one per cell and FLUSH_DELAY_S at most); a server process
-        that does not read keeps only the newest (counted as skipped), never a growing backlog."""
-        self._flush_scheduled = False
-        if not self._latest:
-            return
-        writer = self._writer
-        if writer is None or writer.transport.is_closing():
-            self._latest.clear()
-            return
-        if writer.transport.get_write_buffer_size() > MAX_BUFFERED:
-            return  # kept: the next publish (or stop) tries again
-        lines = b"".join(_telegram_line(t) for t in self._latest.values())
-        self._latest.clear()
-        writer.write(lines)
-
     def _send_health(self) -> None:
         """Every camera's stream health to the server process (a frame-loop timer, once a second: the
         cameras' objects; nothing per telegram)."""
@@ -581,7 +625,7 @@ class OpcuaPublisher:
         return ua.StatusCodes.BadMethodInvalid, f"unknown method {name}"
 
 
-_CHILD_STATS = ("value_writes", "events_sent", "methods_bad_arguments", "user_refusals", "certificates_refused")
+_CHILD_STATS = ("telegrams_read", "value_writes", "events_sent", "methods_bad_arguments", "user_refusals", "certificates_refused")
 
 
 def _profile_data(profile: Profile) -> dict[str, Any]:
@@ -603,7 +647,7 @@ def _telegram_line(t: Telegram) -> bytes:
     return (_TELEGRAM_LINE % (t.cell, t.state, t.zone_clear_bits, t.fault_bits, t.counter, t.people, t.flags,
                               t.frame_age_ms, t.processing_us, t.profile_crc, t.teach_crc, t.active_zone_set, t.t,
                               ",".join(map(str, t.zone_people)) or "-",
-                              t.reason.encode("unicode_escape").decode("ascii"))).encode("ascii")
+                              t.reason[:MAX_REASON].encode("unicode_escape").decode("ascii"))).encode("ascii")
 
 
 def _telegram_from(line: bytes) -> Telegram:
@@ -620,7 +664,7 @@ class ServerProcess:
     """The child side: the asyncua server, fed with telegrams, events and profiles over the socket; method
     calls go back to the gateway process and wait for its answer."""
 
-    def __init__(self, profile: Profile) -> None:
+    def __init__(self, profile: Profile, slots: TelegramSlots | None = None) -> None:
         self.profile = profile
         self.config = profile.opcua
         self.ident = plant.identity(profile)
@@ -628,12 +672,12 @@ class ServerProcess:
         self.latest: dict[int, Telegram] = {}  # per cell, not yet written
         self.cameras: tuple[plant.CameraStatus, ...] | None = None  # stream health, not yet written
         self.events: deque[dict] = deque(maxlen=10_000)
-        self.kick = asyncio.Event()
         self.stopping = False
         self.pending: dict[int, asyncio.Future] = {}
         self.next_id = 1
         self.writer: asyncio.StreamWriter | None = None
-        self.stats = {key: 0 for key in ("value_writes", "events_sent", "methods_bad_arguments")}
+        self.stats = {key: 0 for key in ("telegrams_read", "value_writes", "events_sent", "methods_bad_arguments")}
+        self.slots = slots
         self.users: _Users | None = None
         self.validator: _Validator | None = None
 
@@ -671,12 +715,14 @@ class ServerProcess:
         next_stats = 0.0
         shown: dict[int, tuple[object, ...]] = {}  # per cell: what the last full write showed, but counter/age
         try:
-            while not self.stopping:
-                try:
-                    await asyncio.wait_for(self.kick.wait(), 1.0)
-                except TimeoutError:
-                    pass
-                self.kick.clear()
+            while True:
+                stopping = self.stopping  # (read first: the final STOP is in its slot before `stop` came)
+                if self.slots is not None:
+                    for index in range(min(self.slots.cells, len(self.layout.cells))):
+                        payload = self.slots.read(index)
+                        if payload is not None:
+                            self.latest[index] = _telegram_from(payload)
+                            self.stats["telegrams_read"] += 1
                 latest, self.latest = self.latest, {}
                 for index, t in latest.items():
                     cell = self.layout.cell(index)
@@ -693,10 +739,13 @@ class ServerProcess:
                     await write(model.camera_values(status))
                 while self.events:
                     await self._emit(generator, self.events.popleft())
-                if time.monotonic() >= next_stats:
+                if time.monotonic() >= next_stats or stopping:
                     next_stats = time.monotonic() + 1.0
                     self.send({"stats": {**self.stats, "user_refusals": self.users.failures if self.users else 0,
                                          "certificates_refused": self.validator.refused if self.validator else 0}})
+                if stopping:
+                    break
+                await asyncio.sleep(POLL_S)  # (not woken by the gateway: it writes the slots and goes on)
         finally:
             feeder.cancel()
             await server.stop()
@@ -709,13 +758,7 @@ class ServerProcess:
                 line = b""
             if not line:  # the gateway went away: stop serving
                 self.stopping = True
-                self.kick.set()
                 return
-            if line.startswith(b"t "):
-                t = _telegram_from(line)
-                self.latest[t.cell] = t
-                self.kick.set()
-                continue
             msg = json.loads(line)
             if "h" in msg:
                 names = {c.name for c in self.layout.cameras}
@@ -727,7 +770,6 @@ class ServerProcess:
                 fut = self.pending.pop(int(msg["r"]), None)
                 if fut is not None and not fut.done():
                     fut.set_result((int(msg["status"]), str(msg["reason"])))
-                continue
             elif "profile" in msg:
                 self.profile = Profile.model_validate(msg["profile"])
                 fresh = plant.layout(self.profile)
@@ -736,7 +778,6 @@ class ServerProcess:
                     self.layout = fresh  # zone names and roles follow; new cells/cameras need a restart
             elif "stop" in msg:
                 self.stopping = True
-            self.kick.set()
 
     async def _build(self):
         cfg = self.config
@@ -827,8 +868,9 @@ class ServerProcess:
             return ua.StatusCodes.BadTimeout, "the gateway did not answer"
 
 
-async def serve_child(fd_in: int, fd_out: int) -> None:
-    """`python -m gateway.fieldbus.opcua serve FD_IN FD_OUT`: the server process (started by OpcuaPublisher)."""
+async def serve_child(fd_in: int, fd_out: int, fd_slots: int) -> None:
+    """`python -m gateway.fieldbus.opcua serve FD_IN FD_OUT FD_SLOTS`: the server process (started by
+    OpcuaPublisher; FD_SLOTS is the shared block of TelegramSlots)."""
     # keep all four: a StreamWriter that is garbage-collected closes its socket
     reader, in_writer = await asyncio.open_unix_connection(sock=socket.socket(fileno=fd_in), limit=LINE_LIMIT)
     out_reader, writer = await asyncio.open_unix_connection(sock=socket.socket(fileno=fd_out), limit=LINE_LIMIT)
@@ -839,7 +881,11 @@ async def serve_child(fd_in: int, fd_out: int) -> None:
     logging.basicConfig(level=getattr(logging, profile.logging.level),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     logging.getLogger("asyncua").setLevel(logging.WARNING)  # it logs every node and request at INFO
-    await ServerProcess(profile).run(reader, writer)
+    slots = TelegramSlots(os.fstat(fd_slots).st_size // SLOT_SIZE, fd=fd_slots)
+    try:
+        await ServerProcess(profile, slots).run(reader, writer)
+    finally:
+        slots.close()
     with contextlib.suppress(Exception):
         await writer.drain()
         writer.close()
@@ -864,6 +910,7 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("serve", help="(internal) the server process OpcuaPublisher starts")
     p.add_argument("fd_in", type=int)
     p.add_argument("fd_out", type=int)
+    p.add_argument("fd_slots", type=int)
     args = parser.parse_args(argv)
     if args.cmd == "serve":
         with contextlib.suppress(OSError):  # information only: the frame loop's process comes first
@@ -873,7 +920,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         with contextlib.suppress(KeyboardInterrupt):
-            asyncio.run(serve_child(args.fd_in, args.fd_out))
+            asyncio.run(serve_child(args.fd_in, args.fd_out, args.fd_slots))
         return 0
     if args.cmd == "hash-password":
         if sys.stdin.isatty():

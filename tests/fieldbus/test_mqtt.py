@@ -355,3 +355,30 @@ def test_a_one_camera_profile_keeps_its_cell1_and_camera1_names(tmp_path: Path) 
         assert [c.name for c in lay.cells] == ["cell1"] and [c.name for c in lay.cameras] == ["camera1"]
     lay = plant.layout(load_profile(ROOT / "profiles" / "paper-quadrants.yaml"))
     assert lay.cells[0].zone_names[0][:4] == ("q0", "q1", "q2", "q3")  # a preset's zones, in bit order
+
+
+def test_a_real_gateway_of_two_cameras_and_two_cells(broker: Broker, tmp_path: Path) -> None:
+    """`thermal-gateway run` with profiles/demo-two-cameras.yaml: a retained state per cell, a health topic
+    per camera (from the runtime's camera_health()), events naming their cell."""
+    (tmp_path / "mqtt.pw").write_text(PASSWORD)
+    cmd = [sys.executable, "-m", "gateway", "run", "--profile", str(ROOT / "profiles" / "demo-two-cameras.yaml"),
+           f"--set=modbus.port={free_port()}", "--set=web.enabled=false", "--set=canopen.enabled=false",
+           f"--set=logging.event_log={tmp_path / 'events.jsonl'}", f"--set=data_dir={tmp_path}",
+           "--set=mqtt.enabled=true", f"--set=mqtt.port={broker.port}", "--set=mqtt.gateway_id=gw-two",
+           f"--set=mqtt.username={USER}", f"--set=mqtt.password_file={tmp_path / 'mqtt.pw'}"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    sub = Sub(broker, "thermal-gateway/gw-two/#", tls=False)
+    try:
+        for cell in ("robot-cell", "loading"):
+            body = json.loads(sub.wait(lambda m, c=cell: m[0].endswith(f"/cells/{c}/state"), timeout=30)[-1][1])
+            assert body["cell"] == cell and body["state"] in ("STOP", "SLOW", "RUN")
+        left = json.loads(sub.wait(lambda m: m[0].endswith("/cameras/left/health"), timeout=10)[-1][1])
+        assert left["cells"] == ["robot-cell", "loading"] and left["health"] in ("ok", "ffc", "fault")
+        sub.wait(lambda m: m[0].endswith("/cameras/right/health"), timeout=10)
+        events = [json.loads(m[1]) for m in sub.wait(lambda m: m[0].endswith("/events"), timeout=10)]
+        assert {e["cell"] for e in events} <= {"robot-cell", "loading"}
+        assert not any(m[0].endswith("/cells/cell1/state") for m in sub.messages)
+    finally:
+        sub.close()
+        proc.terminate()
+        proc.wait(15)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import shutil
 import socket
 import subprocess
@@ -266,8 +267,8 @@ class _NoView:
 
 def test_publisher_protocol_and_one_write_for_telegrams_in_quick_succession(tmp_path: Path) -> None:
     """from_context, typed stats (field names = the former stats keys), linger only while serving; telegrams
-    published within FLUSH_DELAY_S reach the server process as one write (the newest), the rest count
-    as skipped; the server process writes the values and reports its counters."""
+    of one cell published before the server process looked at their slot reach it as one (the newest), the
+    rest count as skipped; the server process writes the values and reports its counters."""
     from dataclasses import fields
 
     from gateway.events import EventLog
@@ -290,7 +291,7 @@ def test_publisher_protocol_and_one_write_for_telegrams_in_quick_succession(tmp_
             await asyncio.sleep(0.05)
             pub.publish(Telegram(counter=3))
             deadline = time.monotonic() + 10
-            while pub.stats().value_writes == 0 and time.monotonic() < deadline:
+            while pub.stats().telegrams_read < 2 and time.monotonic() < deadline:
                 await asyncio.sleep(0.05)
             return pub.stats()
         finally:
@@ -298,9 +299,10 @@ def test_publisher_protocol_and_one_write_for_telegrams_in_quick_succession(tmp_
 
     stats = asyncio.run(run())
     assert isinstance(stats, PublisherStats)
-    assert stats.telegrams == 4 and stats.telegrams_skipped == 2 and stats.value_writes > 0
+    assert stats.telegrams == 4 and stats.telegrams_read == 2 and stats.telegrams_skipped == 2
+    assert stats.value_writes > 0
     assert {f.name for f in fields(OpcuaStats)} == {
-        "telegrams", "telegrams_skipped", "events", "method_calls", "methods_refused", "messages_dropped",
+        "telegrams", "telegrams_skipped", "telegrams_read", "events", "method_calls", "methods_refused", "messages_dropped",
         "value_writes", "events_sent", "methods_bad_arguments", "user_refusals", "certificates_refused"}
 
 
@@ -374,8 +376,71 @@ def test_two_cells_and_two_cameras_each_their_own_object_and_methods(tmp_path: P
     assert calls["press.Reset"] == {"call": "Good", "status": "BadInvalidState",
                                     "reason": "restart is auto: no reset is needed"}
     assert calls["weld.SelectZoneSet1"]["status"] == "BadOutOfRange"  # weld has one zone set
+    assert calls["north.StartTeachIn"]["status"] == "Good"
     assert calls["south.StartTeachIn"]["reason"] == "detector 'motion' has no teach-in"
     assert calls["press.RequestFfc"]["status"] == calls["south.RequestFfc"]["status"] == "Good"
     weld, press = commands.cells[1].inbox.take(), commands.cells[0].inbox.take()
     assert weld.reset and weld.zone_set == 1 and not press.reset and press.ffc_request
-    assert commands.cameras["south"].inbox.take().ffc_request and not commands.cameras["north"].inbox.take().ffc_request
+    south, north = commands.cameras["south"].inbox.take(), commands.cameras["north"].inbox.take()
+    assert south.ffc_request and south.teach is None and north.teach == "start"
+
+
+def test_telegram_slots_hand_over_the_newest_telegram_of_each_cell_whole() -> None:
+    """The shared block between the frame loop and the server process: the newest telegram per cell, each
+    read once, a torn or half-written slot never taken, a telegram too long for a slot refused."""
+    from gateway.fieldbus.opcua import SLOT_HEADER, TelegramSlots, _telegram_from, _telegram_line
+    from gateway.telegram import SafetyState, Telegram
+
+    writer = TelegramSlots(2)
+    reader = TelegramSlots(2, fd=os.dup(writer.fd))
+    try:
+        assert reader.read(0) is None and reader.read(1) is None
+        first = Telegram(cell=1, state=SafetyState.RUN, counter=1, zone_people=(0, 2), reason="zone 'a' ü\nb")
+        assert writer.write(1, _telegram_line(first)) and writer.write(1, _telegram_line(Telegram(cell=1, counter=2)))
+        assert reader.read(0) is None and _telegram_from(reader.read(1)).counter == 2
+        assert reader.read(1) is None  # taken once
+        assert writer.write(0, _telegram_line(first)) and _telegram_from(reader.read(0)) == first
+        writer.write(0, _telegram_line(Telegram(counter=3)))
+        seq, length, crc = SLOT_HEADER.unpack_from(writer.map, 0)
+        SLOT_HEADER.pack_into(writer.map, 0, seq + 1, length, crc)  # a writer caught mid-copy: odd sequence
+        assert reader.read(0) is None
+        SLOT_HEADER.pack_into(writer.map, 0, seq + 2, length, crc ^ 1)  # a torn payload: its CRC fails
+        assert reader.read(0) is None
+        assert not writer.write(2, b"x") and not writer.write(0, b"x" * 5000)
+        assert _telegram_from(_telegram_line(Telegram(reason="r" * 1000))).reason == "r" * 200
+    finally:
+        reader.close()
+        writer.close()
+
+
+def test_a_real_gateway_of_two_cameras_and_two_cells(tmp_path: Path) -> None:
+    """`thermal-gateway run` with profiles/demo-two-cameras.yaml: an object per cell and camera of that
+    profile, the cells' values from their own telegrams, methods answered by each cell's own refusals."""
+    port = free_port()
+    profile = yaml.safe_load((ROOT / "profiles" / "demo-two-cameras.yaml").read_text())
+    profile["modbus"]["port"] = free_port()
+    profile["canopen"] = {"enabled": False}
+    profile["web"] = {"enabled": False}
+    profile["data_dir"] = str(tmp_path)
+    profile["logging"] = {"event_log": str(tmp_path / "events.jsonl")}
+    profile["opcua"] = {"enabled": True, "port": port, "security": ["None"],
+                        "users": [{"name": USER, "password_hash": hash_password(PASSWORD)}]}
+    path = tmp_path / "profile.yaml"
+    path.write_text(yaml.safe_dump(profile))
+    proc = subprocess.Popen([sys.executable, "-m", "gateway", "run", "--profile", str(path)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait_port(port, proc)
+        r = _client(f"opc.tcp://127.0.0.1:{port}/thermal-gateway/", "cells", USER, PASSWORD)
+    finally:
+        proc.terminate()
+        proc.wait(15)
+    assert set(r["cells"]) == {"robot-cell", "loading"} and set(r["cameras"]) == {"left", "right"}
+    assert all(c["StateName"] in ("STOP", "SLOW", "RUN") for c in r["cells"].values())
+    assert r["cells"]["loading"]["zone0"] == "station" and r["cells"]["robot-cell"]["zone0"] == "robot"
+    assert r["cameras"]["right"]["Cells"] == ["robot-cell"] and set(r["cameras"]["left"]["Cells"]) == {
+        "robot-cell", "loading"}
+    assert r["cameras"]["left"]["Health"] in ("ok", "ffc", "fault") and r["cameras"]["left"]["Frames"] > 0
+    assert r["calls"]["loading.Reset"] == {"call": "Good", "status": "BadInvalidState",
+                                           "reason": "restart is auto: no reset is needed"}
+    assert r["calls"]["loading.RequestFfc"]["status"] == r["calls"]["right.RequestFfc"]["status"] == "Good"
