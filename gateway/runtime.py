@@ -560,7 +560,9 @@ class Gateway:
     def _process(self, cam: Camera, frame: Frame) -> None:
         now = self.now(frame)
         if not self.realtime:
-            self._virtual_t = frame.t
+            if not self.single and self._virtual_t is not None and now < self._virtual_t:
+                now = self._virtual_t  # a late frame (its camera had failed): the virtual clock never goes back
+            self._virtual_t = now
         cam.failing = False
         telegrams = self.cell_pipeline.process(cam.name, frame,
                                                self._cell_commands(self.cell_pipeline.cells_of_camera(cam.name)),

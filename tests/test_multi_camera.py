@@ -399,3 +399,32 @@ def test_the_two_camera_demo_replayed_on_virtual_time_stops_the_robot_cell_while
     loading = [s for s in recorder.of(1) if first + 12.0 <= s.t < first + 16.0]
     assert loading and all(s.state == SafetyState.RUN for s in loading)
     assert gw.snapshot().stats.dropped == 0 and [h.frames for h in gw.camera_health()] == [191, 191]
+
+
+class Absent(Wrapped):
+    """A live camera that is not there: every open fails (the gateway keeps looking for it)."""
+
+    def __init__(self, inner: FrameSource) -> None:
+        super().__init__(inner)
+        self.attempts = 0
+
+    def open(self) -> None:
+        self.attempts += 1
+        raise SourceError("no PureThermal board with serial 'left' found")
+
+
+def test_a_camera_absent_at_start_stops_its_cell_and_delays_no_other(tmp_path: Path) -> None:
+    profile = two_camera_profile(tmp_path, [cell("a", "left"), cell("b", "right")], speed=1.0)
+    left = Absent(built(profile, "left"))
+    recorder = Recorder()
+    gw = Gateway(profile, sources={"left": left, "right": built(profile, "right")}, publishers=[recorder],
+                 max_seconds=3.0)
+    run(gw)
+    assert left.attempts >= 2  # retried in its own thread
+    a, b = recorder.of(0), recorder.of(1)
+    assert a and all(s.state == SafetyState.STOP for s in a)
+    assert any(s.fault_bits & Fault.CAMERA_LOST for s in a)
+    assert not any(s.fault_bits & Fault.CAMERA_LOST for s in b)
+    assert any(s.state == SafetyState.RUN for s in b)  # the right camera's cell runs on its own
+    assert gw.camera_health()[0].frames == 0 and gw.camera_health()[1].frames > 10
+    assert gw.stats.source_errors >= 2 and gw.cameras[0].stats.source_errors == gw.stats.source_errors
