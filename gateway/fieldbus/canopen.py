@@ -113,10 +113,10 @@ class CanopenPublisher:
             if self.cfg.srdo and (high := [n.node_id for n in self.nodes if n.node_id > srdo.MAX_NODE_ID]):
                 log.warning("canopen: no SRDO from nodes %s: SRDO COB-IDs need a node-ID <= %d",
                             ", ".join(map(str, high)), srdo.MAX_NODE_ID)
-            stale = [n.cell.name for n in self.nodes if n.stored.lss]
-            if stale:
-                log.warning("canopen: LSS values stored for cells %s are ignored: with several cells the "
-                            "node-IDs are the profile's", ", ".join(stale))
+            single = stored_params.StoredParameters.load(data_dir)  # what a one-cell gateway stored here
+            if single.objects or single.lss:
+                log.warning("canopen: %s is not used with several cells (each node has its own file; the "
+                            "node-IDs are the profile's, LSS is not served)", single.path)
 
     # --- what the first node is (a one-cell gateway: the node) --------------------------------------
 

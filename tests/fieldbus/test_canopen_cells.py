@@ -352,15 +352,19 @@ def test_stop_sends_each_nodes_final_stop_and_shutdown(gw1):
     gw1.run(gw1.publisher.stop())  # (close() stops again: harmless)
 
 
-def test_stored_parameters_are_kept_per_cell(tmp_path, virtual_bus):
+def test_stored_parameters_are_kept_per_cell(tmp_path, virtual_bus, caplog):
     data = {**PROFILE, "data_dir": str(tmp_path), "canopen": {**PROFILE["canopen"], "store_parameters": True}}
+    # what this gateway stored when it had one cell: an LSS node-ID (not used with several cells)
+    assert stored_params.StoredParameters.load(tmp_path).save_lss(0x50, 3)
     gw = Cells(virtual_bus, data)
     try:
+        assert "canopen-stored.json is not used with several cells" in caplog.text
+        assert [n.node_id for n in gw.publisher.nodes] == [A, B]
         gw.wait_state(B, 0x7F)
         gw.nodes[B].sdo[0x1017].raw = 300
         gw.nodes[B].sdo[0x1010][1].raw = stored_params.SAVE_SIGNATURE
         assert (tmp_path / stored_params.file_name("loading")).exists()
-        assert not (tmp_path / stored_params.FILE_NAME).exists()
+        assert stored_params.StoredParameters.load(tmp_path).objects == {}  # the one-cell file untouched
         since = gw.nmt("RESET", 0)
         for node_id in (A, B):
             gw.recorder.wait(0x700 + node_id, lambda m: m.data[0] == 0x00, since=since)
