@@ -612,7 +612,9 @@ class Gateway:
             if self.realtime:
                 ready = [(f, cam) for cam in self.cameras if (f := cam.slot.take_frame()) is not None]
                 ready.sort(key=lambda pair: pair[0].t)
-                for frame, cam in ready:
+                for n, (frame, cam) in enumerate(ready):
+                    if n:  # between the frames of several cameras the servers answer (a PLC reads the cell
+                        await asyncio.sleep(0)  # just published) and the watchdog ticks: one frame at a time
                     self._process(cam, frame)
                 continue
             while not self._stop.is_set():
