@@ -459,12 +459,14 @@ class Gateway:
         for i, t in enumerate(self.last_telegrams):
             state = SafetyState(t.state).name if t else "STOP"
             faults = ",".join(fault_names(t.fault_bits)) if t and t.fault_bits else "-"
-            label = "" if self.single else f"{self.plans[i].name}: "
-            parts.append(f"{label}state={state} people={t.people if t else 0} faults={faults}")
-        reasons = [t.reason for t in self.last_telegrams if t and t.reason]
+            reason = t.reason if t and t.reason else "-"
+            cell = f"state={state} people={t.people if t else 0} faults={faults}"
+            parts.append((cell, reason) if self.single else (f"{self.plans[i].name}: {cell} reason={reason}", ""))
         dropped = sum(c.slot.dropped for c in self.cameras)
-        return (f"{' | '.join(parts)} fps={self.stats.fps():.1f} frames={self.stats.frames} dropped={dropped} "
-                f"reason={'; '.join(reasons) if reasons else '-'}")
+        loop = f"fps={self.stats.fps():.1f} frames={self.stats.frames} dropped={dropped}"
+        if self.single:
+            return f"{parts[0][0]} {loop} reason={parts[0][1]}"
+        return " | ".join([*(p for p, _ in parts), loop])
 
     def status(self) -> dict[str, Any]:
         """The current telegram and loop figures as plain data (/status), from `snapshot()`."""
@@ -735,7 +737,8 @@ class Gateway:
             # the frame and watchdog tasks have ended) for the grace before any connection closes.
             grace = self.shutdown_grace_s(started)
             if grace > 0 and started:
-                log.info("shutdown: serving the final STOP telegram for %.3f s before closing", grace)
+                log.info("shutdown: serving the final STOP telegram%s for %.3f s before closing",
+                         "" if self.single else " of every cell", grace)
                 try:
                     await asyncio.sleep(grace)
                 except asyncio.CancelledError:  # cancelled from outside: close now
