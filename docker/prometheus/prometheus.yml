@@ -22,7 +22,8 @@ scrape_configs:
       - targets: ["gateway-a:8080", "gateway-b:8080"]
         labels:
           line: demo
-    # for a fleet: a JSON/YAML list of {targets: [...], labels: {line: ..., cell: ...}}, re-read on change
+    # for a fleet: a JSON/YAML list of {targets: [...], labels: {line: ...}}, re-read on change (no `cell`
+    # or `camera` target label: /metrics labels its series by cell and camera itself)
     file_sd_configs:
       - files: ["targets/*.yml"]
         refresh_interval: 1m

@@ -9,10 +9,15 @@ tests:
         values: "1x12 0x24"
       - series: 'up{job="thermal-gateway", instance="gateway-b:8080"}'
         values: "1x36"
-      - series: 'thermal_gateway_fault_bits{job="thermal-gateway", instance="gateway-b:8080"}'
+      # gateway-b has two cells and two cameras (issue 15): one of each goes bad, the others stay fine
+      - series: 'thermal_gateway_cell_fault_bits{job="thermal-gateway", instance="gateway-b:8080", cell="weld"}'
         values: "0x6 512x90"
-      - series: 'thermal_gateway_fps{job="thermal-gateway", instance="gateway-b:8080"}'
+      - series: 'thermal_gateway_cell_fault_bits{job="thermal-gateway", instance="gateway-b:8080", cell="press"}'
+        values: "0x96"
+      - series: 'thermal_gateway_camera_fps{job="thermal-gateway", instance="gateway-b:8080", camera="south"}'
         values: "8.7x6 3x30"
+      - series: 'thermal_gateway_camera_fps{job="thermal-gateway", instance="gateway-b:8080", camera="north"}'
+        values: "8.7x36"
     alert_rule_test:
       - eval_time: 20s
         alertname: ThermalGatewayDown
@@ -27,9 +32,9 @@ tests:
       - eval_time: 2m
         alertname: ThermalGatewayFrameRateLow
         exp_alerts:
-          - exp_labels: {severity: warning, job: thermal-gateway, instance: "gateway-b:8080"}
+          - exp_labels: {severity: warning, job: thermal-gateway, instance: "gateway-b:8080", camera: south}
             exp_annotations:
-              summary: "gateway-b:8080 processes 3.0 frames/s (Lepton: 8.7)"
+              summary: "camera south of gateway-b:8080 delivers 3.0 frames/s (Lepton: 8.7)"
               description: "A slow camera stream or a busy CPU; the safety timing (frame_timeout_s) may trip next."
       - eval_time: 4m
         alertname: ThermalGatewayCellInFault
@@ -37,7 +42,7 @@ tests:
       - eval_time: 7m
         alertname: ThermalGatewayCellInFault
         exp_alerts:
-          - exp_labels: {severity: warning, job: thermal-gateway, instance: "gateway-b:8080"}
+          - exp_labels: {severity: warning, job: thermal-gateway, instance: "gateway-b:8080", cell: weld}
             exp_annotations:
-              summary: "cell of gateway-b:8080 in fault for more than 5 minutes (fault bits 512)"
-              description: "The cell is held in STOP by a fault; see thermal_gateway_fault_active for its name."
+              summary: "cell weld of gateway-b:8080 in fault for more than 5 minutes (fault bits 512)"
+              description: "The cell is held in STOP by a fault; its names are in /status and the cell's MQTT state."

@@ -8,9 +8,11 @@ import re
 import subprocess
 from pathlib import Path
 
+import pytest
 import yaml
 
-from gateway.profile import Profile
+from gateway.cells import layout_of
+from gateway.profile import load_profile
 from gateway.runtime import Gateway
 from gateway.web.metrics import Metrics
 from tests.conftest import ROOT, require_tool
@@ -46,12 +48,19 @@ def test_promtool_check_config(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stdout + done.stderr
 
 
-def test_every_metric_in_the_rules_exists_in_metrics(tmp_path: Path) -> None:
-    profile = Profile(data_dir=str(tmp_path), web={"enabled": False}, logging={"event_log": ""},
-                      mqtt={"enabled": True, "port": 1})  # the MQTT publisher's figures too (not started)
+@pytest.mark.parametrize("name", ["demo.yaml", "demo-two-cameras.yaml"])
+def test_every_metric_in_the_rules_exists_in_metrics(tmp_path: Path, name: str) -> None:
+    """In a gateway of today and in one of two cameras and two cells (issue 15: the rules use the series
+    labelled by cell and camera, so that every cell and camera is alerted on)."""
+    profile = load_profile(ROOT / "profiles" / name, overrides=[
+        f"data_dir={tmp_path}", "web.enabled=false", "logging.event_log=", "canopen.enabled=false",
+        "mqtt.enabled=true", "mqtt.port=1"])  # the MQTT publisher's figures too (not started)
     gateway = Gateway(profile, enable={"web": False})
     text = Metrics(gateway, gateway.events).render().decode()
     served = {line.split("{")[0].split()[0] for line in text.splitlines() if line and not line.startswith("#")}
+    cells = {line.split('cell="')[1].split('"')[0] for line in text.splitlines()
+             if line.startswith("thermal_gateway_cell_fault_bits{")}
+    assert len(cells) == len(layout_of(profile).cells)  # one series per cell for the CellInFault alert
     used = set()
     for path in RULES:
         for group in yaml.safe_load(path.read_text())["groups"]:
