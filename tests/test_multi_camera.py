@@ -188,20 +188,22 @@ def first_run(seen: list[Seen]) -> float:
 
 def test_a_gap_in_one_cameras_frames_stops_exactly_its_cell_within_its_frame_timeout_and_one_frame(
         tmp_path: Path) -> None:
-    profile = two_camera_profile(tmp_path, [cell("a", "left"), cell("b", "right")])
+    # a: the left camera alone, b: the right one alone, shared: a zone seen by both (not redundant)
+    profile = two_camera_profile(tmp_path, [cell("a", "left"), cell("b", "right"), cell("shared", "left", "right")])
     left = Gap(built(profile, "left"), 6.0, 8.0)
     recorder = Recorder()
     gw = Gateway(profile, sources={"left": left, "right": built(profile, "right")}, publishers=[recorder])
     assert not gw.realtime
     run(gw)
     a, b = recorder.of(0), recorder.of(1)
-    assert first_run(a) < left.t0 + 6.0 and first_run(b) < left.t0 + 6.0  # both were running before the gap
-    before_gap = max(t for t in left.delivered if t < left.t0 + 6.0)
-    stops = [s for s in a if s.fault_bits & Fault.NO_FRAME]
-    assert stops and all(s.state == SafetyState.STOP for s in stops)
-    # virtual time: STOP once the frame timeout passed, on the next frame of any camera (the other's)
-    assert before_gap + TIMEOUT_S < stops[0].t <= before_gap + TIMEOUT_S + 1 / FPS + 1e-6
-    assert any(s.state == SafetyState.RUN and s.t > left.t0 + 8.0 for s in a)  # back after the gap
+    for covered in (a, recorder.of(2)):  # the cells the left camera covers
+        assert first_run(covered) < left.t0 + 6.0 and first_run(b) < left.t0 + 6.0  # running before the gap
+        before_gap = max(t for t in left.delivered if t < left.t0 + 6.0)
+        stops = [s for s in covered if s.fault_bits & Fault.NO_FRAME]
+        assert stops and all(s.state == SafetyState.STOP for s in stops)
+        # virtual time: STOP once the frame timeout passed, on the next frame of any camera (the other's)
+        assert before_gap + TIMEOUT_S < stops[0].t <= before_gap + TIMEOUT_S + 1 / FPS + 1e-6
+        assert any(s.state == SafetyState.RUN and s.t > left.t0 + 8.0 for s in covered)  # back after the gap
     # (until the first camera's recording ends: then the cells of that camera STOP, CAMERA_LOST)
     running_b = [s for s in b if first_run(b) <= s.t < left.t0 + 11.0]
     assert all(s.state == SafetyState.RUN and not s.fault_bits for s in running_b)  # b never noticed
