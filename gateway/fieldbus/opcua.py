@@ -65,7 +65,7 @@ from gateway.fieldbus import opcua_model as model
 from gateway.fieldbus import plant
 from gateway.profile import OpcuaConfig, Profile, is_loopback
 from gateway.publisher import PublisherContext
-from gateway.telegram import SafetyState, Telegram
+from gateway.telegram import MAX_ZONES, SafetyState, Telegram
 from gateway.view import GatewayCommands, GatewayView, PublisherStats
 
 log = logging.getLogger(__name__)
@@ -84,7 +84,7 @@ SERVER_NICE = 10  # the server process yields the CPU to the frame loop (and to 
 # 100 Hz), so a subscription still gets every change within one frame; and the server's work for a telegram
 # (about 1 ms of CPU) seldom starts in the very moment the PLC reads the same telegram over Modbus/CANopen.
 POLL_S = 0.004
-SLOT_SIZE = 4096  # bytes per cell in the shared block (a telegram line is ~150 bytes + its reason)
+SLOT_SIZE = 4096  # bytes per cell in the shared block (a telegram is 254 bytes + its reason)
 SLOT_HEADER = struct.Struct("<III")  # sequence (odd while written), payload length, CRC-32 of the payload
 MAX_REASON = 200  # characters of a telegram's reason that reach OPC UA (the slot is bounded)
 HEALTH_INTERVAL_S = 1.0  # the cameras' stream health reaches the server process this often (frame loop timer)
@@ -463,12 +463,12 @@ class OpcuaPublisher:
 
     def publish(self, telegram: Telegram) -> None:
         """Write the telegram into its cell's slot (the server process takes it within POLL_S): a short
-        text line and a memcpy, no system call, nothing woken."""
+        struct.pack and a memcpy, no system call, nothing woken."""
         slots = self._slots
         if not self._running or slots is None:
             return
         self._counts["telegrams"] += 1
-        slots.write(telegram.cell, _telegram_line(telegram))
+        slots.write(telegram.cell, _telegram_bytes(telegram))
 
     def apply_profile(self, profile: Profile) -> None:
         self.profile = profile  # zone names of the active set follow with the next telegram
@@ -638,26 +638,27 @@ def _line(message: dict[str, Any]) -> bytes:
     return json.dumps(message, default=str, separators=(",", ":")).encode("utf-8") + b"\n"
 
 
-# A telegram on the socket: one text line ("t", 12 integers, the time, the zone people, the reason escaped
-# to ASCII), no JSON: it is encoded on the frame loop, once per telegram
-_TELEGRAM_LINE = "t %d %d %d %d %d %d %d %d %d %d %d %d %r %s %s\n"
+# A telegram in its slot: fixed binary fields (struct, no JSON, no text formatting: it is encoded on the
+# frame loop, once per telegram), then the reason in UTF-8 (the slot's length says where it ends)
+_TELEGRAM = struct.Struct(f"<12qdB{MAX_ZONES}q")
 
 
-def _telegram_line(t: Telegram) -> bytes:
-    return (_TELEGRAM_LINE % (t.cell, t.state, t.zone_clear_bits, t.fault_bits, t.counter, t.people, t.flags,
-                              t.frame_age_ms, t.processing_us, t.profile_crc, t.teach_crc, t.active_zone_set, t.t,
-                              ",".join(map(str, t.zone_people)) or "-",
-                              t.reason[:MAX_REASON].encode("unicode_escape").decode("ascii"))).encode("ascii")
+def _telegram_bytes(t: Telegram) -> bytes:
+    people = t.zone_people[:MAX_ZONES]
+    return _TELEGRAM.pack(t.cell, t.state, t.zone_clear_bits, t.fault_bits, t.counter, t.people, t.flags,
+                          t.frame_age_ms, t.processing_us, t.profile_crc, t.teach_crc, t.active_zone_set, t.t,
+                          len(people), *people, *_NO_PEOPLE[len(people):]) + t.reason[:MAX_REASON].encode()
 
 
-def _telegram_from(line: bytes) -> Telegram:
-    f = line.rstrip(b"\n").split(b" ", 15)
-    i = [int(v) for v in f[1:13]]
-    people = tuple(int(z) for z in f[14].split(b",")) if f[14] != b"-" else ()
-    return Telegram(cell=i[0], state=SafetyState(i[1]), zone_clear_bits=i[2], fault_bits=i[3], counter=i[4],
-                    people=i[5], flags=i[6], frame_age_ms=i[7], processing_us=i[8], profile_crc=i[9],
-                    teach_crc=i[10], active_zone_set=i[11], t=float(f[13]), zone_people=people,
-                    reason=f[15].decode("unicode_escape") if len(f) > 15 else "")
+def _telegram_from(data: bytes) -> Telegram:
+    f = _TELEGRAM.unpack_from(data)
+    return Telegram(cell=f[0], state=SafetyState(f[1]), zone_clear_bits=f[2], fault_bits=f[3], counter=f[4],
+                    people=f[5], flags=f[6], frame_age_ms=f[7], processing_us=f[8], profile_crc=f[9],
+                    teach_crc=f[10], active_zone_set=f[11], t=f[12], zone_people=tuple(f[14:14 + f[13]]),
+                    reason=data[_TELEGRAM.size:].decode("utf-8", "replace"))
+
+
+_NO_PEOPLE = (0,) * MAX_ZONES
 
 
 class ServerProcess:

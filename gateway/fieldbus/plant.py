@@ -117,7 +117,7 @@ class PlantLayout:
 
 def _declares_cells(profile: Profile) -> bool:
     """Whether the profile lists `cameras:`/`cells:` (issue 15) rather than today's one-camera keys."""
-    return bool(getattr(profile, "cells", None)) or bool(getattr(profile, "cameras", None))
+    return bool(profile.cameras or profile.cells)
 
 
 def layout(profile: Profile) -> PlantLayout:

@@ -388,7 +388,7 @@ def test_two_cells_and_two_cameras_each_their_own_object_and_methods(tmp_path: P
 def test_telegram_slots_hand_over_the_newest_telegram_of_each_cell_whole() -> None:
     """The shared block between the frame loop and the server process: the newest telegram per cell, each
     read once, a torn or half-written slot never taken, a telegram too long for a slot refused."""
-    from gateway.fieldbus.opcua import SLOT_HEADER, TelegramSlots, _telegram_from, _telegram_line
+    from gateway.fieldbus.opcua import SLOT_HEADER, TelegramSlots, _telegram_bytes, _telegram_from
     from gateway.telegram import SafetyState, Telegram
 
     writer = TelegramSlots(2)
@@ -396,18 +396,18 @@ def test_telegram_slots_hand_over_the_newest_telegram_of_each_cell_whole() -> No
     try:
         assert reader.read(0) is None and reader.read(1) is None
         first = Telegram(cell=1, state=SafetyState.RUN, counter=1, zone_people=(0, 2), reason="zone 'a' ü\nb")
-        assert writer.write(1, _telegram_line(first)) and writer.write(1, _telegram_line(Telegram(cell=1, counter=2)))
+        assert writer.write(1, _telegram_bytes(first)) and writer.write(1, _telegram_bytes(Telegram(cell=1, counter=2)))
         assert reader.read(0) is None and _telegram_from(reader.read(1)).counter == 2
         assert reader.read(1) is None  # taken once
-        assert writer.write(0, _telegram_line(first)) and _telegram_from(reader.read(0)) == first
-        writer.write(0, _telegram_line(Telegram(counter=3)))
+        assert writer.write(0, _telegram_bytes(first)) and _telegram_from(reader.read(0)) == first
+        writer.write(0, _telegram_bytes(Telegram(counter=3)))
         seq, length, crc = SLOT_HEADER.unpack_from(writer.map, 0)
         SLOT_HEADER.pack_into(writer.map, 0, seq + 1, length, crc)  # a writer caught mid-copy: odd sequence
         assert reader.read(0) is None
         SLOT_HEADER.pack_into(writer.map, 0, seq + 2, length, crc ^ 1)  # a torn payload: its CRC fails
         assert reader.read(0) is None
         assert not writer.write(2, b"x") and not writer.write(0, b"x" * 5000)
-        assert _telegram_from(_telegram_line(Telegram(reason="r" * 1000))).reason == "r" * 200
+        assert _telegram_from(_telegram_bytes(Telegram(reason="r" * 1000))).reason == "r" * 200
     finally:
         reader.close()
         writer.close()
