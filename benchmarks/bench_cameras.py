@@ -3,8 +3,11 @@ scenario with its own seed each) and N cells (cell i watches camera i's zones) i
 
     python benchmarks/bench_cameras.py [--cameras 8] [--seconds 5] [--quick]
 
-1. Latency, the whole gateway in this process with its Modbus server on 127.0.0.1, polled by a pymodbus
-   client in another thread that reads the 28-register block of unit id 1..N round robin. Per cell: capture
+1. Latency, the whole gateway in this process with its Modbus server on 127.0.0.1, polled by a Modbus
+   client in another process (as a PLC is) that reads the 28-register block of unit id 1..N round robin. Each
+   camera's synthetic frames (its scenario, 10 s of it) are rendered before the run and served at 8.7 Hz with
+   fresh capture times (`Prerendered`): the renderer stands in for a camera and would otherwise spend CPU and
+   hold the GIL as no real camera's V4L2 read does. Per cell: capture
    (Frame.t, monotonic) -> its telegram published (the block readable from then on), and capture -> the first
    read of that telegram's counter by the client on the cell's unit id (the poll round is printed: it bounds
    the read figure's resolution); frames and dropped frames per camera. First every camera runs, then camera
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import dataclasses
 import json
 import logging
 import os
@@ -89,6 +93,48 @@ class Stallable:
             self.closed.wait(timeout)
             return None
         return self.inner.read(timeout)
+
+
+class Prerendered:
+    """A synthetic camera rendered ahead: `frames` frames of its scenario (virtual time) rendered at open(),
+    then served in a loop at its fps with fresh capture times, as a camera delivers them. The renderer is a
+    stand-in for the camera and costs the CPU (and the GIL) that a real camera's V4L2 read does not, so it runs
+    before the measurement; the frames, and so the detector's and the cells' work, are the synthetic ones."""
+
+    def __init__(self, inner: Any, frames: int) -> None:
+        self.inner, self.count = inner, frames
+        self.kind, self.fps, self.realtime = inner.kind, inner.fps, True
+        self.frames: list[Frame] = []
+        self.seq, self.start = 0, 0.0
+        self.closed = threading.Event()
+
+    def request_ffc(self) -> bool:
+        return False
+
+    def open(self) -> None:
+        if not self.frames:
+            self.inner.open()
+            while len(self.frames) < self.count:
+                frame = self.inner.read(1.0)
+                if frame is not None:
+                    self.frames.append(frame)
+            self.inner.close()
+        self.start = time.monotonic()
+
+    def close(self) -> None:
+        self.closed.set()
+
+    def read(self, timeout: float) -> Frame | None:
+        due = self.start + self.seq / self.fps
+        wait = due - time.monotonic()
+        if wait > timeout:
+            self.closed.wait(timeout)
+            return None
+        if wait > 0:
+            time.sleep(wait)
+        frame = self.frames[self.seq % len(self.frames)]
+        self.seq += 1
+        return dataclasses.replace(frame, seq=self.seq, t=time.monotonic())
 
 
 class LightCamera:
@@ -162,30 +208,35 @@ class Stamp(Observer):
         self.published_t[(cell, telegram.counter)] = now
 
 
-def poll_units(port: int, units: int, first_seen: dict[tuple[int, int], float], rounds: list[float],
-               stop: threading.Event) -> None:
-    """Reads the block of unit id 1..units round robin; the first time each (cell, counter) was read."""
-    from pymodbus.client import ModbusTcpClient
+def poll_child(port: int, units: int, seconds: float, out: str) -> None:
+    """Another process (as a PLC is): reads the block of unit id 1..units round robin for `seconds` and
+    writes, per (cell, counter), the first time it was read (CLOCK_MONOTONIC is one clock for every process
+    of the machine), and the poll rounds."""
+    from gateway.fieldbus.mbap import Probe
 
-    client = ModbusTcpClient("127.0.0.1", port=port, timeout=1)
-    while not client.connect() and not stop.is_set():
-        time.sleep(0.05)
+    deadline = time.monotonic() + seconds
+    client = None
+    while client is None and time.monotonic() < deadline:
+        try:
+            client = Probe("127.0.0.1", port, 1, timeout=1.0)
+        except OSError:
+            time.sleep(0.05)
+    first_seen: dict[str, float] = {}
+    rounds: list[float] = []
     errors = 0
-    while not stop.is_set():
+    while client is not None and time.monotonic() < deadline:
         start = time.monotonic()
         for unit in range(1, units + 1):
             try:
-                rr = client.read_input_registers(0, count=28, device_id=unit)
+                client.unit = unit
+                registers = client.read_registers(0, 28)
             except Exception:
                 errors += 1
-                if errors > 50:
-                    return
                 continue
-            if not rr.isError():
-                first_seen.setdefault((unit - 1, rr.registers[3]), time.monotonic())
+            first_seen.setdefault(f"{unit - 1} {registers[3]}", time.monotonic())
         rounds.append(time.monotonic() - start)
-        time.sleep(0.0005)
-    client.close()
+        time.sleep(0.0002)
+    Path(out).write_text(json.dumps({"first_seen": first_seen, "rounds": rounds, "errors": errors}))
 
 
 def latency_run(cameras: int, seconds: float, warmup: float, spread: bool) -> None:
@@ -202,13 +253,17 @@ def latency_run(cameras: int, seconds: float, warmup: float, spread: bool) -> No
     # frame waits for the others'); spread: camera i opens i/N of a frame period later (free-running cameras
     # at evenly spread phases; real ones drift through every phase, so "together" happens too)
     period = 1 / 8.7
-    sources = {f"cam{i}": Stallable(make_source(camera_profile(profile, f"cam{i}").source),
-                                    i * period / cameras if spread else 0.0) for i in range(cameras)}
+    virtual = load_profile(None, data=profile_data(cameras, port, tmp, speed=0.0))
+    rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source), frames=87)
+                for i in range(cameras)]
+    for camera in rendered:
+        camera.open()  # rendered now, before anything is measured
+    sources = {f"cam{i}": Stallable(rendered[i], i * period / cameras if spread else 0.0) for i in range(cameras)}
     stalling = sources["cam0"]
-    first_seen: dict[tuple[int, int], float] = {}
-    rounds: list[float] = []
-    stop = threading.Event()
     marks: dict[str, float] = {}
+    polled = Path(tmp) / "polled.json"
+    poller = subprocess.Popen([sys.executable, __file__, "--poll-child", str(port), "--cameras", str(cameras),
+                               "--seconds", str(warmup + 2 * seconds + 1.0), "--out", str(polled)], cwd=ROOT)
 
     async def main() -> Any:
         gw = Gateway(profile, sources=sources, max_seconds=warmup + 2 * seconds)
@@ -225,18 +280,18 @@ def latency_run(cameras: int, seconds: float, warmup: float, spread: bool) -> No
         marks["end"] = time.monotonic()
         return gw, stamp
 
-    poller = threading.Thread(target=poll_units, args=(port, cameras, first_seen, rounds, stop), daemon=True)
-    poller.start()
     gw, stamp = asyncio.run(main())
-    stop.set()
-    poller.join(2)
+    poller.wait(timeout=30)
+    result = json.loads(polled.read_text()) if polled.exists() else {"first_seen": {}, "rounds": [], "errors": -1}
+    first_seen = {(int(k.split()[0]), int(k.split()[1])): t for k, t in result["first_seen"].items()}
+    rounds = result["rounds"]
     health = gw.camera_health()
     dropped = sum(h.dropped for h in health)
     print(f"{cameras} cameras, {cameras} cells, frames {'at spread phases' if spread else 'together'}: "
           f"{gw.stats.frames} frames, {dropped} dropped, loop fps {gw.stats.fps():.1f}, processing p99 "
           f"{gw.stats.processing_p99_us():.0f} us per frame, late telegrams {gw.stats.late_telegrams}; Modbus "
           f"poll round over {cameras} unit ids: p50 {pct(rounds, 50):.2f} ms, p99 {pct(rounds, 99):.2f} ms "
-          "(the read figures' resolution)")
+          "(the read figures' resolution; the poller is another process, as a PLC is)")
 
     def phase(label: str, start: float, end: float, cells: range) -> None:
         print(f"  {label}")
@@ -386,7 +441,12 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="a smoke test: 2 cameras, short phases")
     parser.add_argument("--cost-child", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--simulator-child", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--poll-child", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.poll_child:
+        poll_child(args.poll_child, args.cameras, args.seconds, args.out)
+        return
     if args.cost_child:
         cost_child(args.cost_child, args.seconds, args.warmup)
         return

@@ -203,7 +203,7 @@ class CellPipeline:
             if i in self._cells_of[camera]:
                 out.append(self._step_cell(i, taken[i], now, t0))
             else:
-                self._pending[i] = taken[i]
+                self._keep(i, taken[i])
         return out
 
     def tick(self, cell_commands: Sequence[Commands | None], now: float,
@@ -230,7 +230,7 @@ class CellPipeline:
             if stale.intersection(cams):
                 out.append(self._step_cell(i, cmds, now, None))
             else:
-                self._pending[i] = cmds
+                self._keep(i, cmds)
         return out
 
     def source_fault(self, camera: str, bits: int, active: bool, now: float, message: str = "") -> list[Telegram]:
@@ -268,6 +268,11 @@ class CellPipeline:
         for name in dict.fromkeys(n for i in self._cells_of[camera] for n in self._cameras_of[i]):
             if name != camera:
                 self.cameras[name].tick(None, now)
+
+    def _keep(self, i: int, cmds: Commands) -> None:
+        """Cell i did not step: what it was asked waits for its next step (nothing asked: nothing waits, so
+        the next step merges nothing; a frame of 8 cameras x 8 cells is not 8 merges)."""
+        self._pending[i] = None if cmds is _NO_COMMANDS else cmds
 
     def _take(self, i: int, commands: Commands | None, now: float) -> Commands:
         """Cell i's commands: merged with what waited; a zone set is selected at once (the cameras' blanking
