@@ -141,8 +141,14 @@ def modbus_run(label: str, source: list[str], seconds: float, extra: list[str], 
             print(f"  {name}.publish() on the frame loop: p50 {np.percentile(a, 50):.1f} us  p99 "
                   f"{np.percentile(a, 99):.1f} us  max {a.max():.1f} us")
     if client_proc is not None:
-        stdout, _ = client_proc.communicate(timeout=seconds + 30)
-        data = json.loads(stdout.strip().splitlines()[-1])
+        try:
+            stdout, _ = client_proc.communicate(timeout=seconds + 30)
+            data = json.loads(stdout.strip().splitlines()[-1])
+        except (subprocess.TimeoutExpired, ValueError, IndexError):  # starved at SCHED_IDLE on a busy machine
+            client_proc.kill()
+            client_proc.communicate()
+            data = {"subs": {}, "reads": {}}
+            print("  (the OPC UA client did not finish: no CPU time for it at its priority)")
         subs = [float(t) - capture_t[int(c)] for c, t in data["subs"].items() if int(c) in capture_t]
         reads = [float(t) - capture_t[int(c)] for c, t in data["reads"].items() if int(c) in capture_t]
         if not quiet:
