@@ -559,7 +559,9 @@ def main() -> None:
             "hung": {"extra": on, "broker": broker, "hang_broker": True},
             "opcua": {"extra": opcua_on, "opcua_client": 100}, "mqtt": {"extra": mqtt_on}}
     all_sources = {"100": ("replay at 100 Hz", ["source.kind=replay", f"source.replay.path={rec}",
-                                                "source.replay.speed=1", "source.replay.fps=100",
+                                                # the recording's time stamps are 8.7 Hz: 100 Hz is
+                                                # 100 / 8.7 x real time
+                                                f"source.replay.speed={100 / 8.7:.4f}", "source.replay.fps=100",
                                                 "source.replay.loop=true"]),
                    "8.7": ("synthetic camera at 8.7 Hz", ["source.synthetic.speed=1"])}
     try:

@@ -80,10 +80,12 @@ START_TIMEOUT_S = 60.0  # first start makes an RSA key (a second or two on a sma
 MAX_BUFFERED = 4 * 1024 * 1024  # bytes the server process has not read yet; beyond, messages are dropped
 SERVER_NICE = 10  # the server process yields the CPU to the frame loop (and to the Modbus/CANopen servers)
 # The server process looks at the telegram slots this often (in its own process, at nice +10: about 250
-# wake-ups a second there, none in the gateway process). Well within a frame (115 ms at 8.7 Hz, 10 ms at
-# 100 Hz), so a subscription still gets every change within one frame; and the server's work for a telegram
-# (about 1 ms of CPU) seldom starts in the very moment the PLC reads the same telegram over Modbus/CANopen.
+# wake-ups a second there, none in the gateway process), and takes a telegram only HOLD_S after it was
+# published: the moments right after a telegram belong to the PLC reading it over Modbus/CANopen, and the
+# server's work for it (about 1 ms of CPU) would compete with that on a small CPU. Well within a frame
+# (115 ms at 8.7 Hz, 10 ms at 100 Hz), so a subscription still gets every change within one frame.
 POLL_S = 0.004
+HOLD_S = 0.003
 SLOT_SIZE = 4096  # bytes per cell in the shared block (a telegram is 254 bytes + its reason)
 SLOT_HEADER = struct.Struct("<III")  # sequence (odd while written), payload length, CRC-32 of the payload
 MAX_REASON = 200  # characters of a telegram's reason that reach OPC UA (the slot is bounded)
@@ -640,18 +642,18 @@ def _line(message: dict[str, Any]) -> bytes:
 
 # A telegram in its slot: fixed binary fields (struct, no JSON, no text formatting: it is encoded on the
 # frame loop, once per telegram), then the reason in UTF-8 (the slot's length says where it ends)
-_TELEGRAM = struct.Struct(f"<12qdB{MAX_ZONES}q")
+_TELEGRAM = struct.Struct(f"<d12qdB{MAX_ZONES}q")  # the time it was published (monotonic), the fields
 
 
 def _telegram_bytes(t: Telegram) -> bytes:
     people = t.zone_people[:MAX_ZONES]
-    return _TELEGRAM.pack(t.cell, t.state, t.zone_clear_bits, t.fault_bits, t.counter, t.people, t.flags,
+    return _TELEGRAM.pack(time.monotonic(), t.cell, t.state, t.zone_clear_bits, t.fault_bits, t.counter, t.people, t.flags,
                           t.frame_age_ms, t.processing_us, t.profile_crc, t.teach_crc, t.active_zone_set, t.t,
                           len(people), *people, *_NO_PEOPLE[len(people):]) + t.reason[:MAX_REASON].encode()
 
 
 def _telegram_from(data: bytes) -> Telegram:
-    f = _TELEGRAM.unpack_from(data)
+    f = _TELEGRAM.unpack_from(data)[1:]
     return Telegram(cell=f[0], state=SafetyState(f[1]), zone_clear_bits=f[2], fault_bits=f[3], counter=f[4],
                     people=f[5], flags=f[6], frame_age_ms=f[7], processing_us=f[8], profile_crc=f[9],
                     teach_crc=f[10], active_zone_set=f[11], t=f[12], zone_people=tuple(f[14:14 + f[13]]),
@@ -659,6 +661,11 @@ def _telegram_from(data: bytes) -> Telegram:
 
 
 _NO_PEOPLE = (0,) * MAX_ZONES
+
+
+def _published_at(data: bytes) -> float:
+    """When the gateway published the telegram in `data` (time.monotonic(): one clock for both processes)."""
+    return float(_TELEGRAM.unpack_from(data)[0])
 
 
 class ServerProcess:
@@ -671,6 +678,7 @@ class ServerProcess:
         self.ident = plant.identity(profile)
         self.layout = plant.layout(profile)  # the address space has an object per cell and camera of this
         self.latest: dict[int, Telegram] = {}  # per cell, not yet written
+        self.held: dict[int, bytes] = {}  # per cell: read from its slot, taken HOLD_S after it was published
         self.cameras: tuple[plant.CameraStatus, ...] | None = None  # stream health, not yet written
         self.events: deque[dict] = deque(maxlen=10_000)
         self.stopping = False
@@ -718,12 +726,22 @@ class ServerProcess:
         try:
             while True:
                 stopping = self.stopping  # (read first: the final STOP is in its slot before `stop` came)
+                now = time.monotonic()
+                wait = POLL_S
                 if self.slots is not None:
                     for index in range(min(self.slots.cells, len(self.layout.cells))):
-                        payload = self.slots.read(index)
-                        if payload is not None:
-                            self.latest[index] = _telegram_from(payload)
-                            self.stats["telegrams_read"] += 1
+                        held = self.held.get(index)
+                        payload = self.slots.read(index) or held
+                        if payload is None:
+                            continue
+                        due = _published_at(payload) + HOLD_S
+                        if due > now and not stopping:  # the PLC's moment: take it a little later
+                            self.held[index] = payload
+                            wait = min(wait, due - now)
+                            continue
+                        self.held.pop(index, None)
+                        self.latest[index] = _telegram_from(payload)
+                        self.stats["telegrams_read"] += 1
                 latest, self.latest = self.latest, {}
                 for index, t in latest.items():
                     cell = self.layout.cell(index)
@@ -746,7 +764,7 @@ class ServerProcess:
                                          "certificates_refused": self.validator.refused if self.validator else 0}})
                 if stopping:
                     break
-                await asyncio.sleep(POLL_S)  # (not woken by the gateway: it writes the slots and goes on)
+                await asyncio.sleep(max(0.0005, wait))  # (not woken by the gateway: it writes the slots, goes on)
         finally:
             feeder.cancel()
             await server.stop()
