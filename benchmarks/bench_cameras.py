@@ -239,7 +239,7 @@ def poll_child(port: int, units: int, seconds: float, out: str) -> None:
     Path(out).write_text(json.dumps({"first_seen": first_seen, "rounds": rounds, "errors": errors}))
 
 
-def latency_run(cameras: int, seconds: float, warmup: float, spread: bool) -> None:
+def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: int = 1) -> None:
     from gateway.cells import camera_profile
     from gateway.profile import load_profile
     from gateway.runtime import Gateway
@@ -250,15 +250,19 @@ def latency_run(cameras: int, seconds: float, warmup: float, spread: bool) -> No
     port = free_port()
     profile = load_profile(None, data=profile_data(cameras, port, tmp))
     # together: the cameras open at once and their frames come in the same instant (the worst case: each
-    # frame waits for the others'); spread: camera i opens i/N of a frame period later (free-running cameras
-    # at evenly spread phases; real ones drift through every phase, so "together" happens too)
+    # frame waits for the others'); spread: camera i opens i/N of a frame period later (evenly spread phases,
+    # the best case); random: each camera at a random phase (seeded), as free-running cameras are: each
+    # Lepton runs on its own clock, so their phases drift apart and together (two of them stay within 1 ms
+    # of each other for ~20 s every ~40 min at 50 ppm; all 8 within one frame's work of each other is rare)
     period = 1 / 8.7
     virtual = load_profile(None, data=profile_data(cameras, port, tmp, speed=0.0))
     rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source), frames=87)
                 for i in range(cameras)]
     for camera in rendered:
         camera.open()  # rendered now, before anything is measured
-    sources = {f"cam{i}": Stallable(rendered[i], i * period / cameras if spread else 0.0) for i in range(cameras)}
+    offsets = {"together": [0.0] * cameras, "spread": [i * period / cameras for i in range(cameras)],
+               "random": list(np.random.default_rng(seed).uniform(0, period, cameras))}[phases]
+    sources = {f"cam{i}": Stallable(rendered[i], offsets[i]) for i in range(cameras)}
     stalling = sources["cam0"]
     marks: dict[str, float] = {}
     polled = Path(tmp) / "polled.json"
@@ -287,7 +291,10 @@ def latency_run(cameras: int, seconds: float, warmup: float, spread: bool) -> No
     rounds = result["rounds"]
     health = gw.camera_health()
     dropped = sum(h.dropped for h in health)
-    print(f"{cameras} cameras, {cameras} cells, frames {'at spread phases' if spread else 'together'}: "
+    what = {"together": "together (all in phase: the worst case)", "spread": "at evenly spread phases (the best case)",
+            "random": f"at random phases (seed {seed}: " + ", ".join(f"{o * 1000:.0f}" for o in sorted(offsets))
+            + " ms)"}[phases]
+    print(f"{cameras} cameras, {cameras} cells, frames {what}: "
           f"{gw.stats.frames} frames, {dropped} dropped, loop fps {gw.stats.fps():.1f}, processing p99 "
           f"{gw.stats.processing_p99_us():.0f} us per frame, late telegrams {gw.stats.late_telegrams}; Modbus "
           f"poll round over {cameras} unit ids: p50 {pct(rounds, 50):.2f} ms, p99 {pct(rounds, 99):.2f} ms "
@@ -297,18 +304,21 @@ def latency_run(cameras: int, seconds: float, warmup: float, spread: bool) -> No
         print(f"  {label}")
         all_pub: list[float] = []
         all_mod: list[float] = []
+        worst: list[tuple[float, float, int]] = []
         for cell in cells:
             keys = [k for k, t in stamp.capture_t.items() if k[0] == cell and start <= t < end]
             pub = [stamp.published_t[k] - stamp.capture_t[k] for k in keys]
             mod = [first_seen[k] - stamp.capture_t[k] for k in keys if k in first_seen]
             all_pub += pub
             all_mod += mod
+            worst.append((pct(mod, 99), pct(pub, 99), cell))
             print(f"    cell{cell} (unit {cell + 1}): {len(keys):3d} frames  capture -> published p50 "
                   f"{pct(pub, 50):5.2f} p99 {pct(pub, 99):5.2f} ms  -> read on its unit id p50 {pct(mod, 50):5.2f} "
                   f"p99 {pct(mod, 99):5.2f} max {max(mod) * 1000 if mod else float('nan'):5.2f} ms "
                   f"({len(keys) - len(mod)} not seen)")
         print(f"    all these cells: published p99 {pct(all_pub, 99):.2f} ms, read p99 {pct(all_mod, 99):.2f} ms "
-              f"(n={len(all_mod)})")
+              f"(n={len(all_mod)}); the worst cell: cell{max(worst)[2]} read p99 {max(worst)[0]:.2f} ms, the worst "
+              f"published p99 {max(w[1] for w in worst):.2f} ms")
 
     phase(f"every camera running ({marks['stall'] - marks['measure']:.1f} s):", marks["measure"], marks["stall"],
           range(cameras))
@@ -438,6 +448,7 @@ def main() -> None:
     parser.add_argument("--cameras", type=int, default=8, help="cameras (and cells) of the latency run")
     parser.add_argument("--seconds", type=float, default=4.0, help="length of each measured phase")
     parser.add_argument("--warmup", type=float, default=3.0, help="seconds before measuring")
+    parser.add_argument("--random-runs", type=int, default=2, help="runs at random phases (seeds 1..N)")
     parser.add_argument("--quick", action="store_true", help="a smoke test: 2 cameras, short phases")
     parser.add_argument("--cost-child", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--simulator-child", type=int, help=argparse.SUPPRESS)
@@ -454,12 +465,14 @@ def main() -> None:
         simulator_child(args.simulator_child)
         return
     if args.quick:
-        latency_run(2, 1.5, 2.0, spread=False)
+        latency_run(2, 1.5, 2.0, "together")
         cost_runs([1, 2], 1.0, 1.5, 10)
         return
     print(f"machine: {os.cpu_count()} cores, load average {load()}")
-    latency_run(args.cameras, args.seconds, args.warmup, spread=False)
-    latency_run(args.cameras, args.seconds, args.warmup, spread=True)
+    for seed in range(1, args.random_runs + 1):
+        latency_run(args.cameras, args.seconds, args.warmup, "random", seed)
+    latency_run(args.cameras, args.seconds, args.warmup, "spread")
+    latency_run(args.cameras, args.seconds, args.warmup, "together")
     cost_runs([n for n in (1, 2, 4, 8) if n <= max(args.cameras, 1)] or [1], args.seconds, 2.0, 100)
     print(f"load average at the end: {load()} (other work on the machine shows in every figure above)")
 
