@@ -25,7 +25,8 @@ class ReplayConfig(PluginConfig):
     path: str = ""
     speed: float = Field(1.0, ge=0, le=1000)
     loop: bool = False
-    fps: float | None = Field(None, gt=0, le=1000)  # overrides meta.json
+    # overrides meta.json, and then paces the frames at index / fps (the recorded time stamps are not used)
+    fps: float | None = Field(None, gt=0, le=1000)
     units: Literal["celsius", "kelvin", "centikelvin", "raw14"] | None = None  # overrides meta.json
     kelvin_per_count: float = Field(0.04, gt=0, le=1)  # for raw14
     width: int | None = Field(None, ge=1)  # for raw .y16 files
@@ -39,8 +40,9 @@ class ReplayConfig(PluginConfig):
 class ReplaySource:
     """Frames of a recording, paced at `speed` × real time (0 = as fast as possible), optionally looped.
 
-    When a frame is due: at its recorded time stamp (labels.csv `t_s`, seconds since the recording's
-    origin) when every frame has one and they do not run backwards, else at index / fps. Frame times:
+    When a frame is due: at index / fps when the config gives `fps` (the replay's own rate, as asked); else at
+    its recorded time stamp (labels.csv `t_s`, seconds since the recording's origin) when every frame has one
+    and they do not run backwards, else at index / the recording's fps. Frame times:
     paced replays stamp frames with time.monotonic() at hand-over; at speed 0 the time is virtual
     (start + the frame's due offset), so timings in the safety logic mean the same as in real time.
 
@@ -82,7 +84,7 @@ class ReplaySource:
             self.recording = load_recording(c.path, units=c.units, kelvin_per_count=c.kelvin_per_count,
                                             fps=c.fps, width=c.width, height=c.height)
         self.fps = self.recording.fps
-        self._offsets = due_offsets(self.recording)
+        self._offsets = due_offsets(self.recording, stamps=self.config.fps is None)
         self._t0 = self.epoch if self.epoch is not None else time.monotonic()
         self._index = 0
         self._seq = 0
@@ -123,12 +125,12 @@ class ReplaySource:
         return False
 
 
-def due_offsets(rec: Recording) -> np.ndarray:
-    """When each frame of `rec` is due, in seconds from the recording's origin: its time stamp when every
-    frame has a finite one and they never run backwards, else index / fps."""
+def due_offsets(rec: Recording, stamps: bool = True) -> np.ndarray:
+    """When each frame of `rec` is due, in seconds from the recording's origin: its time stamp when `stamps`
+    and every frame has a finite one and they never run backwards, else index / fps."""
     n = len(rec)
     times = rec.times
-    if times is not None and len(times) == n and n and np.isfinite(times).all() and (np.diff(times) >= 0).all():
+    if stamps and times is not None and len(times) == n and n and np.isfinite(times).all() and (np.diff(times) >= 0).all():
         return np.asarray(times, dtype=np.float64)
     return np.arange(n, dtype=np.float64) / rec.fps
 
