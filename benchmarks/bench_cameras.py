@@ -95,61 +95,13 @@ class Stallable:
         return self.inner.read(timeout)
 
 
-class Prerendered:
-    """A synthetic camera rendered ahead: `frames` frames of its scenario (virtual time) rendered at open(),
-    then served in a loop at its fps with fresh capture times, as a camera delivers them. The renderer is a
-    stand-in for the camera and costs the CPU (and the GIL) that a real camera's V4L2 read does not, so it runs
-    before the measurement; the frames, and so the detector's and the cells' work, are the synthetic ones."""
+class PacedCamera:
+    """A live fake camera: frame n is due at open() + n / fps; `frame()` makes the n-th (seq already counted)."""
 
-    def __init__(self, inner: Any, frames: int) -> None:
-        self.inner, self.count = inner, frames
-        self.kind, self.fps, self.realtime = inner.kind, inner.fps, True
-        self.frames: list[Frame] = []
-        self.seq, self.start = 0, 0.0
-        self.closed = threading.Event()
-
-    def request_ffc(self) -> bool:
-        return False
-
-    def open(self) -> None:
-        if not self.frames:
-            self.inner.open()
-            while len(self.frames) < self.count:
-                frame = self.inner.read(1.0)
-                if frame is not None:
-                    self.frames.append(frame)
-            self.inner.close()
-        self.start = time.monotonic()
-
-    def close(self) -> None:
-        self.closed.set()
-
-    def read(self, timeout: float) -> Frame | None:
-        due = self.start + self.seq / self.fps
-        wait = due - time.monotonic()
-        if wait > timeout:
-            self.closed.wait(timeout)
-            return None
-        if wait > 0:
-            time.sleep(wait)
-        frame = self.frames[self.seq % len(self.frames)]
-        self.seq += 1
-        return dataclasses.replace(frame, seq=self.seq, t=time.monotonic())
-
-
-class LightCamera:
-    """A live fake camera that costs next to nothing (for the gateway's own cost per camera): 160x120 at
-    8.7 Hz, a fixed warm-cold pattern, 0.02 K of temporal noise and a person-warm blob circling the image."""
-
-    kind = "light"
+    kind = "paced"
     realtime = True
 
-    def __init__(self, seed: int, fps: float = 8.7) -> None:
-        rng = np.random.default_rng(seed)
-        y, x = np.mgrid[0:120, 0:160]
-        self.background = (20.0 + 6.0 * x / 160 + rng.normal(0, 0.3, (120, 160))).astype(np.float32)
-        self.noise = rng.normal(0, 0.02, (16, 120, 160)).astype(np.float32)
-        self.y, self.x = y, x
+    def __init__(self, fps: float) -> None:
         self.fps, self.seq, self.start = fps, 0, 0.0
         self.closed = threading.Event()
 
@@ -171,6 +123,52 @@ class LightCamera:
         if wait > 0:
             time.sleep(wait)
         self.seq += 1
+        return self.frame()
+
+    def frame(self) -> Frame:
+        raise NotImplementedError
+
+
+class Prerendered(PacedCamera):
+    """A synthetic camera rendered ahead: `frames` frames of its scenario (virtual time) rendered at open(),
+    then served in a loop at its fps with fresh capture times, as a camera delivers them. The renderer is a
+    stand-in for the camera and costs the CPU (and the GIL) that a real camera's V4L2 read does not, so it runs
+    before the measurement; the frames, and so the detector's and the cells' work, are the synthetic ones."""
+
+    def __init__(self, inner: Any, frames: int) -> None:
+        super().__init__(inner.fps)
+        self.inner, self.count, self.kind = inner, frames, inner.kind
+        self.frames: list[Frame] = []
+
+    def open(self) -> None:
+        if not self.frames:
+            self.inner.open()
+            while len(self.frames) < self.count:
+                frame = self.inner.read(1.0)
+                if frame is not None:
+                    self.frames.append(frame)
+            self.inner.close()
+        super().open()
+
+    def frame(self) -> Frame:
+        return dataclasses.replace(self.frames[(self.seq - 1) % len(self.frames)], seq=self.seq, t=time.monotonic())
+
+
+class LightCamera(PacedCamera):
+    """A live fake camera that costs next to nothing (for the gateway's own cost per camera): 160x120 at
+    8.7 Hz, a fixed warm-cold pattern, 0.02 K of temporal noise and a person-warm blob circling the image."""
+
+    kind = "light"
+
+    def __init__(self, seed: int, fps: float = 8.7) -> None:
+        super().__init__(fps)
+        rng = np.random.default_rng(seed)
+        y, x = np.mgrid[0:120, 0:160]
+        self.background = (20.0 + 6.0 * x / 160 + rng.normal(0, 0.3, (120, 160))).astype(np.float32)
+        self.noise = rng.normal(0, 0.02, (16, 120, 160)).astype(np.float32)
+        self.y, self.x = y, x
+
+    def frame(self) -> Frame:
         angle = self.seq / self.fps * 0.5
         cx, cy = 80 + 50 * np.cos(angle), 60 + 35 * np.sin(angle)
         pixels = self.background + self.noise[self.seq % len(self.noise)]
