@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +75,16 @@ def script(frames: list[Frame]):
         yield "tick", None, Commands(), f.t + 0.05
 
 
+def side_by_side(old: Pipeline, new: CellPipeline, frames) -> Iterator[tuple[list[Telegram], list[Telegram]]]:
+    """The script run through today's Pipeline and the CellPipeline: per step, the telegrams of each."""
+    for kind, frame, cmds, now in script(frames):
+        if kind == "frame":
+            yield [old.process(frame, cmds, now)], new.process("camera", frame, [cmds], None, now)
+        else:
+            t = old.tick(cmds, now)
+            yield ([t] if t is not None else []), new.tick([cmds], now)
+
+
 def test_a_one_camera_profile_is_todays_pipeline_telegram_for_telegram(frames):
     profile = load_profile(PROFILES / "demo.yaml", overrides=["source.synthetic.speed=0"])
     old_events, new_events = EventLog(), EventLog()
@@ -82,14 +92,7 @@ def test_a_one_camera_profile_is_todays_pipeline_telegram_for_telegram(frames):
     new = CellPipeline(profile, new_events)
     assert new.single and list(new.cameras) == ["camera"] and len(new.plans) == 1
     states = set()
-    for kind, frame, cmds, now in script(frames):
-        if kind == "frame":
-            a = [old.process(frame, cmds, now)]
-            b = new.process("camera", frame, [cmds], None, now)
-        else:
-            t = old.tick(cmds, now)
-            a = [t] if t is not None else []
-            b = new.tick([cmds], now)
+    for a, b in side_by_side(old, new, frames):
         assert [timed(t) for t in a] == [timed(t) for t in b]
         assert all(t.cell == 0 for t in b)
         states |= {t.state for t in b}
@@ -115,15 +118,8 @@ def test_the_cell_path_with_one_camera_decides_as_todays_pipeline(frames, restar
     assert not new.single
     n = 0
     states = set()
-    for kind, frame, cmds, now in script(frames):
-        if kind == "frame":
-            a = [old.process(frame, cmds, now)]
-            b = new.process("camera", frame, [cmds], None, now)
-        else:
-            t = old.tick(cmds, now)
-            a = [t] if t is not None else []
-            b = new.tick([cmds], now)
-        assert [wire(t) for t in a] == [wire(t) for t in b], (kind, now, a, b)
+    for a, b in side_by_side(old, new, frames):
+        assert [wire(t) for t in a] == [wire(t) for t in b], (a, b)
         n += len(b)
         states |= {t.state for t in b}
     assert n > 150 and states >= {STOP, RUN}
