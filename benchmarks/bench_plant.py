@@ -505,7 +505,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=15.0)
     parser.add_argument("--events", type=int, default=5000)
     parser.add_argument("--rounds", type=int, default=2)
-    parser.add_argument("--sources", default="100,8.7", help="frame sources: 100 (replay at 100 Hz), 8.7 "
+    parser.add_argument("--sources", default="100,8.7", help="frame sources: 100 (replay at 100 Hz), 8.7r (replay at 8.7 Hz), 8.7 "
                         "(synthetic camera); comma-separated")
     parser.add_argument("--configs", default="off,on,hung", help=f"frame -> Modbus configurations of {CONFIGS} "
                         "(opcua / mqtt = only that one on), run interleaved; comma-separated")
@@ -558,12 +558,13 @@ def main() -> None:
     runs: dict[str, dict[str, Any]] = {"off": {"extra": []}, "on": {"extra": on, "opcua_client": 100},
             "hung": {"extra": on, "broker": broker, "hang_broker": True},
             "opcua": {"extra": opcua_on, "opcua_client": 100}, "mqtt": {"extra": mqtt_on}}
-    all_sources = {"100": ("replay at 100 Hz", ["source.kind=replay", f"source.replay.path={rec}",
-                                                # the recording's time stamps are 8.7 Hz: 100 Hz is
-                                                # 100 / 8.7 x real time
-                                                f"source.replay.speed={100 / 8.7:.4f}", "source.replay.fps=100",
-                                                "source.replay.loop=true"]),
-                   "8.7": ("synthetic camera at 8.7 Hz", ["source.synthetic.speed=1"])}
+    # an explicit replay fps paces the replay at index / fps (the recording's 8.7 Hz time stamps unused)
+    replay = ["source.kind=replay", f"source.replay.path={rec}", "source.replay.speed=1", "source.replay.loop=true"]
+    all_sources = {"100": ("replay at 100 Hz", [*replay, "source.replay.fps=100"]),
+                   "8.7": ("synthetic camera at 8.7 Hz", ["source.synthetic.speed=1"]),
+                   # a camera stand-in that costs next to nothing, as a V4L2 read: the synthetic frames recorded
+                   # once and replayed at 8.7 Hz (the renderer is not in the gateway process)
+                   "8.7r": ("replay at 8.7 Hz", [*replay, "source.replay.fps=8.7"])}
     try:
         for key in args.sources.split(","):
             name, source = all_sources[key]
