@@ -237,7 +237,8 @@ def poll_child(port: int, units: int, seconds: float, out: str) -> None:
     Path(out).write_text(json.dumps({"first_seen": first_seen, "rounds": rounds, "errors": errors}))
 
 
-def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: int = 1) -> None:
+def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: int = 1,
+                rendered_frames: int = 87) -> None:
     from gateway.cells import camera_profile
     from gateway.profile import load_profile
     from gateway.runtime import Gateway
@@ -254,7 +255,8 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
     # of each other for ~20 s every ~40 min at 50 ppm; all 8 within one frame's work of each other is rare)
     period = 1 / 8.7
     virtual = load_profile(None, data=profile_data(cameras, port, tmp, speed=0.0))
-    rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source), frames=87)
+    rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source),
+                            frames=rendered_frames)
                 for i in range(cameras)]
     for camera in rendered:
         camera.open()  # rendered now, before anything is measured
@@ -463,8 +465,8 @@ def main() -> None:
         simulator_child(args.simulator_child)
         return
     if args.quick:
-        latency_run(2, 1.5, 2.0, "together")
-        cost_runs([1, 2], 1.0, 1.5, 10)
+        latency_run(2, 1.0, 1.0, "together", rendered_frames=20)
+        cost_runs([1, 2], 0.5, 0.5, 5)
         return
     print(f"machine: {os.cpu_count()} cores, load average {load()}")
     for seed in range(1, args.random_runs + 1):
