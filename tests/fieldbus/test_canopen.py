@@ -35,33 +35,14 @@ from gateway.publisher import PublisherContext
 from gateway.telegram import SafetyState, Telegram
 from gateway.view import GatewayCommands
 from tests.canbus import Recorder as CanRecorder
-from tests.conftest import ROOT, can_remote_server
+from tests.conftest import ROOT
 
 NODE_ID = 0x20
 CONTROLLER_ID = 0x01
 TIMEOUT = 3.0
 
 
-# --- the bus: virtual in-process, or python-can-remote across processes --------------------------------
-
-@pytest.fixture(scope="module")
-def remote_server():
-    with can_remote_server("gw") as url:
-        yield url
-
-
-@pytest.fixture(params=["virtual", "remote"])
-def bus_config(request) -> dict:
-    if request.param == "virtual":
-        return {"interface": "virtual", "channel": f"test-{uuid.uuid4().hex}"}
-    return {"interface": "remote", "channel": request.getfixturevalue("remote_server")}
-
-
-@pytest.fixture
-def virtual_bus() -> dict:
-    """For the timing-heavy tests that need not run twice."""
-    return {"interface": "virtual", "channel": f"test-{uuid.uuid4().hex}"}
-
+# --- the bus: the fixtures bus_config / virtual_bus / remote_server are in tests/fieldbus/conftest.py ---
 
 def Recorder() -> CanRecorder:  # noqa: N802  (reads like the class it makes)
     return CanRecorder(timeout=TIMEOUT)

@@ -46,7 +46,7 @@ from gateway.sources import make_source
 from gateway.telegram import SafetyState, Telegram
 from gateway.view import CameraHealth, GatewayCommands
 from tests.canbus import Recorder as CanRecorder
-from tests.conftest import ROOT, can_remote_server
+from tests.conftest import ROOT
 
 TIMEOUT = 3.0
 SERIAL = 0x00C0FFEE
@@ -82,24 +82,6 @@ class HealthView:
 
     def camera_health(self) -> tuple[CameraHealth, ...]:
         return HEALTH
-
-
-@pytest.fixture(scope="module")
-def remote_server():
-    with can_remote_server("cells") as url:
-        yield url
-
-
-@pytest.fixture(params=["virtual", "remote"])
-def bus_config(request) -> dict:
-    if request.param == "virtual":
-        return {"interface": "virtual", "channel": f"cells-{uuid.uuid4().hex}"}
-    return {"interface": "remote", "channel": request.getfixturevalue("remote_server")}
-
-
-@pytest.fixture
-def virtual_bus() -> dict:
-    return {"interface": "virtual", "channel": f"cells-{uuid.uuid4().hex}"}
 
 
 class Cells:
