@@ -202,6 +202,23 @@ def test_docs_name_every_node_method_and_topic() -> None:
         assert f"`{topic.format(cell='<cell>', camera='<camera>')}`" in doc, topic
 
 
+def _client_of_gateway(tmp_path: Path, profile: dict, port: int, scenario: str) -> dict:
+    """`thermal-gateway run` on `profile` (its data and event log under tmp_path), and the asyncua client's
+    `scenario` against its OPC UA server on `port`; the client's answers."""
+    profile["data_dir"] = str(tmp_path)
+    profile["logging"] = {"event_log": str(tmp_path / "events.jsonl")}
+    path = tmp_path / "profile.yaml"
+    path.write_text(yaml.safe_dump(profile))
+    proc = subprocess.Popen([sys.executable, "-m", "gateway", "run", "--profile", str(path)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait_port(port, proc)
+        return _client(f"opc.tcp://127.0.0.1:{port}/thermal-gateway/", scenario, USER, PASSWORD)
+    finally:
+        proc.terminate()
+        proc.wait(15)
+
+
 def test_an_accepted_reset_over_opc_ua_releases_the_manual_interlock(tmp_path: Path) -> None:
     """Across the process boundary: Reset accepted while waiting for reset, then refused as not waiting."""
     port = free_port()
@@ -210,20 +227,9 @@ def test_an_accepted_reset_over_opc_ua_releases_the_manual_interlock(tmp_path: P
     profile["safety"]["restart"] = "manual"
     profile["modbus"]["port"] = free_port()
     profile["web"] = {"enabled": False}
-    profile["data_dir"] = str(tmp_path)
-    profile["logging"] = {"event_log": str(tmp_path / "events.jsonl")}
     profile["opcua"] = {"enabled": True, "port": port,
                         "users": [{"name": USER, "password_hash": hash_password(PASSWORD)}]}
-    path = tmp_path / "profile.yaml"
-    path.write_text(yaml.safe_dump(profile))
-    proc = subprocess.Popen([sys.executable, "-m", "gateway", "run", "--profile", str(path)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        _wait_port(port, proc)
-        r = _client(f"opc.tcp://127.0.0.1:{port}/thermal-gateway/", "reset", USER, PASSWORD)
-    finally:
-        proc.terminate()
-        proc.wait(15)
+    r = _client_of_gateway(tmp_path, profile, port, "reset")
     assert r["before"] == "STOP"
     assert r["reset"] == {"call": "Good", "status": "Good", "reason": ""}
     assert r["after"] == "RUN"  # the empty cell, released by the reset
@@ -421,20 +427,9 @@ def test_a_real_gateway_of_two_cameras_and_two_cells(tmp_path: Path) -> None:
     profile["modbus"]["port"] = free_port()
     profile["canopen"] = {"enabled": False}
     profile["web"] = {"enabled": False}
-    profile["data_dir"] = str(tmp_path)
-    profile["logging"] = {"event_log": str(tmp_path / "events.jsonl")}
     profile["opcua"] = {"enabled": True, "port": port, "security": ["None"],
                         "users": [{"name": USER, "password_hash": hash_password(PASSWORD)}]}
-    path = tmp_path / "profile.yaml"
-    path.write_text(yaml.safe_dump(profile))
-    proc = subprocess.Popen([sys.executable, "-m", "gateway", "run", "--profile", str(path)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        _wait_port(port, proc)
-        r = _client(f"opc.tcp://127.0.0.1:{port}/thermal-gateway/", "cells", USER, PASSWORD)
-    finally:
-        proc.terminate()
-        proc.wait(15)
+    r = _client_of_gateway(tmp_path, profile, port, "cells")
     assert set(r["cells"]) == {"robot-cell", "loading"} and set(r["cameras"]) == {"left", "right"}
     assert all(c["StateName"] in ("STOP", "SLOW", "RUN") for c in r["cells"].values())
     assert r["cells"]["loading"]["zone0"] == "station" and r["cells"]["robot-cell"]["zone0"] == "robot"
