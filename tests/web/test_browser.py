@@ -13,9 +13,9 @@ from pathlib import Path
 from urllib.parse import urlparse
 
 import pytest
-from conftest import free_port, missing, require_tool
 
 from gateway.profile import load_profile
+from tests.conftest import free_port, missing, require_tool
 from tests.web.test_web import ROOT, GatewayThread, http, replay_profile
 
 ARTIFACTS = ROOT / "artifacts"

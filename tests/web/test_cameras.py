@@ -11,13 +11,13 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import free_port
 from prometheus_client.parser import text_string_to_metric_families
 
 from gateway.faults import Fault
 from gateway.profile import load_profile
 from gateway.telegram import Flag, SafetyState, Telegram
 from gateway.view import TeachView
+from tests.conftest import free_port
 from tests.web.test_web import ROOT, http, page_profile, published
 from tests.web.view import ServerThread, web_server
 

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import free_port
 from prometheus_client.parser import text_string_to_metric_families
 
 from gateway.cli import main as cli_main
@@ -35,6 +34,7 @@ from gateway.web.server import (
     quantize,
     zone_outlines,
 )
+from tests.conftest import free_port
 from tests.web.view import ServerThread, web_server
 
 ROOT = Path(__file__).resolve().parents[2]
