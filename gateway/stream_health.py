@@ -16,6 +16,7 @@ after the condition has been gone for `safety.fault_clear_s`). Checks, in order:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +27,7 @@ from gateway.profile import SafetyConfig
 
 REFERENCE_ALPHA = 0.05  # per frame: the tamper reference follows slow drift (minutes), not a sudden jump
 LEPTON_FFC_IN_PROGRESS = 2
+_SUBSAMPLE_MIN = 64  # frames at least this tall and wide take their percentiles from every 2nd pixel
 
 
 @dataclass(slots=True)
@@ -44,6 +46,22 @@ class HealthReport:
     @property
     def valid(self) -> bool:
         return not self.conditions & Fault.INVALID_FRAME
+
+
+def _percentiles(px: np.ndarray) -> tuple[float, float, float]:
+    """Nearest-rank p1, median and p99 of every 2nd pixel of every 2nd row (of all pixels in frames below
+    64x64): a partition at the median, then one of each half. np.partition with the three ranks at once is
+    ~5x slower on a 160x120 frame (~290 us against ~55 us), np.percentile more; the subsample of a quarter
+    of the pixels costs ~15 us. The tamper checks compare these with kelvin thresholds: a lens mask or a
+    cover changes the whole image, which a quarter of its pixels show as well as all of them."""
+    if px.shape[0] >= _SUBSAMPLE_MIN and px.shape[1] >= _SUBSAMPLE_MIN:
+        px = px[::2, ::2]
+    n = px.size
+    r1, mid, r99 = int(0.01 * (n - 1)), (n - 1) // 2, int(0.99 * (n - 1))
+    part = np.partition(px.ravel(), mid)
+    low = np.partition(part[:mid], r1)[r1] if r1 < mid else part[mid]
+    high = np.partition(part[mid + 1:], r99 - mid - 1)[r99 - mid - 1] if r99 > mid else part[mid]
+    return float(low), float(part[mid]), float(high)
 
 
 class StreamHealth:
@@ -80,10 +98,10 @@ class StreamHealth:
         if shape != self.shape:
             report.add(Fault.INVALID_FRAME, f"frame is {shape[1]}x{shape[0]}, expected {self.shape[1]}x{self.shape[0]}")
             return report
-        if not np.isfinite(px).all():
+        lo, hi = float(px.min()), float(px.max())  # NaN when any pixel is, +-inf when one is infinite
+        if not (math.isfinite(lo) and math.isfinite(hi)):
             report.add(Fault.INVALID_FRAME, "frame contains NaN or infinite pixels")
             return report
-        lo, hi = float(px.min()), float(px.max())
         if lo < c.min_valid_c or hi > c.max_valid_c:
             report.add(Fault.INVALID_FRAME, f"pixels {lo:.1f}..{hi:.1f} °C outside the plausible "
                                             f"{c.min_valid_c:g}..{c.max_valid_c:g} °C")
@@ -121,11 +139,7 @@ class StreamHealth:
         else:
             np.copyto(self._previous, px)
 
-        # nearest-rank percentiles from one partition: np.percentile costs ~25x more on small frames
-        n = px.size
-        ranks = (int(0.01 * (n - 1)), (n - 1) // 2, int(0.99 * (n - 1)))
-        part = np.partition(px.ravel(), ranks)
-        p1, median, p99 = (float(part[r]) for r in ranks)
+        p1, median, p99 = _percentiles(px)
         report.median_c = median
         report.spread_k = p99 - p1
         if not in_ffc:
