@@ -291,6 +291,8 @@ class CellPipeline:
         if cmds.teach is not None:
             for name in cams:
                 self.cameras[name].camera_command(Commands(teach=cmds.teach, teach_source=cmds.teach_source), now)
+        if cmds.zone_set is None and cmds.teach is None and not cmds.ffc_request:
+            return cmds
         return dataclasses.replace(cmds, zone_set=None, teach=None, ffc_request=False)
 
     def _sets_in_use(self, camera: str) -> tuple[int, ...]:

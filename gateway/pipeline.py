@@ -48,8 +48,9 @@ LEPTON_FFC_IN_PROGRESS = 2
 
 def merge_commands(older: Commands | None, newer: Commands) -> Commands:
     """Edge commands seen by a tick that produced no telegram are kept for the next step."""
-    if older is None:
-        return newer
+    if older is None or (not newer.ffc_request and not older.reset and older.zone_set is None
+                         and older.teach is None):
+        return newer  # nothing of the older waits (the sources only mean something with their command)
     return dataclasses.replace(
         newer,
         reset=older.reset or newer.reset,
@@ -392,11 +393,12 @@ class Pipeline:
         """Tell the detector what is blanked and guarded in the sets in use: the active set (and the previous one
         while switching), or the sets a camera's cells use (`use_zone_sets`)."""
         detector = self.detector
-        if not isinstance(detector, ZoneAwareDetector):
-            return
         sets = self.sets_in_use()
-        key = (shape, sets, id(self.zone_map))
+        key = (shape, sets, id(self.zone_map), id(detector))
         if key == self._zones_key:
+            return  # (before the isinstance of a Protocol, which costs ~50 us: this runs on every frame)
+        if not isinstance(detector, ZoneAwareDetector):
+            self._zones_key = key
             return
         self._zones_key = key
         blanking, guarded = None, None
