@@ -3,16 +3,17 @@ scenario with its own seed each) and N cells (cell i watches camera i's zones) i
 
     python benchmarks/bench_cameras.py [--cameras 8] [--seconds 5] [--quick]
 
-1. Latency, the whole gateway in this process with its Modbus server on 127.0.0.1, polled by a Modbus
-   client in another process (as a PLC is) that reads the 28-register block of unit id 1..N round robin. Each
-   camera's synthetic frames (its scenario, 10 s of it) are rendered before the run and served at 8.7 Hz with
-   fresh capture times (`Prerendered`): the renderer stands in for a camera and would otherwise spend CPU and
-   hold the GIL as no real camera's V4L2 read does. Per cell: capture
-   (Frame.t, monotonic) -> its telegram published (the block readable from then on), and capture -> the first
-   read of that telegram's counter by the client on the cell's unit id (the poll round is printed: it bounds
-   the read figure's resolution); frames and dropped frames per camera. First every camera runs, then camera
-   0 stalls (its source stops delivering, a fake unplug) while the others go on: the other cells' figures
-   again, and when camera 0's cell went to STOP (NO_FRAME).
+1. Latency, the whole gateway in this process with its Modbus server on 127.0.0.1, polled from another
+   process as the cells' PLCs poll it: a connection per unit id 1..N, each reading its cell's 28-register
+   block every --poll-ms (2 ms; that is the read figure's resolution). Each camera's synthetic frames (its
+   scenario, 10 s of it) are rendered before the run and served at 8.7 Hz (`Prerendered`), each stamped with
+   the instant it was due, as a camera's driver stamps a buffer when it is filled (not when the capture
+   thread next gets the GIL: that wait belongs in the figure): the renderer stands in for a camera and would
+   otherwise spend CPU and hold the GIL as no real camera's V4L2 read does. Per cell: capture (Frame.t,
+   monotonic) -> its telegram published (the block readable from then on), and capture -> the first read of
+   that telegram's counter by the cell's poller; frames and dropped frames per camera. First every camera
+   runs, then camera 0 stalls (its source stops delivering, a fake unplug) while the others go on: the other
+   cells' figures again, and when camera 0's cell went to STOP (NO_FRAME).
 2. Cost per camera: one process per camera count (1, 2, 4, 8) runs the gateway (Modbus server up, nobody
    polling): CPU in % of one core (process time / wall time after a warm-up) and RSS, with the increments.
 
@@ -61,6 +62,9 @@ def profile_data(cameras: int, port: int, tmp: str, speed: float = 1.0) -> dict[
     return {"name": f"bench-{cameras}-cameras", "cameras": cams, "cells": cells,
             "modbus": {"enabled": True, "host": "127.0.0.1", "port": port}, "web": {"enabled": False},
             "canopen": {"enabled": False}, "logging": {"event_log": f"{tmp}/events.jsonl", "level": "WARNING"}}
+
+
+POLL_MS = 2.0  # each cell's poller reads its block this often (--poll-ms): the read figure's resolution
 
 
 def pct(values: list[float], q: float) -> float:
@@ -123,9 +127,11 @@ class PacedCamera:
         if wait > 0:
             time.sleep(wait)
         self.seq += 1
-        return self.frame()
+        # captured when due, as a camera's frame is (the kernel stamps a V4L2 buffer when it is filled), not
+        # when this thread got the GIL back: that wait is part of the latency measured, not hidden before it
+        return self.frame(due)
 
-    def frame(self) -> Frame:
+    def frame(self, t: float) -> Frame:
         raise NotImplementedError
 
 
@@ -150,8 +156,8 @@ class Prerendered(PacedCamera):
             self.inner.close()
         super().open()
 
-    def frame(self) -> Frame:
-        return dataclasses.replace(self.frames[(self.seq - 1) % len(self.frames)], seq=self.seq, t=time.monotonic())
+    def frame(self, t: float) -> Frame:
+        return dataclasses.replace(self.frames[(self.seq - 1) % len(self.frames)], seq=self.seq, t=t)
 
 
 class LightCamera(PacedCamera):
@@ -168,12 +174,12 @@ class LightCamera(PacedCamera):
         self.noise = rng.normal(0, 0.02, (16, 120, 160)).astype(np.float32)
         self.y, self.x = y, x
 
-    def frame(self) -> Frame:
+    def frame(self, t: float) -> Frame:
         angle = self.seq / self.fps * 0.5
         cx, cy = 80 + 50 * np.cos(angle), 60 + 35 * np.sin(angle)
         pixels = self.background + self.noise[self.seq % len(self.noise)]
         pixels[(self.x - cx) ** 2 + (self.y - cy) ** 2 < 25] = 33.0
-        return Frame(pixels=pixels, seq=self.seq, t=time.monotonic())
+        return Frame(pixels=pixels, seq=self.seq, t=t)
 
 
 class Stamp(Observer):
@@ -206,39 +212,58 @@ class Stamp(Observer):
         self.published_t[(cell, telegram.counter)] = now
 
 
-def poll_child(port: int, units: int, seconds: float, out: str) -> None:
-    """Another process (as a PLC is): reads the block of unit id 1..units round robin for `seconds` and
-    writes, per (cell, counter), the first time it was read (CLOCK_MONOTONIC is one clock for every process
-    of the machine), and the poll rounds."""
+def poll_child(port: int, units: int, seconds: float, out: str, cycle_s: float) -> None:
+    """Another process (as the cells' PLCs are): one connection per unit id 1..units, each in its own thread
+    reading its cell's block every `cycle_s` (a PLC scan) for `seconds`; writes, per (cell, counter), when a
+    read first showed it (CLOCK_MONOTONIC is one clock for every process of the machine), and per unit the
+    read round trips."""
     from gateway.fieldbus.mbap import Probe
 
     deadline = time.monotonic() + seconds
-    client = None
-    while client is None and time.monotonic() < deadline:
-        try:
-            client = Probe("127.0.0.1", port, 1, timeout=1.0)
-        except OSError:
-            time.sleep(0.05)
     first_seen: dict[str, float] = {}
-    rounds: list[float] = []
-    errors = 0
-    while client is not None and time.monotonic() < deadline:
-        start = time.monotonic()
-        for unit in range(1, units + 1):
+    trips: list[float] = []
+    errors = [0]
+    lock = threading.Lock()
+
+    def poll(unit: int) -> None:
+        client = None
+        while client is None and time.monotonic() < deadline:
             try:
-                client.unit = unit
+                client = Probe("127.0.0.1", port, unit, timeout=1.0)
+            except OSError:
+                time.sleep(0.05)
+        mine: list[float] = []
+        seen: dict[str, float] = {}
+        due = time.monotonic()
+        while client is not None and time.monotonic() < deadline:
+            start = time.monotonic()
+            try:
                 registers = client.read_registers(0, 28)
+            except OSError:
+                break  # the gateway has stopped
             except Exception:
-                errors += 1
+                errors[0] += 1
+                time.sleep(cycle_s)
                 continue
-            first_seen.setdefault(f"{unit - 1} {registers[3]}", time.monotonic())
-        rounds.append(time.monotonic() - start)
-        time.sleep(0.0002)
-    Path(out).write_text(json.dumps({"first_seen": first_seen, "rounds": rounds, "errors": errors}))
+            now = time.monotonic()
+            mine.append(now - start)
+            seen.setdefault(f"{unit - 1} {registers[3]}", now)
+            due = max(due + cycle_s, now)
+            time.sleep(max(0.0, due - now))
+        with lock:
+            first_seen.update(seen)
+            trips.extend(mine)
+
+    threads = [threading.Thread(target=poll, args=(u,)) for u in range(1, units + 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    Path(out).write_text(json.dumps({"first_seen": first_seen, "rounds": trips, "errors": errors[0]}))
 
 
 def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: int = 1,
-                rendered_frames: int = 87) -> None:
+                rendered_frames: int = 87, poll_ms: float = POLL_MS) -> None:
     from gateway.cells import camera_profile
     from gateway.profile import load_profile
     from gateway.runtime import Gateway
@@ -267,7 +292,8 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
     marks: dict[str, float] = {}
     polled = Path(tmp) / "polled.json"
     poller = subprocess.Popen([sys.executable, __file__, "--poll-child", str(port), "--cameras", str(cameras),
-                               "--seconds", str(warmup + 2 * seconds + 1.0), "--out", str(polled)], cwd=ROOT)
+                               "--seconds", str(warmup + 2 * seconds + 1.0), "--out", str(polled),
+                               "--poll-ms", str(poll_ms)], cwd=ROOT)
 
     async def main() -> Any:
         gw = Gateway(profile, sources=sources, max_seconds=warmup + 2 * seconds)
@@ -297,8 +323,9 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
     print(f"{cameras} cameras, {cameras} cells, frames {what}: "
           f"{gw.stats.frames} frames, {dropped} dropped, loop fps {gw.stats.fps():.1f}, processing p99 "
           f"{gw.stats.processing_p99_us():.0f} us per frame, late telegrams {gw.stats.late_telegrams}; Modbus "
-          f"poll round over {cameras} unit ids: p50 {pct(rounds, 50):.2f} ms, p99 {pct(rounds, 99):.2f} ms "
-          "(the read figures' resolution; the poller is another process, as a PLC is)")
+          f"reads (a connection per unit id, each every {poll_ms:g} ms, from another process): "
+          f"{len(rounds)} answered, round trip p50 {pct(rounds, 50):.2f} ms, p99 {pct(rounds, 99):.2f} ms, "
+          f"{result['errors']} errors")
 
     def phase(label: str, start: float, end: float, cells: range) -> None:
         print(f"  {label}")
@@ -452,11 +479,13 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="a smoke test: 2 cameras, short phases")
     parser.add_argument("--cost-child", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--simulator-child", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--poll-ms", type=float, default=POLL_MS,
+                        help="each cell's poller (a connection per unit id) reads its block this often")
     parser.add_argument("--poll-child", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.poll_child:
-        poll_child(args.poll_child, args.cameras, args.seconds, args.out)
+        poll_child(args.poll_child, args.cameras, args.seconds, args.out, args.poll_ms / 1000)
         return
     if args.cost_child:
         cost_child(args.cost_child, args.seconds, args.warmup)
@@ -470,9 +499,9 @@ def main() -> None:
         return
     print(f"machine: {os.cpu_count()} cores, load average {load()}")
     for seed in range(1, args.random_runs + 1):
-        latency_run(args.cameras, args.seconds, args.warmup, "random", seed)
-    latency_run(args.cameras, args.seconds, args.warmup, "spread")
-    latency_run(args.cameras, args.seconds, args.warmup, "together")
+        latency_run(args.cameras, args.seconds, args.warmup, "random", seed, poll_ms=args.poll_ms)
+    latency_run(args.cameras, args.seconds, args.warmup, "spread", poll_ms=args.poll_ms)
+    latency_run(args.cameras, args.seconds, args.warmup, "together", poll_ms=args.poll_ms)
     cost_runs([n for n in (1, 2, 4, 8) if n <= max(args.cameras, 1)] or [1], args.seconds, 2.0, 100)
     print(f"load average at the end: {load()} (other work on the machine shows in every figure above)")
 
