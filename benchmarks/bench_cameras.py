@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from gateway.frame import Frame
+from gateway.frame import Frame, to_celsius
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -139,12 +139,15 @@ class Prerendered(PacedCamera):
     """A synthetic camera rendered ahead: `frames` frames of its scenario (virtual time) rendered at open(),
     then served in a loop at its fps with fresh capture times, as a camera delivers them. The renderer is a
     stand-in for the camera and costs the CPU (and the GIL) that a real camera's V4L2 read does not, so it runs
-    before the measurement; the frames, and so the detector's and the cells' work, are the synthetic ones."""
+    before the measurement; the frames, and so the detector's and the cells' work, are the synthetic ones.
+    They are kept as a Lepton sends them (TLinear centikelvin, uint16) and each is converted to °C at hand-over,
+    the work (and the fresh array) of the PureThermal source's read."""
 
     def __init__(self, inner: Any, frames: int) -> None:
         super().__init__(inner.fps)
         self.inner, self.count, self.kind = inner, frames, inner.kind
         self.frames: list[Frame] = []
+        self.raw: list[np.ndarray] = []
 
     def open(self) -> None:
         if not self.frames:
@@ -153,11 +156,13 @@ class Prerendered(PacedCamera):
                 frame = self.inner.read(1.0)
                 if frame is not None:
                     self.frames.append(frame)
+                    self.raw.append(np.round((frame.pixels + 273.15) * 100).astype(np.uint16))
             self.inner.close()
         super().open()
 
     def frame(self, t: float) -> Frame:
-        return dataclasses.replace(self.frames[(self.seq - 1) % len(self.frames)], seq=self.seq, t=t)
+        i = (self.seq - 1) % len(self.frames)
+        return dataclasses.replace(self.frames[i], pixels=to_celsius(self.raw[i], "centikelvin"), seq=self.seq, t=t)
 
 
 class LightCamera(PacedCamera):
