@@ -74,10 +74,9 @@ def pct(values: list[float], q: float) -> float:
 class Stallable:
     """A camera's source that stops delivering when `stalled` is set (reads wait and return nothing)."""
 
-    def __init__(self, inner: Any, delay_s: float = 0.0) -> None:
+    def __init__(self, inner: Any) -> None:
         self.inner = inner
         self.kind, self.fps, self.realtime = inner.kind, inner.fps, inner.realtime
-        self.delay_s = delay_s  # opened this much later: its frames come at another phase of the 8.7 Hz
         self.stalled = threading.Event()
         self.closed = threading.Event()
 
@@ -85,7 +84,6 @@ class Stallable:
         return bool(self.inner.request_ffc())
 
     def open(self) -> None:
-        time.sleep(self.delay_s)
         self.inner.open()
 
     def close(self) -> None:
@@ -107,13 +105,14 @@ class PacedCamera:
 
     def __init__(self, fps: float) -> None:
         self.fps, self.seq, self.start = fps, 0, 0.0
+        self.epoch: float | None = None  # frame 0 due then (monotonic), whenever open() runs; None = at open()
         self.closed = threading.Event()
 
     def request_ffc(self) -> bool:
         return False
 
     def open(self) -> None:
-        self.start = time.monotonic()
+        self.start = self.epoch if self.epoch is not None else time.monotonic()
 
     def close(self) -> None:
         self.closed.set()
@@ -292,7 +291,12 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
         camera.open()  # rendered now, before anything is measured
     offsets = {"together": [0.0] * cameras, "spread": [i * period / cameras for i in range(cameras)],
                "random": list(np.random.default_rng(seed).uniform(0, period, cameras))}[phases]
-    sources = {f"cam{i}": Stallable(rendered[i], offsets[i]) for i in range(cameras)}
+    # the phases exactly as chosen: every camera's frame 0 is due at one epoch plus its offset, not when its
+    # capture thread happened to open it (the threads start one after the other, a few ms apart at random)
+    epoch = time.monotonic() + 1.0
+    for camera, offset in zip(rendered, offsets, strict=True):
+        camera.epoch = epoch + offset
+    sources = {f"cam{i}": Stallable(rendered[i]) for i in range(cameras)}
     stalling = sources["cam0"]
     marks: dict[str, float] = {}
     polled = Path(tmp) / "polled.json"
