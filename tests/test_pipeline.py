@@ -792,3 +792,27 @@ def test_a_camera_of_cells_keeps_its_telegram_internal_and_tells_its_conditions(
     assert rig.pipe.sets_in_use() == (1, 0) and rig.pipe.active_set == 1
     rig.pipe.use_zone_sets(None)
     assert rig.pipe.sets_in_use() == (0,) and rig.pipe.active_set == 0
+
+
+@pytest.mark.parametrize("older", [
+    None, Commands(), Commands(plc_lifesign=3, external_faults=4, reset_source="web"),
+    Commands(reset=True, reset_source="modbus"), Commands(zone_set=1, zone_set_source="modbus"),
+    Commands(teach="start", teach_source="web")])
+@pytest.mark.parametrize("newer", [
+    Commands(), Commands(plc_lifesign=5), Commands(reset=True, reset_source="web"), Commands(zone_set=2),
+    Commands(teach="cancel", teach_source="canopen"), Commands(ffc_request=True, ffc_source="modbus")])
+def test_merging_commands_keeps_every_waiting_edge_and_otherwise_is_the_newer(older, newer):
+    from gateway.pipeline import merge_commands
+
+    merged = merge_commands(older, newer)
+    waiting = older or Commands()
+    assert merged.reset == (waiting.reset or newer.reset)
+    if merged.reset:
+        assert merged.reset_source == (newer.reset_source if newer.reset else waiting.reset_source)
+    assert merged.zone_set == (newer.zone_set if newer.zone_set is not None else waiting.zone_set)
+    assert merged.teach == (newer.teach if newer.teach is not None else waiting.teach)
+    assert (merged.plc_lifesign, merged.external_faults) == (newer.plc_lifesign, newer.external_faults)
+    if older is not None:
+        assert not merged.ffc_request  # an FFC is acted on by the tick that saw it
+    if not (waiting.reset or waiting.zone_set is not None or waiting.teach is not None or newer.ffc_request):
+        assert merged is newer  # nothing waited: no copy

@@ -128,3 +128,33 @@ def test_real_recordings_raise_no_condition_with_default_settings(shared_data, n
     frames = rec.frames[:600]
     bad = [i for i, px in enumerate(frames) if h.check(frame(px, seq=i)).conditions]
     assert bad == []
+
+
+LEPTON = (120, 160)
+
+
+@pytest.mark.parametrize("shape", [SHAPE, (63, 200), LEPTON, (121, 161)])
+def test_the_percentiles_are_the_nearest_ranks_of_every_2nd_pixel_of_lepton_sized_frames(shape):
+    from gateway.stream_health import _percentiles
+
+    px = scene(7, shape)
+    sample = px[::2, ::2] if min(shape) >= 64 else px
+    n = sample.size
+    ranks = (int(0.01 * (n - 1)), (n - 1) // 2, int(0.99 * (n - 1)))
+    expected = np.partition(sample.ravel(), ranks)
+    assert _percentiles(px) == tuple(float(expected[r]) for r in ranks)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, -60.0, 500.0])
+def test_one_bad_pixel_off_the_percentile_sample_still_makes_a_lepton_frame_invalid(bad):
+    h = StreamHealth(SafetyConfig())
+    px = scene(0, LEPTON)
+    px[3, 5] = bad  # an odd row and column: not in the every-2nd-pixel sample
+    assert check(h, px) == Fault.INVALID_FRAME
+
+
+def test_a_masked_lepton_is_tampered_from_the_sampled_percentiles():
+    h = StreamHealth(SafetyConfig())
+    check(h, scene(0, LEPTON))
+    report = h.check(frame(np.full(LEPTON, 21.0, dtype=np.float32) + scene(2, LEPTON) * 0.001))
+    assert report.conditions == Fault.CAMERA_TAMPERED
