@@ -64,6 +64,7 @@ def profile_data(cameras: int, port: int, tmp: str, speed: float = 1.0) -> dict[
             "canopen": {"enabled": False}, "logging": {"event_log": f"{tmp}/events.jsonl", "level": "WARNING"}}
 
 
+DRIFT = 0.03  # drifting phases: the cameras' rates spread over 8.7 Hz +-3 % (a long shift's drift in seconds)
 POLL_MS = 2.0  # each cell's poller reads its block this often (--poll-ms): the read figure's resolution
 
 
@@ -289,8 +290,20 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
                 for i in range(cameras)]
     for camera in rendered:
         camera.open()  # rendered now, before anything is measured
+    rng = np.random.default_rng(seed)
     offsets = {"together": [0.0] * cameras, "spread": [i * period / cameras for i in range(cameras)],
-               "random": list(np.random.default_rng(seed).uniform(0, period, cameras))}[phases]
+               "random": list(rng.uniform(0, period, cameras)),
+               "drift": list(rng.uniform(0, period, cameras))}[phases]
+    rates = [1.0] * cameras
+    if phases == "drift":
+        # drifting phases, time-compressed: each Lepton runs on its own crystal (tens of ppm apart), so every
+        # relative phase of the cameras comes by in turn over hours, in phase for a few seconds now and then.
+        # Rates spread evenly over 8.7 Hz +-DRIFT (in a seeded order) sweep the same configurations in seconds:
+        # the cell's p99 over the run is then its p99 over a long shift, in-phase moments included
+        spread = [DRIFT * (2 * i / max(1, cameras - 1) - 1) for i in range(cameras)]
+        rates = [1.0 + spread[k] for k in rng.permutation(cameras)]
+        for camera, rate in zip(rendered, rates, strict=True):
+            camera.fps = camera.fps * rate
     # the phases exactly as chosen: every camera's frame 0 is due at one epoch plus its offset, not when its
     # capture thread happened to open it (the threads start one after the other, a few ms apart at random)
     epoch = time.monotonic() + 1.0
@@ -328,7 +341,9 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
     dropped = sum(h.dropped for h in health)
     what = {"together": "together (all in phase: the worst case)", "spread": "at evenly spread phases (the best case)",
             "random": f"at random phases (seed {seed}: " + ", ".join(f"{o * 1000:.0f}" for o in sorted(offsets))
-            + " ms)"}[phases]
+            + " ms)",
+            "drift": f"at drifting phases (seed {seed}: random phases, rates 8.7 Hz x "
+            + ", ".join(f"{r:.3f}" for r in rates) + ", so every relative phase comes by, in phase included)"}[phases]
     print(f"{cameras} cameras, {cameras} cells, frames {what}: "
           f"{gw.stats.frames} frames, {dropped} dropped, loop fps {gw.stats.fps():.1f}, processing p99 "
           f"{gw.stats.processing_p99_us():.0f} us per frame, late telegrams {gw.stats.late_telegrams}; Modbus "
@@ -507,6 +522,8 @@ def main() -> None:
         cost_runs([1, 2], 0.5, 0.5, 5)
         return
     print(f"machine: {os.cpu_count()} cores, load average {load()}")
+    for seed in range(1, args.random_runs + 1):
+        latency_run(args.cameras, args.seconds, args.warmup, "drift", seed, poll_ms=args.poll_ms)
     for seed in range(1, args.random_runs + 1):
         latency_run(args.cameras, args.seconds, args.warmup, "random", seed, poll_ms=args.poll_ms)
     latency_run(args.cameras, args.seconds, args.warmup, "spread", poll_ms=args.poll_ms)
