@@ -3,7 +3,9 @@ scenario with its own seed each) and N cells (cell i watches camera i's zones) i
 
     python benchmarks/bench_cameras.py [--cameras 8] [--seconds 5] [--quick]
 
-1. Latency, the whole gateway in this process with its Modbus server on 127.0.0.1, polled from another
+1. One frame's work alone (the camera pipeline, combine, the cell's safety step) over the same frames, in a
+   tight loop and with the loop idle between bursts: what a frame costs without the gateway around it.
+2. Latency, the whole gateway in this process with its Modbus server on 127.0.0.1, polled from another
    process as the cells' PLCs poll it: a connection per unit id 1..N, each reading its cell's 28-register
    block every --poll-ms (2 ms; that is the read figure's resolution). Each camera's synthetic frames (its
    scenario, 10 s of it) are rendered before the run and served at 8.7 Hz (`Prerendered`), each stamped with
@@ -13,8 +15,10 @@ scenario with its own seed each) and N cells (cell i watches camera i's zones) i
    monotonic) -> its telegram published (the block readable from then on), and capture -> the first read of
    that telegram's counter by the cell's poller; frames and dropped frames per camera. First every camera
    runs, then camera 0 stalls (its source stops delivering, a fake unplug) while the others go on: the other
-   cells' figures again, and when camera 0's cell went to STOP (NO_FRAME).
-2. Cost per camera: one process per camera count (1, 2, 4, 8) runs the gateway (Modbus server up, nobody
+   cells' figures again, and when camera 0's cell went to STOP (NO_FRAME). The cameras' phases: drifting
+   (random phases and rates spread over 8.7 Hz +-3 %: free-running cameras' drift over a shift, in seconds),
+   then held still: random (seeded), evenly spread (the best case) and all in phase (the worst case).
+3. Cost per camera: one process per camera count (1, 2, 4, 8) runs the gateway (Modbus server up, nobody
    polling): CPU in % of one core (process time / wall time after a warm-up) and RSS, with the increments.
 
 Figures are printed, never asserted (tests/test_bench.py runs --quick as a smoke test).
@@ -382,6 +386,43 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
           f"{others or 'none'}")
 
 
+def frame_cost(cameras: int, rounds: int, rendered_frames: int = 87) -> None:
+    """One frame's work alone (CellPipeline.process: the camera pipeline, combine, the cell's safety step) in
+    this process, over the latency runs' prerendered frames: CPU time per frame back to back, and with the
+    loop idle for a frame period between the bursts of all cameras (as the gateway is between frames)."""
+    from gateway.cell_pipeline import CellPipeline
+    from gateway.cells import camera_profile
+    from gateway.profile import load_profile
+    from gateway.sources import make_source
+
+    tmp = tempfile.mkdtemp()
+    virtual = load_profile(None, data=profile_data(cameras, 5020, tmp, speed=0.0))  # (no server is started)
+    profile = load_profile(None, data=profile_data(cameras, 5020, tmp))
+    rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source), frames=rendered_frames)
+                for i in range(cameras)]
+    for camera in rendered:
+        camera.open()
+    pipeline = CellPipeline(profile, None)
+    none = [None] * cameras
+    t = 100.0
+    for idle in (0.0, 1 / 8.7):
+        cpu: list[float] = []
+        for r in range(rounds):
+            for i, camera in enumerate(rendered):
+                camera.seq = r + 1
+                frame = camera.frame(t)
+                start = time.thread_time()
+                pipeline.process(f"cam{i}", frame, none, None, t)
+                cpu.append(time.thread_time() - start)
+            t += 1 / 8.7
+            if idle:
+                time.sleep(idle)
+        cpu = cpu[len(cpu) // 5:]  # the first fifth warms up
+        print(f"one frame's work alone, {cameras} cameras in turn, "
+              f"{'the loop idle a frame period between bursts' if idle else 'back to back'}: CPU p50 "
+              f"{pct(cpu, 50):.2f} ms, p90 {pct(cpu, 90):.2f} ms per frame ({len(cpu)} frames)")
+
+
 def cost_child(cameras: int, seconds: float, warmup: float) -> None:
     """One process: N light cameras for warmup + seconds; prints JSON (CPU % of one core, RSS MB, frames,
     dropped). Light cameras (not the synthetic one, whose noise bank alone is ~10 MB): the gateway's cost."""
@@ -518,10 +559,12 @@ def main() -> None:
         simulator_child(args.simulator_child)
         return
     if args.quick:
+        frame_cost(2, 5, rendered_frames=10)
         latency_run(2, 1.0, 1.0, "together", rendered_frames=20)
         cost_runs([1, 2], 0.5, 0.5, 5)
         return
     print(f"machine: {os.cpu_count()} cores, load average {load()}")
+    frame_cost(args.cameras, 60)
     for seed in range(1, args.random_runs + 1):
         latency_run(args.cameras, args.seconds, args.warmup, "drift", seed, poll_ms=args.poll_ms)
     for seed in range(1, args.random_runs + 1):
