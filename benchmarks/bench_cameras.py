@@ -69,6 +69,7 @@ def profile_data(cameras: int, port: int, tmp: str, speed: float = 1.0) -> dict[
 
 
 DRIFT = 0.03  # drifting phases: the cameras' rates spread over 8.7 Hz +-3 % (a long shift's drift in seconds)
+PHASES = ("drift", "random", "spread", "together")
 POLL_MS = 2.0  # each cell's poller reads its block this often (--poll-ms): the read figure's resolution
 
 
@@ -321,8 +322,21 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
                                "--seconds", str(warmup + 2 * seconds + 1.0), "--out", str(polled),
                                "--poll-ms", str(poll_ms)], cwd=ROOT)
 
+    class Timed(Gateway):
+        """The gateway, noting per frame how long after capture its processing started and the CPU it took
+        (`time.thread_time` around `_process`: the camera pipeline, the cells' steps, the publishers)."""
+
+        lag: list[float] = []
+        cpu: list[float] = []
+
+        def _process(self, cam: Any, frame: Frame) -> None:
+            self.lag.append(time.monotonic() - frame.t)
+            start = time.thread_time()
+            super()._process(cam, frame)
+            self.cpu.append(time.thread_time() - start)
+
     async def main() -> Any:
-        gw = Gateway(profile, sources=sources, max_seconds=warmup + 2 * seconds)
+        gw = Timed(profile, sources=sources, max_seconds=warmup + 2 * seconds)
         stamp = Stamp(gw)
         gw.publishers.append(stamp)
         task = asyncio.create_task(gw.run())
@@ -343,6 +357,7 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
     rounds = result["rounds"]
     health = gw.camera_health()
     dropped = sum(h.dropped for h in health)
+    skip = len(gw.cpu) // 5
     what = {"together": "together (all in phase: the worst case)", "spread": "at evenly spread phases (the best case)",
             "random": f"at random phases (seed {seed}: " + ", ".join(f"{o * 1000:.0f}" for o in sorted(offsets))
             + " ms)",
@@ -350,7 +365,9 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
             + ", ".join(f"{r:.3f}" for r in rates) + ", so every relative phase comes by, in phase included)"}[phases]
     print(f"{cameras} cameras, {cameras} cells, frames {what}: "
           f"{gw.stats.frames} frames, {dropped} dropped, loop fps {gw.stats.fps():.1f}, processing p99 "
-          f"{gw.stats.processing_p99_us():.0f} us per frame, late telegrams {gw.stats.late_telegrams}; Modbus "
+          f"{gw.stats.processing_p99_us():.0f} us per frame, late telegrams {gw.stats.late_telegrams}; per frame "
+          f"(after the warm-up): capture -> processing starts p50 {pct(gw.lag[skip:], 50):.2f} ms, CPU of "
+          f"Gateway._process p50 {pct(gw.cpu[skip:], 50):.2f} ms, p90 {pct(gw.cpu[skip:], 90):.2f} ms; Modbus "
           f"reads (a connection per unit id, each every {poll_ms:g} ms, from another process): "
           f"{len(rounds)} answered, round trip p50 {pct(rounds, 50):.2f} ms, p99 {pct(rounds, 99):.2f} ms, "
           f"{result['errors']} errors")
@@ -540,10 +557,14 @@ def main() -> None:
     parser.add_argument("--cameras", type=int, default=8, help="cameras (and cells) of the latency run")
     parser.add_argument("--seconds", type=float, default=4.0, help="length of each measured phase")
     parser.add_argument("--warmup", type=float, default=3.0, help="seconds before measuring")
-    parser.add_argument("--random-runs", type=int, default=2, help="runs at random phases (seeds 1..N)")
+    parser.add_argument("--random-runs", type=int, default=2, help="runs at drifting and at random phases "
+                        "(seeds first-seed .. first-seed + N - 1)")
     parser.add_argument("--quick", action="store_true", help="a smoke test: 2 cameras, short phases")
     parser.add_argument("--cost-child", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--simulator-child", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--phases", help=f"only these latency runs, comma-separated ({','.join(PHASES)}); "
+                        "without it every one, the frame cost and the cost per camera")
+    parser.add_argument("--first-seed", type=int, default=1, help="seed of the first drift/random run")
     parser.add_argument("--poll-ms", type=float, default=POLL_MS,
                         help="each cell's poller (a connection per unit id) reads its block this often")
     parser.add_argument("--poll-child", type=int, help=argparse.SUPPRESS)
@@ -564,14 +585,15 @@ def main() -> None:
         cost_runs([1, 2], 0.5, 0.5, 5)
         return
     print(f"machine: {os.cpu_count()} cores, load average {load()}")
-    frame_cost(args.cameras, 60)
-    for seed in range(1, args.random_runs + 1):
-        latency_run(args.cameras, args.seconds, args.warmup, "drift", seed, poll_ms=args.poll_ms)
-    for seed in range(1, args.random_runs + 1):
-        latency_run(args.cameras, args.seconds, args.warmup, "random", seed, poll_ms=args.poll_ms)
-    latency_run(args.cameras, args.seconds, args.warmup, "spread", poll_ms=args.poll_ms)
-    latency_run(args.cameras, args.seconds, args.warmup, "together", poll_ms=args.poll_ms)
-    cost_runs([n for n in (1, 2, 4, 8) if n <= max(args.cameras, 1)] or [1], args.seconds, 2.0, 100)
+    phases = PHASES if args.phases is None else args.phases.split(",")
+    if args.phases is None:
+        frame_cost(args.cameras, 60)
+    for kind in phases:
+        seeds = range(args.first_seed, args.first_seed + args.random_runs) if kind in ("drift", "random") else [1]
+        for seed in seeds:
+            latency_run(args.cameras, args.seconds, args.warmup, kind, seed, poll_ms=args.poll_ms)
+    if args.phases is None:
+        cost_runs([n for n in (1, 2, 4, 8) if n <= max(args.cameras, 1)] or [1], args.seconds, 2.0, 100)
     print(f"load average at the end: {load()} (other work on the machine shows in every figure above)")
 
 
