@@ -3,8 +3,9 @@ scenario with its own seed each) and N cells (cell i watches camera i's zones) i
 
     python benchmarks/bench_cameras.py [--cameras 8] [--seconds 5] [--quick]
 
-1. One frame's work alone (the camera pipeline, combine, the cell's safety step) over the same frames, in a
-   tight loop and with the loop idle between bursts: what a frame costs without the gateway around it.
+1. One frame's work alone (the camera pipeline, combine, the cell's safety step) over the same frames: back
+   to back, with the loop idle between bursts of all cameras, and idle between frames (as the gateway is
+   with the cameras' phases spread): what a frame costs without the gateway around it, warm and cold.
 2. Latency, the whole gateway in this process with its Modbus server on 127.0.0.1, polled from another
    process as the cells' PLCs poll it: a connection per unit id 1..N, each reading its cell's 28-register
    block every --poll-ms (2 ms; that is the read figure's resolution). Each camera's synthetic frames (its
@@ -422,7 +423,10 @@ def frame_cost(cameras: int, rounds: int, rendered_frames: int = 87) -> None:
     pipeline = CellPipeline(profile, None)
     none = [None] * cameras
     t = 100.0
-    for idle in (0.0, 1 / 8.7):
+    modes = (("back to back", 0.0, 0.0), ("the loop idle a frame period between bursts", 1 / 8.7, 0.0),
+             (f"the loop idle between frames (evenly spread, {1 / 8.7 / cameras * 1000:.1f} ms apart)", 0.0,
+              1 / 8.7 / cameras))
+    for label, burst_idle, frame_idle in modes:
         cpu: list[float] = []
         for r in range(rounds):
             for i, camera in enumerate(rendered):
@@ -431,12 +435,13 @@ def frame_cost(cameras: int, rounds: int, rendered_frames: int = 87) -> None:
                 start = time.thread_time()
                 pipeline.process(f"cam{i}", frame, none, None, t)
                 cpu.append(time.thread_time() - start)
+                if frame_idle:
+                    time.sleep(frame_idle)
             t += 1 / 8.7
-            if idle:
-                time.sleep(idle)
+            if burst_idle:
+                time.sleep(burst_idle)
         cpu = cpu[len(cpu) // 5:]  # the first fifth warms up
-        print(f"one frame's work alone, {cameras} cameras in turn, "
-              f"{'the loop idle a frame period between bursts' if idle else 'back to back'}: CPU p50 "
+        print(f"one frame's work alone, {cameras} cameras in turn, {label}: CPU p50 "
               f"{pct(cpu, 50):.2f} ms, p90 {pct(cpu, 90):.2f} ms per frame ({len(cpu)} frames)")
 
 
