@@ -347,10 +347,11 @@ class TelegramSlots:
             return False
         off, m = cell * SLOT_SIZE, self.map
         seq = self._seq[cell] + 1
+        header = (len(payload), zlib.crc32(payload))
         SLOT_HEADER.pack_into(m, off, seq, 0, 0)  # odd: being written
         m[off + SLOT_HEADER.size:off + SLOT_HEADER.size + len(payload)] = payload
-        SLOT_HEADER.pack_into(m, off, seq, len(payload), zlib.crc32(payload))
-        SLOT_HEADER.pack_into(m, off, seq + 1, len(payload), zlib.crc32(payload))
+        SLOT_HEADER.pack_into(m, off, seq, *header)  # length and CRC in place before the sequence turns even
+        SLOT_HEADER.pack_into(m, off, seq + 1, *header)
         self._seq[cell] = seq + 1
         return True
 
