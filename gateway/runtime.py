@@ -455,18 +455,18 @@ class Gateway:
                                             strict=True))
 
     def status_line(self) -> str:
-        parts = []
+        cells = []  # (cell name, its state/people/faults, its reason)
         for i, t in enumerate(self.last_telegrams):
             state = SafetyState(t.state).name if t else "STOP"
             faults = ",".join(fault_names(t.fault_bits)) if t and t.fault_bits else "-"
-            reason = t.reason if t and t.reason else "-"
-            cell = f"state={state} people={t.people if t else 0} faults={faults}"
-            parts.append((cell, reason) if self.single else (f"{self.plans[i].name}: {cell} reason={reason}", ""))
+            cells.append((self.plans[i].name, f"state={state} people={t.people if t else 0} faults={faults}",
+                          t.reason if t and t.reason else "-"))
         dropped = sum(c.slot.dropped for c in self.cameras)
         loop = f"fps={self.stats.fps():.1f} frames={self.stats.frames} dropped={dropped}"
         if self.single:
-            return f"{parts[0][0]} {loop} reason={parts[0][1]}"
-        return " | ".join([*(p for p, _ in parts), loop])
+            _, cell, reason = cells[0]
+            return f"{cell} {loop} reason={reason}"
+        return " | ".join([*(f"{name}: {cell} reason={reason}" for name, cell, reason in cells), loop])
 
     def status(self) -> dict[str, Any]:
         """The current telegram and loop figures as plain data (/status), from `snapshot()`."""
