@@ -284,11 +284,9 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
     tmp = tempfile.mkdtemp()
     port = free_port()
     profile = load_profile(None, data=profile_data(cameras, port, tmp))
-    # together: the cameras open at once and their frames come in the same instant (the worst case: each
-    # frame waits for the others'); spread: camera i opens i/N of a frame period later (evenly spread phases,
-    # the best case); random: each camera at a random phase (seeded), as free-running cameras are: each
-    # Lepton runs on its own clock, so their phases drift apart and together (two of them stay within 1 ms
-    # of each other for ~20 s every ~40 min at 50 ppm; all 8 within one frame's work of each other is rare)
+    # phase offsets of frame 0: together, every camera's frames due in the same instant (the worst case: each
+    # frame waits for the others'); spread, camera i's i/N of a frame period later (the best case); random and
+    # drift, each camera at a random phase (seeded), drift with its own rate besides (below)
     period = 1 / 8.7
     virtual = load_profile(None, data=profile_data(cameras, port, tmp, speed=0.0))
     rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source),
