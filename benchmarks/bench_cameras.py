@@ -5,7 +5,8 @@ scenario with its own seed each) and N cells (cell i watches camera i's zones) i
 
 1. One frame's work alone (the camera pipeline, combine, the cell's safety step) over the same frames: back
    to back, with the loop idle between bursts of all cameras, and idle between frames (as the gateway is
-   with the cameras' phases spread): what a frame costs without the gateway around it, warm and cold.
+   with the cameras' phases spread): what a frame costs without the gateway around it, warm and cold; and
+   where a back-to-back frame's time goes (stream health, detector, zones, safety steps, combine).
 2. Latency, the whole gateway in this process with its Modbus server on 127.0.0.1, polled from another
    process as the cells' PLCs poll it: a connection per unit id 1..N, each reading its cell's 28-register
    block every --poll-ms (2 ms; that is the read figure's resolution). Each camera's synthetic frames (its
@@ -441,6 +442,58 @@ def frame_cost(cameras: int, rounds: int, rendered_frames: int = 87) -> None:
         cpu = cpu[len(cpu) // 5:]  # the first fifth warms up
         print(f"one frame's work alone, {cameras} cameras in turn, {label}: CPU p50 "
               f"{pct(cpu, 50):.2f} ms, p90 {pct(cpu, 90):.2f} ms per frame ({len(cpu)} frames)")
+    stages = frame_stages(pipeline, rendered, rounds, t)
+    print("  where a frame's time goes (back to back, CPU p50 per frame): "
+          + ", ".join(f"{name} {ms:.3f} ms" for name, ms in stages.items()))
+
+
+STAGES = (("gateway.stream_health", "StreamHealth", "check", "stream health"),
+          ("gateway.detection.presence", "PresenceDetector", "detect", "detector"),
+          ("gateway.zones", "ZoneMap", "update", "zones"),
+          ("gateway.safety", "SafetyLogic", "step", "safety steps (camera and cell)"),
+          ("gateway.cell_pipeline", None, "combine", "combine"))
+
+
+def frame_stages(pipeline: Any, rendered: list[Any], rounds: int, t: float) -> dict[str, float]:
+    """CPU p50 per frame of each stage of `CellPipeline.process` (STAGES, timed by wrapping the functions for
+    these rounds only, then put back), and of the whole call, back to back."""
+    import importlib
+
+    spent: dict[str, float] = {}
+    saved = []
+    for module_name, cls, attr, label in STAGES:
+        owner = getattr(importlib.import_module(module_name), cls) if cls else importlib.import_module(module_name)
+        inner = getattr(owner, attr)
+
+        def timed(*args: Any, _inner: Any = inner, _label: str = label, **kwargs: Any) -> Any:
+            start = time.thread_time()
+            try:
+                return _inner(*args, **kwargs)
+            finally:
+                spent[_label] = spent.get(_label, 0.0) + time.thread_time() - start
+
+        saved.append((owner, attr, inner))
+        setattr(owner, attr, timed)
+    per_frame: dict[str, list[float]] = {label: [] for *_, label in STAGES}
+    per_frame["the whole frame"] = []
+    none = [None] * len(rendered)
+    try:
+        for r in range(rounds):
+            for i, camera in enumerate(rendered):
+                camera.seq = rounds + r + 1
+                frame = camera.frame(t)
+                spent.clear()
+                start = time.thread_time()
+                pipeline.process(f"cam{i}", frame, none, None, t)
+                per_frame["the whole frame"].append(time.thread_time() - start)
+                for label in per_frame:
+                    if label != "the whole frame":
+                        per_frame[label].append(spent.get(label, 0.0))
+            t += 1 / 8.7
+    finally:
+        for owner, attr, inner in saved:
+            setattr(owner, attr, inner)
+    return {label: pct(values[len(values) // 5:], 50) for label, values in per_frame.items()}
 
 
 def cost_child(cameras: int, seconds: float, warmup: float) -> None:
