@@ -45,6 +45,22 @@ def test_the_cameras_benchmark_runs_quick_and_prints_its_figures():
     assert res.returncode == 0, res.stderr[-3000:]
     out = res.stdout
     assert "2 cameras, 2 cells" in out and "dropped" in out
+    assert "where a frame's time goes" in out and "detector" in out
     assert "cell1 (unit 2)" in out and "read on its unit id" in out
     assert "camera 0 stalled" in out and "cell0 (camera 0 stalled): NO_FRAME STOP" in out
     assert "per added camera" in out and "the synthetic camera of the latency runs" in out
+
+
+def test_the_camera_processes_experiment_is_not_part_of_make_bench_and_starts():
+    """benchmarks/experiment_camera_processes.py (docs/cells.md, a process per camera) is an experiment, not a
+    benchmark `make bench` runs; it still imports what it uses from bench_cameras and parses its options."""
+    import subprocess
+    import sys
+
+    folder = bench.benchmarks_dir()
+    assert folder is not None
+    assert all("experiment" not in p.name for p in bench.available(folder).values())
+    script = folder / "experiment_camera_processes.py"
+    res = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "a process per camera" in res.stdout and "--cameras" in res.stdout

@@ -1,0 +1,177 @@
+"""An experiment for issue #15, not the product and not part of `make bench`: would a process per camera bring
+the 8-camera latency (capture -> Modbus block readable) down on this machine?
+
+    python benchmarks/experiment_camera_processes.py [--cameras 8] [--seconds 10] [--seed 1] [--runs 2]
+
+Each run is done twice, in one minute, over the same frames, drifting phases and pollers as
+bench_cameras' latency runs (seed, rates and offsets alike):
+
+- **one process** (the gateway as built): `bench_cameras.latency_run`, every frame on the gateway's loop;
+- **a process per camera**: worker i owns camera i's prerendered frames (due at the same instants) and runs
+  the same `CellPipeline.process` for it (camera i's pipeline and its cell's safety step; nothing else is
+  fed to it), then sends the cell's telegrams over a pipe to the main process, whose real `ModbusPublisher`
+  (the only publisher) makes them the unit's block as they come in. Capture -> published is stamped there;
+  capture -> read by the same poller process as bench_cameras (a connection per unit id, every --poll-ms).
+
+What the worker leaves out (the gateway's watchdog, commands, web, events) makes the process figures a
+lower bound of what the design would give. Figures are printed, never asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import multiprocessing as mp
+import subprocess
+import sys
+import tempfile
+import time
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_cameras as bc  # noqa: E402  (the frames, phases, pollers and profile of the latency runs)
+
+WARMUP_S = 3.0
+
+
+def drift(cameras: int, seed: int) -> tuple[list[float], list[float]]:
+    """The offsets and rates of bench_cameras' drifting run `seed` (the same draws, in the same order)."""
+    rng = np.random.default_rng(seed)
+    rng.uniform(0, 1 / 8.7, cameras)  # bench_cameras draws the still random phases first, then these
+    offsets = list(rng.uniform(0, 1 / 8.7, cameras))
+    spread = [bc.DRIFT * (2 * i / max(1, cameras - 1) - 1) for i in range(cameras)]
+    return offsets, [1.0 + spread[k] for k in rng.permutation(cameras)]
+
+
+def worker(i: int, cameras: int, port: int, tmp: str, epoch: float, rate: float, end: float,
+           conn: Connection) -> None:
+    """Camera i in its own process: its frames, its pipeline and its cell's step; telegrams to the pipe."""
+    from gateway.cell_pipeline import CellPipeline
+    from gateway.cells import camera_profile
+    from gateway.profile import load_profile
+    from gateway.sources import make_source
+
+    profile = load_profile(None, data=bc.profile_data(cameras, port, tmp))
+    virtual = load_profile(None, data=bc.profile_data(cameras, port, tmp, speed=0.0))
+    camera = bc.Prerendered(make_source(camera_profile(virtual, f"cam{i}").source), frames=87)
+    camera.fps *= rate
+    camera.epoch = epoch
+    pipeline = CellPipeline(profile, None)
+    none: list[Any] = [None] * cameras
+    camera.open()  # rendered now, before the epoch
+    conn.send("ready")
+    while time.monotonic() < end:
+        frame = camera.read(1.0)
+        if frame is not None:
+            conn.send((frame.t, pipeline.process(f"cam{i}", frame, none, None, frame.t)))
+    conn.send(None)
+
+
+def processes_run(cameras: int, seconds: float, seed: int, poll_ms: float) -> None:
+    from gateway.profile import load_profile
+    from gateway.runtime import Gateway
+
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    tmp = tempfile.mkdtemp()
+    port = bc.free_port()
+    profile = load_profile(None, data=bc.profile_data(cameras, port, tmp))
+    offsets, rates = drift(cameras, seed)
+    ctx = mp.get_context("spawn")
+    epoch = time.monotonic() + 10.0 + 2.0 * cameras  # every worker has rendered its frames by then
+    end = epoch + WARMUP_S + seconds
+    pipes, workers = [], []
+    for i in range(cameras):
+        ours, theirs = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=worker, args=(i, cameras, port, tmp, epoch + offsets[i], rates[i], end, theirs))
+        proc.start()
+        pipes.append(ours)
+        workers.append(proc)
+    for ours in pipes:
+        if ours.recv() != "ready":
+            raise SystemExit("a worker did not start")
+    if time.monotonic() > epoch:
+        raise SystemExit("the workers were not ready by the epoch: give them longer")
+    polled = Path(tmp) / "polled.json"
+    poller = subprocess.Popen([sys.executable, bc.__file__, "--poll-child", str(port), "--cameras", str(cameras),
+                               "--seconds", str(end - time.monotonic() + 1.0), "--out", str(polled),
+                               "--poll-ms", str(poll_ms)], cwd=bc.ROOT)
+    capture: dict[tuple[int, int], float] = {}
+    published: dict[tuple[int, int], float] = {}
+
+    async def main() -> None:
+        gw = Gateway(profile, sources={f"cam{i}": bc.LightCamera(i) for i in range(cameras)})  # never run
+        modbus = next(p for p in gw.publishers if p.name == "modbus")
+        await modbus.start()
+        loop = asyncio.get_running_loop()
+        done = asyncio.Event()
+        left = [cameras]
+
+        def arrived(ours: Connection) -> None:
+            while ours.poll():
+                message = ours.recv()
+                if message is None:
+                    loop.remove_reader(ours.fileno())
+                    left[0] -= 1
+                    if not left[0]:
+                        done.set()
+                    return
+                t, telegrams = message
+                for telegram in telegrams:
+                    modbus.publish(telegram)
+                    published[(telegram.cell, telegram.counter)] = time.monotonic()
+                    capture[(telegram.cell, telegram.counter)] = t
+
+        for ours in pipes:
+            loop.add_reader(ours.fileno(), arrived, ours)
+        await done.wait()
+        await asyncio.sleep(1.0)  # the pollers' last reads
+        await modbus.stop()
+
+    asyncio.run(main())
+    poller.wait(timeout=60)
+    for proc in workers:
+        proc.join(10)
+    result = json.loads(polled.read_text())
+    first_seen = {(int(k.split()[0]), int(k.split()[1])): t for k, t in result["first_seen"].items()}
+    pub_all: list[float] = []
+    read_all: list[float] = []
+    worst: list[tuple[float, float, int]] = []
+    for cell in range(cameras):
+        keys = [k for k, t in capture.items() if k[0] == cell and t >= epoch + WARMUP_S]
+        pub = [published[k] - capture[k] for k in keys]
+        read = [first_seen[k] - capture[k] for k in keys if k in first_seen]
+        pub_all += pub
+        read_all += read
+        worst.append((bc.pct(read, 99), bc.pct(pub, 99), cell))
+    print(f"  a process per camera: {len(pub_all)} frames; capture -> published p50 {bc.pct(pub_all, 50):.2f} "
+          f"p99 {bc.pct(pub_all, 99):.2f} ms, -> read p50 {bc.pct(read_all, 50):.2f} p99 {bc.pct(read_all, 99):.2f}"
+          f" ms ({len(pub_all) - len(read_all)} not seen); the worst cell: cell{max(worst)[2]} read p99 "
+          f"{max(worst)[0]:.2f} ms, the worst published p99 {max(w[1] for w in worst):.2f} ms; "
+          f"{len(result['rounds'])} reads, {result['errors']} errors")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cameras", type=int, default=8)
+    parser.add_argument("--seconds", type=float, default=10.0, help="measured seconds of each run")
+    parser.add_argument("--seed", type=int, default=1, help="drifting phases of the first run (as bench_cameras)")
+    parser.add_argument("--runs", type=int, default=2, help="runs, seeds seed .. seed + runs - 1")
+    parser.add_argument("--poll-ms", type=float, default=bc.POLL_MS)
+    args = parser.parse_args()
+    print(f"machine: {mp.cpu_count()} cores, load average {bc.load()}")
+    for seed in range(args.seed, args.seed + args.runs):
+        print(f"drifting seed {seed}, one process (the gateway as built):")
+        bc.latency_run(args.cameras, args.seconds, WARMUP_S, "drift", seed, poll_ms=args.poll_ms)
+        print(f"drifting seed {seed}, a process per camera:")
+        processes_run(args.cameras, args.seconds, seed, args.poll_ms)
+    print(f"load average at the end: {bc.load()}")
+
+
+if __name__ == "__main__":
+    main()
