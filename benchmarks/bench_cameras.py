@@ -23,6 +23,9 @@ scenario with its own seed each) and N cells (cell i watches camera i's zones) i
 3. Cost per camera: one process per camera count (1, 2, 4, 8) runs the gateway (Modbus server up, nobody
    polling): CPU in % of one core (process time / wall time after a warm-up) and RSS, with the increments.
 
+4. With --sizing 1,2,4,8 instead: drifting runs of each camera count and a table of the worst cell's read p99
+   against the 5 ms target, i.e. how many cameras this machine carries (run it on the industrial PC).
+
 Figures are printed, never asserted (tests/test_bench.py runs --quick as a smoke test).
 """
 
@@ -72,6 +75,7 @@ def profile_data(cameras: int, port: int, tmp: str, speed: float = 1.0) -> dict[
 
 DRIFT = 0.03  # drifting phases: the cameras' rates spread over 8.7 Hz +-3 % (a long shift's drift in seconds)
 PHASES = ("drift", "random", "spread", "together")
+TARGET_MS = 5.0  # issue #15: capture -> Modbus block readable p99 for every cell
 POLL_MS = 2.0  # each cell's poller reads its block this often (--poll-ms): the read figure's resolution
 
 
@@ -275,7 +279,9 @@ def poll_child(port: int, units: int, seconds: float, out: str, cycle_s: float) 
 
 
 def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: int = 1,
-                rendered_frames: int = 87, poll_ms: float = POLL_MS) -> None:
+                rendered_frames: int = 87, poll_ms: float = POLL_MS) -> tuple[float, float]:
+    """Prints the run's figures; returns the worst cell's read p99 (ms) with every camera running and, of the
+    other cells, with camera 0 stalled (NaN when there is no other cell)."""
     from gateway.cells import camera_profile
     from gateway.profile import load_profile
     from gateway.runtime import Gateway
@@ -372,8 +378,11 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
           f"{len(rounds)} answered, round trip p50 {pct(rounds, 50):.2f} ms, p99 {pct(rounds, 99):.2f} ms, "
           f"{result['errors']} errors")
 
-    def phase(label: str, start: float, end: float, cells: range) -> None:
+    def phase(label: str, start: float, end: float, cells: range) -> float:
         print(f"  {label}")
+        if not cells:
+            print("    (no other cell)")
+            return float("nan")
         all_pub: list[float] = []
         all_mod: list[float] = []
         worst: list[tuple[float, float, int]] = []
@@ -391,16 +400,18 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
         print(f"    all these cells: published p99 {pct(all_pub, 99):.2f} ms, read p99 {pct(all_mod, 99):.2f} ms "
               f"(n={len(all_mod)}); the worst cell: cell{max(worst)[2]} read p99 {max(worst)[0]:.2f} ms, the worst "
               f"published p99 {max(w[1] for w in worst):.2f} ms")
+        return max(worst)[0]
 
-    phase(f"every camera running ({marks['stall'] - marks['measure']:.1f} s):", marks["measure"], marks["stall"],
-          range(cameras))
-    phase(f"camera 0 stalled ({marks['end'] - marks['stall']:.1f} s), the other cells:", marks["stall"] + 0.1,
-          marks["end"], range(1, cameras))
+    running = phase(f"every camera running ({marks['stall'] - marks['measure']:.1f} s):", marks["measure"],
+                    marks["stall"], range(cameras))
+    stalled = phase(f"camera 0 stalled ({marks['end'] - marks['stall']:.1f} s), the other cells:",
+                    marks["stall"] + 0.1, marks["end"], range(1, cameras))
     stopped = stamp.stopped_t.get(0)
     others = [c for c in stamp.stopped_t if c != 0]
     print(f"  cell0 (camera 0 stalled): NO_FRAME STOP {((stopped - marks['stall']) * 1000) if stopped else float('nan'):.0f}"
           f" ms after the stall (frame timeout 500 ms, from its last frame); other cells with NO_FRAME: "
           f"{others or 'none'}")
+    return running, stalled
 
 
 def frame_cost(cameras: int, rounds: int, rendered_frames: int = 87) -> None:
@@ -608,6 +619,28 @@ def cost_runs(counts: list[int], seconds: float, warmup: float, sim_frames: int)
               "source, its noise bank and what building it left)")
 
 
+def sizing(counts: list[int], args: argparse.Namespace) -> None:
+    """Drifting runs of each camera count, then one table: the worst cell's read p99 of every run (every camera
+    running / camera 0 stalled) and whether all of them are within TARGET_MS."""
+    seeds = range(args.first_seed, args.first_seed + args.random_runs)
+    rows = []
+    for n in counts:
+        runs = [latency_run(n, args.seconds, args.warmup, "drift", seed, poll_ms=args.poll_ms) for seed in seeds]
+        rows.append((n, runs))
+    print(f"sizing: the worst cell's capture -> read p99 over drifting phases (seeds {seeds.start}-{seeds.stop - 1}, "
+          f"{args.seconds:g} s each, polled every {args.poll_ms:g} ms), every camera running / camera 0 stalled; "
+          f"target {TARGET_MS:g} ms")
+    carried, so_far = 0, True
+    for n, runs in rows:
+        figures = [f for run in runs for f in run if f == f]  # NaN: no other cell when camera 0 stalls
+        within = bool(figures) and max(figures) <= TARGET_MS
+        so_far = so_far and within
+        carried = n if so_far else carried
+        shown = ", ".join(" / ".join(f"{f:.2f}" if f == f else "-" for f in run) + " ms" for run in runs)
+        print(f"  {n} camera{'s' if n > 1 else ''}: {shown}  {'within' if within else 'over'}")
+    print(f"  every run within {TARGET_MS:g} ms up to: " + (f"{carried} camera(s)" if carried else "none of the counts"))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cameras", type=int, default=8, help="cameras (and cells) of the latency run")
@@ -623,6 +656,9 @@ def main() -> None:
     parser.add_argument("--first-seed", type=int, default=1, help="seed of the first drift/random run")
     parser.add_argument("--poll-ms", type=float, default=POLL_MS,
                         help="each cell's poller (a connection per unit id) reads its block this often")
+    parser.add_argument("--sizing", help="camera counts, comma-separated (e.g. 1,2,4,8): drifting runs of each "
+                        "(--random-runs seeds from --first-seed) and a table of the worst cell's read p99 against "
+                        f"the {TARGET_MS:g} ms target: how many cameras this machine carries")
     parser.add_argument("--poll-child", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -641,6 +677,9 @@ def main() -> None:
         cost_runs([1, 2], 0.5, 0.5, 5)
         return
     print(f"machine: {os.cpu_count()} cores, load average {load()}")
+    if args.sizing:
+        sizing([int(n) for n in args.sizing.split(",")], args)
+        return
     phases = PHASES if args.phases is None else args.phases.split(",")
     if args.phases is None:
         frame_cost(args.cameras, 60)
