@@ -11,7 +11,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from gateway.detection import Blob
 
@@ -25,6 +24,22 @@ except ImportError:  # pragma: no cover - depends on the installation
     _cv2 = None
 
 
+_ndimage: Any = None
+
+
+def scipy_ndimage() -> Any:
+    """scipy.ndimage, imported on first use rather than with this module: importing the profile schema (which
+    imports every detector's settings) then costs no scipy, so the commands that build no detector
+    (`thermal-gateway check`, `health`, a profile error) start ~0.3 s sooner. The detector that uses it calls
+    this when it is built, so the import never falls on a frame."""
+    global _ndimage
+    if _ndimage is None:
+        from scipy import ndimage
+
+        _ndimage = ndimage
+    return _ndimage
+
+
 def label8(mask: np.ndarray, use_opencv: bool = True) -> tuple[np.ndarray, int]:
     """8-connected components of a bool mask: (int32 labels 1..n, 0 = background; n).
 
@@ -34,7 +49,7 @@ def label8(mask: np.ndarray, use_opencv: bool = True) -> tuple[np.ndarray, int]:
     if use_opencv and _cv2 is not None:
         n, labels = _cv2.connectedComponents(mask.view(np.uint8), connectivity=8, ltype=_cv2.CV_32S)
         return labels, int(n) - 1
-    labels, n = ndimage.label(mask, structure=CONNECTIVITY)
+    labels, n = scipy_ndimage().label(mask, structure=CONNECTIVITY)
     return labels.astype(np.int32, copy=False), int(n)
 
 
@@ -144,7 +159,7 @@ def extract_blobs(pixels: np.ndarray, labels: np.ndarray, n: int, min_px: int,
     kept = np.flatnonzero(big_enough)
     if kept.size == 0:
         return np.zeros_like(labels), []
-    slices = ndimage.find_objects(labels, max_label=n)
+    slices = scipy_ndimage().find_objects(labels, max_label=n)
     fh, fw = frame_shape if frame_shape is not None else (oy + labels.shape[0], ox + labels.shape[1])
     found = []
     for old in kept:

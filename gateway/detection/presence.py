@@ -51,6 +51,7 @@ from gateway.detection.blobs import (
     min_blob_px,
     people_in_area,
     polygon_mask,
+    scipy_ndimage,
 )
 from gateway.detection.teach import (
     SHIFTS,
@@ -168,6 +169,7 @@ class PresenceDetector:
 
     def __init__(self, config: PresenceConfig | None = None) -> None:
         self.config: PresenceConfig = config if config is not None else PresenceConfig()
+        scipy_ndimage()  # the blobs' scipy import now, not on the first frame with a blob
         self._shape: tuple[int, int] | None = None
         # survive reset(): set from outside (pipeline), not learned from frames
         self._taught: TaughtModel | None = None
