@@ -278,6 +278,27 @@ def poll_child(port: int, units: int, seconds: float, out: str, cycle_s: float) 
     Path(out).write_text(json.dumps({"first_seen": first_seen, "rounds": trips, "errors": errors[0]}))
 
 
+def phase_plan(cameras: int, phases: str, seed: int) -> tuple[list[float], list[float]]:
+    """Each camera's frame-0 offset (s) and rate factor for `phases`: together, every camera's frames due in
+    the same instant (the worst case: each frame waits for the others'); spread, camera i's i/N of a frame
+    period later (the best case); random and drift, each camera at a random phase (seeded), drift with its own
+    rate besides."""
+    period = 1 / 8.7
+    rng = np.random.default_rng(seed)
+    offsets = {"together": [0.0] * cameras, "spread": [i * period / cameras for i in range(cameras)],
+               "random": list(rng.uniform(0, period, cameras)),
+               "drift": list(rng.uniform(0, period, cameras))}[phases]
+    rates = [1.0] * cameras
+    if phases == "drift":
+        # drifting phases, time-compressed: each Lepton runs on its own crystal (tens of ppm apart), so every
+        # relative phase of the cameras comes by in turn over hours, in phase for a few seconds now and then.
+        # Rates spread evenly over 8.7 Hz +-DRIFT (in a seeded order) sweep the same configurations in seconds:
+        # the cell's p99 over the run is then its p99 over a long shift, in-phase moments included
+        spread = [DRIFT * (2 * i / max(1, cameras - 1) - 1) for i in range(cameras)]
+        rates = [1.0 + spread[k] for k in rng.permutation(cameras)]
+    return offsets, rates
+
+
 def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: int = 1,
                 rendered_frames: int = 87, poll_ms: float = POLL_MS) -> tuple[float, float]:
     """Prints the run's figures; returns the worst cell's read p99 (ms) with every camera running and, of the
@@ -291,30 +312,15 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
     tmp = tempfile.mkdtemp()
     port = free_port()
     profile = load_profile(None, data=profile_data(cameras, port, tmp))
-    # phase offsets of frame 0: together, every camera's frames due in the same instant (the worst case: each
-    # frame waits for the others'); spread, camera i's i/N of a frame period later (the best case); random and
-    # drift, each camera at a random phase (seeded), drift with its own rate besides (below)
-    period = 1 / 8.7
     virtual = load_profile(None, data=profile_data(cameras, port, tmp, speed=0.0))
     rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source),
                             frames=rendered_frames)
                 for i in range(cameras)]
     for camera in rendered:
         camera.open()  # rendered now, before anything is measured
-    rng = np.random.default_rng(seed)
-    offsets = {"together": [0.0] * cameras, "spread": [i * period / cameras for i in range(cameras)],
-               "random": list(rng.uniform(0, period, cameras)),
-               "drift": list(rng.uniform(0, period, cameras))}[phases]
-    rates = [1.0] * cameras
-    if phases == "drift":
-        # drifting phases, time-compressed: each Lepton runs on its own crystal (tens of ppm apart), so every
-        # relative phase of the cameras comes by in turn over hours, in phase for a few seconds now and then.
-        # Rates spread evenly over 8.7 Hz +-DRIFT (in a seeded order) sweep the same configurations in seconds:
-        # the cell's p99 over the run is then its p99 over a long shift, in-phase moments included
-        spread = [DRIFT * (2 * i / max(1, cameras - 1) - 1) for i in range(cameras)]
-        rates = [1.0 + spread[k] for k in rng.permutation(cameras)]
-        for camera, rate in zip(rendered, rates, strict=True):
-            camera.fps = camera.fps * rate
+    offsets, rates = phase_plan(cameras, phases, seed)
+    for camera, rate in zip(rendered, rates, strict=True):
+        camera.fps = camera.fps * rate
     # the phases exactly as chosen: every camera's frame 0 is due at one epoch plus its offset, not when its
     # capture thread happened to open it (the threads start one after the other, a few ms apart at random)
     epoch = time.monotonic() + 1.0

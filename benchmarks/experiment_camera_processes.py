@@ -32,21 +32,10 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_cameras as bc  # noqa: E402  (the frames, phases, pollers and profile of the latency runs)
 
 WARMUP_S = 3.0
-
-
-def drift(cameras: int, seed: int) -> tuple[list[float], list[float]]:
-    """The offsets and rates of bench_cameras' drifting run `seed` (the same draws, in the same order)."""
-    rng = np.random.default_rng(seed)
-    rng.uniform(0, 1 / 8.7, cameras)  # bench_cameras draws the still random phases first, then these
-    offsets = list(rng.uniform(0, 1 / 8.7, cameras))
-    spread = [bc.DRIFT * (2 * i / max(1, cameras - 1) - 1) for i in range(cameras)]
-    return offsets, [1.0 + spread[k] for k in rng.permutation(cameras)]
 
 
 def worker(i: int, cameras: int, port: int, tmp: str, epoch: float, rate: float, end: float,
@@ -81,7 +70,7 @@ def processes_run(cameras: int, seconds: float, seed: int, poll_ms: float) -> No
     tmp = tempfile.mkdtemp()
     port = bc.free_port()
     profile = load_profile(None, data=bc.profile_data(cameras, port, tmp))
-    offsets, rates = drift(cameras, seed)
+    offsets, rates = bc.phase_plan(cameras, "drift", seed)
     ctx = mp.get_context("spawn")
     epoch = time.monotonic() + 10.0 + 2.0 * cameras  # every worker has rendered its frames by then
     end = epoch + WARMUP_S + seconds
