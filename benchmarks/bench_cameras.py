@@ -43,6 +43,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -176,6 +177,21 @@ class Prerendered(PacedCamera):
         return dataclasses.replace(self.frames[i], pixels=to_celsius(self.raw[i], "centikelvin"), seq=self.seq, t=t)
 
 
+def prerendered(cameras: int, tmp: str, frames: int, only: int | None = None) -> list[Prerendered]:
+    """The latency runs' cameras (camera i: the demo scenario, seed i + 1), `frames` frames each rendered now
+    in virtual time, before anything is measured; all of them, or camera `only`."""
+    from gateway.cells import camera_profile
+    from gateway.profile import load_profile
+    from gateway.sources import make_source
+
+    virtual = load_profile(None, data=profile_data(cameras, 5020, tmp, speed=0.0))  # (no server is started)
+    rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source), frames=frames)
+                for i in (range(cameras) if only is None else [only])]
+    for camera in rendered:
+        camera.open()
+    return rendered
+
+
 class LightCamera(PacedCamera):
     """A live fake camera that costs next to nothing (for the gateway's own cost per camera): 160x120 at
     8.7 Hz, a fixed warm-cold pattern, 0.02 K of temporal noise and a person-warm blob circling the image."""
@@ -278,6 +294,30 @@ def poll_child(port: int, units: int, seconds: float, out: str, cycle_s: float) 
     Path(out).write_text(json.dumps({"first_seen": first_seen, "rounds": trips, "errors": errors[0]}))
 
 
+def start_poller(port: int, units: int, seconds: float, out: Path, poll_ms: float) -> subprocess.Popen[bytes]:
+    """`poll_child` in another process, for `seconds`, writing to `out`."""
+    return subprocess.Popen([sys.executable, __file__, "--poll-child", str(port), "--cameras", str(units),
+                             "--seconds", str(seconds), "--out", str(out), "--poll-ms", str(poll_ms)], cwd=ROOT)
+
+
+def read_polled(out: Path) -> tuple[dict[tuple[int, int], float], list[float], int]:
+    """What a poller wrote: when each (cell, counter) was first read, the read round trips and the errors
+    (none of it, and errors -1, when it wrote nothing)."""
+    result = json.loads(out.read_text()) if out.exists() else {"first_seen": {}, "rounds": [], "errors": -1}
+    first_seen = {(int(k.split()[0]), int(k.split()[1])): t for k, t in result["first_seen"].items()}
+    return first_seen, result["rounds"], result["errors"]
+
+
+def cell_latencies(capture_t: dict[tuple[int, int], float], published_t: dict[tuple[int, int], float],
+                   first_seen: dict[tuple[int, int], float], cell: int, start: float,
+                   end: float = float("inf")) -> tuple[list[float], list[float], int]:
+    """Cell `cell`'s frames captured in [start, end): capture -> published and capture -> first read (s, of the
+    frames read), and how many frames."""
+    keys = [k for k, t in capture_t.items() if k[0] == cell and start <= t < end]
+    return ([published_t[k] - capture_t[k] for k in keys],
+            [first_seen[k] - capture_t[k] for k in keys if k in first_seen], len(keys))
+
+
 def phase_plan(cameras: int, phases: str, seed: int) -> tuple[list[float], list[float]]:
     """Each camera's frame-0 offset (s) and rate factor for `phases`: together, every camera's frames due in
     the same instant (the worst case: each frame waits for the others'); spread, camera i's i/N of a frame
@@ -303,21 +343,14 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
                 rendered_frames: int = 87, poll_ms: float = POLL_MS) -> tuple[float, float]:
     """Prints the run's figures; returns the worst cell's read p99 (ms) with every camera running and, of the
     other cells, with camera 0 stalled (NaN when there is no other cell)."""
-    from gateway.cells import camera_profile
     from gateway.profile import load_profile
     from gateway.runtime import Gateway
-    from gateway.sources import make_source
 
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     tmp = tempfile.mkdtemp()
     port = free_port()
     profile = load_profile(None, data=profile_data(cameras, port, tmp))
-    virtual = load_profile(None, data=profile_data(cameras, port, tmp, speed=0.0))
-    rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source),
-                            frames=rendered_frames)
-                for i in range(cameras)]
-    for camera in rendered:
-        camera.open()  # rendered now, before anything is measured
+    rendered = prerendered(cameras, tmp, rendered_frames)
     offsets, rates = phase_plan(cameras, phases, seed)
     for camera, rate in zip(rendered, rates, strict=True):
         camera.fps = camera.fps * rate
@@ -330,9 +363,7 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
     stalling = sources["cam0"]
     marks: dict[str, float] = {}
     polled = Path(tmp) / "polled.json"
-    poller = subprocess.Popen([sys.executable, __file__, "--poll-child", str(port), "--cameras", str(cameras),
-                               "--seconds", str(warmup + 2 * seconds + 1.0), "--out", str(polled),
-                               "--poll-ms", str(poll_ms)], cwd=ROOT)
+    poller = start_poller(port, cameras, warmup + 2 * seconds + 1.0, polled, poll_ms)
 
     class Timed(Gateway):
         """The gateway, noting per frame how long after capture its processing started and the CPU it took
@@ -364,9 +395,7 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
 
     gw, stamp = asyncio.run(main())
     poller.wait(timeout=30)
-    result = json.loads(polled.read_text()) if polled.exists() else {"first_seen": {}, "rounds": [], "errors": -1}
-    first_seen = {(int(k.split()[0]), int(k.split()[1])): t for k, t in result["first_seen"].items()}
-    rounds = result["rounds"]
+    first_seen, rounds, errors = read_polled(polled)
     health = gw.camera_health()
     dropped = sum(h.dropped for h in health)
     skip = len(gw.cpu) // 5
@@ -382,7 +411,7 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
           f"Gateway._process p50 {pct(gw.cpu[skip:], 50):.2f} ms, p90 {pct(gw.cpu[skip:], 90):.2f} ms; Modbus "
           f"reads (a connection per unit id, each every {poll_ms:g} ms, from another process): "
           f"{len(rounds)} answered, round trip p50 {pct(rounds, 50):.2f} ms, p99 {pct(rounds, 99):.2f} ms, "
-          f"{result['errors']} errors")
+          f"{errors} errors")
 
     def phase(label: str, start: float, end: float, cells: range) -> float:
         print(f"  {label}")
@@ -393,16 +422,14 @@ def latency_run(cameras: int, seconds: float, warmup: float, phases: str, seed: 
         all_mod: list[float] = []
         worst: list[tuple[float, float, int]] = []
         for cell in cells:
-            keys = [k for k, t in stamp.capture_t.items() if k[0] == cell and start <= t < end]
-            pub = [stamp.published_t[k] - stamp.capture_t[k] for k in keys]
-            mod = [first_seen[k] - stamp.capture_t[k] for k in keys if k in first_seen]
+            pub, mod, frames = cell_latencies(stamp.capture_t, stamp.published_t, first_seen, cell, start, end)
             all_pub += pub
             all_mod += mod
             worst.append((pct(mod, 99), pct(pub, 99), cell))
-            print(f"    cell{cell} (unit {cell + 1}): {len(keys):3d} frames  capture -> published p50 "
+            print(f"    cell{cell} (unit {cell + 1}): {frames:3d} frames  capture -> published p50 "
                   f"{pct(pub, 50):5.2f} p99 {pct(pub, 99):5.2f} ms  -> read on its unit id p50 {pct(mod, 50):5.2f} "
                   f"p99 {pct(mod, 99):5.2f} max {max(mod) * 1000 if mod else float('nan'):5.2f} ms "
-                  f"({len(keys) - len(mod)} not seen)")
+                  f"({frames - len(mod)} not seen)")
         print(f"    all these cells: published p99 {pct(all_pub, 99):.2f} ms, read p99 {pct(all_mod, 99):.2f} ms "
               f"(n={len(all_mod)}); the worst cell: cell{max(worst)[2]} read p99 {max(worst)[0]:.2f} ms, the worst "
               f"published p99 {max(w[1] for w in worst):.2f} ms")
@@ -425,43 +452,48 @@ def frame_cost(cameras: int, rounds: int, rendered_frames: int = 87) -> None:
     this process, over the latency runs' prerendered frames: CPU time per frame back to back, and with the
     loop idle for a frame period between the bursts of all cameras (as the gateway is between frames)."""
     from gateway.cell_pipeline import CellPipeline
-    from gateway.cells import camera_profile
     from gateway.profile import load_profile
-    from gateway.sources import make_source
 
     tmp = tempfile.mkdtemp()
-    virtual = load_profile(None, data=profile_data(cameras, 5020, tmp, speed=0.0))  # (no server is started)
-    profile = load_profile(None, data=profile_data(cameras, 5020, tmp))
-    rendered = [Prerendered(make_source(camera_profile(virtual, f"cam{i}").source), frames=rendered_frames)
-                for i in range(cameras)]
-    for camera in rendered:
-        camera.open()
+    profile = load_profile(None, data=profile_data(cameras, 5020, tmp))  # (no server is started)
+    rendered = prerendered(cameras, tmp, rendered_frames)
     pipeline = CellPipeline(profile, None)
-    none = [None] * cameras
     t = 100.0
     modes = (("back to back", 0.0, 0.0), ("the loop idle a frame period between bursts", 1 / 8.7, 0.0),
              (f"the loop idle between frames (evenly spread, {1 / 8.7 / cameras * 1000:.1f} ms apart)", 0.0,
               1 / 8.7 / cameras))
     for label, burst_idle, frame_idle in modes:
-        cpu: list[float] = []
-        for r in range(rounds):
-            for i, camera in enumerate(rendered):
-                camera.seq = r + 1
-                frame = camera.frame(t)
-                start = time.thread_time()
-                pipeline.process(f"cam{i}", frame, none, None, t)
-                cpu.append(time.thread_time() - start)
-                if frame_idle:
-                    time.sleep(frame_idle)
-            t += 1 / 8.7
-            if burst_idle:
-                time.sleep(burst_idle)
+        cpu, t = frames_in_turn(pipeline, rendered, range(rounds), t, burst_idle, frame_idle)
         cpu = cpu[len(cpu) // 5:]  # the first fifth warms up
         print(f"one frame's work alone, {cameras} cameras in turn, {label}: CPU p50 "
               f"{pct(cpu, 50):.2f} ms, p90 {pct(cpu, 90):.2f} ms per frame ({len(cpu)} frames)")
-    stages = frame_stages(pipeline, rendered, rounds, t)
+    stages = frame_stages(pipeline, rendered, range(rounds, 2 * rounds), t)
     print("  where a frame's time goes (back to back, CPU p50 per frame): "
           + ", ".join(f"{name} {ms:.3f} ms" for name, ms in stages.items()))
+
+
+def frames_in_turn(pipeline: Any, rendered: list[Prerendered], rounds: range, t: float, burst_idle: float = 0.0,
+                   frame_idle: float = 0.0, after: Callable[[], None] | None = None) -> tuple[list[float], float]:
+    """Round r of `rounds`: every camera's frame r + 1 through `pipeline.process` in turn, at virtual time t
+    (a frame period later each round), sleeping `frame_idle` after each frame and `burst_idle` after each
+    round, and calling `after` after each frame. The CPU of each frame (s) and the t after the last round."""
+    none = [None] * len(rendered)
+    cpu: list[float] = []
+    for r in rounds:
+        for i, camera in enumerate(rendered):
+            camera.seq = r + 1
+            frame = camera.frame(t)
+            start = time.thread_time()
+            pipeline.process(f"cam{i}", frame, none, None, t)
+            cpu.append(time.thread_time() - start)
+            if after is not None:
+                after()
+            if frame_idle:
+                time.sleep(frame_idle)
+        t += 1 / 8.7
+        if burst_idle:
+            time.sleep(burst_idle)
+    return cpu, t
 
 
 STAGES = (("gateway.stream_health", "StreamHealth", "check", "stream health"),
@@ -471,7 +503,7 @@ STAGES = (("gateway.stream_health", "StreamHealth", "check", "stream health"),
           ("gateway.cell_pipeline", None, "combine", "combine"))
 
 
-def frame_stages(pipeline: Any, rendered: list[Any], rounds: int, t: float) -> dict[str, float]:
+def frame_stages(pipeline: Any, rendered: list[Prerendered], rounds: range, t: float) -> dict[str, float]:
     """CPU p50 per frame of each stage of `CellPipeline.process` (STAGES, timed by wrapping the functions for
     these rounds only, then put back), and of the whole call, back to back."""
     import importlib
@@ -492,24 +524,18 @@ def frame_stages(pipeline: Any, rendered: list[Any], rounds: int, t: float) -> d
         saved.append((owner, attr, inner))
         setattr(owner, attr, timed)
     per_frame: dict[str, list[float]] = {label: [] for *_, label in STAGES}
-    per_frame["the whole frame"] = []
-    none = [None] * len(rendered)
+
+    def note() -> None:
+        for label, values in per_frame.items():
+            values.append(spent.get(label, 0.0))
+        spent.clear()
+
     try:
-        for r in range(rounds):
-            for i, camera in enumerate(rendered):
-                camera.seq = rounds + r + 1
-                frame = camera.frame(t)
-                spent.clear()
-                start = time.thread_time()
-                pipeline.process(f"cam{i}", frame, none, None, t)
-                per_frame["the whole frame"].append(time.thread_time() - start)
-                for label in per_frame:
-                    if label != "the whole frame":
-                        per_frame[label].append(spent.get(label, 0.0))
-            t += 1 / 8.7
+        whole, _ = frames_in_turn(pipeline, rendered, rounds, t, after=note)
     finally:
         for owner, attr, inner in saved:
             setattr(owner, attr, inner)
+    per_frame["the whole frame"] = whole
     return {label: pct(values[len(values) // 5:], 50) for label, values in per_frame.items()}
 
 

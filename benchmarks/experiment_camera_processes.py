@@ -21,10 +21,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import logging
 import multiprocessing as mp
-import subprocess
 import sys
 import tempfile
 import time
@@ -42,18 +40,15 @@ def worker(i: int, cameras: int, port: int, tmp: str, epoch: float, rate: float,
            conn: Connection) -> None:
     """Camera i in its own process: its frames, its pipeline and its cell's step; telegrams to the pipe."""
     from gateway.cell_pipeline import CellPipeline
-    from gateway.cells import camera_profile
     from gateway.profile import load_profile
-    from gateway.sources import make_source
 
     profile = load_profile(None, data=bc.profile_data(cameras, port, tmp))
-    virtual = load_profile(None, data=bc.profile_data(cameras, port, tmp, speed=0.0))
-    camera = bc.Prerendered(make_source(camera_profile(virtual, f"cam{i}").source), frames=87)
+    (camera,) = bc.prerendered(cameras, tmp, 87, only=i)  # rendered now, before the epoch
     camera.fps *= rate
     camera.epoch = epoch
+    camera.open()  # frame 0 due at the epoch
     pipeline = CellPipeline(profile, None)
     none: list[Any] = [None] * cameras
-    camera.open()  # rendered now, before the epoch
     conn.send("ready")
     while time.monotonic() < end:
         frame = camera.read(1.0)
@@ -87,9 +82,7 @@ def processes_run(cameras: int, seconds: float, seed: int, poll_ms: float) -> No
     if time.monotonic() > epoch:
         raise SystemExit("the workers were not ready by the epoch: give them longer")
     polled = Path(tmp) / "polled.json"
-    poller = subprocess.Popen([sys.executable, bc.__file__, "--poll-child", str(port), "--cameras", str(cameras),
-                               "--seconds", str(end - time.monotonic() + 1.0), "--out", str(polled),
-                               "--poll-ms", str(poll_ms)], cwd=bc.ROOT)
+    poller = bc.start_poller(port, cameras, end - time.monotonic() + 1.0, polled, poll_ms)
     capture: dict[tuple[int, int], float] = {}
     published: dict[tuple[int, int], float] = {}
 
@@ -126,15 +119,12 @@ def processes_run(cameras: int, seconds: float, seed: int, poll_ms: float) -> No
     poller.wait(timeout=60)
     for proc in workers:
         proc.join(10)
-    result = json.loads(polled.read_text())
-    first_seen = {(int(k.split()[0]), int(k.split()[1])): t for k, t in result["first_seen"].items()}
+    first_seen, rounds, errors = bc.read_polled(polled)
     pub_all: list[float] = []
     read_all: list[float] = []
     worst: list[tuple[float, float, int]] = []
     for cell in range(cameras):
-        keys = [k for k, t in capture.items() if k[0] == cell and t >= epoch + WARMUP_S]
-        pub = [published[k] - capture[k] for k in keys]
-        read = [first_seen[k] - capture[k] for k in keys if k in first_seen]
+        pub, read, _ = bc.cell_latencies(capture, published, first_seen, cell, epoch + WARMUP_S)
         pub_all += pub
         read_all += read
         worst.append((bc.pct(read, 99), bc.pct(pub, 99), cell))
@@ -142,7 +132,7 @@ def processes_run(cameras: int, seconds: float, seed: int, poll_ms: float) -> No
           f"p99 {bc.pct(pub_all, 99):.2f} ms, -> read p50 {bc.pct(read_all, 50):.2f} p99 {bc.pct(read_all, 99):.2f}"
           f" ms ({len(pub_all) - len(read_all)} not seen); the worst cell: cell{max(worst)[2]} read p99 "
           f"{max(worst)[0]:.2f} ms, the worst published p99 {max(w[1] for w in worst):.2f} ms; "
-          f"{len(result['rounds'])} reads, {result['errors']} errors")
+          f"{len(rounds)} reads, {errors} errors")
 
 
 def main() -> None:
